@@ -1,0 +1,26 @@
+//! `srvo._srvo`: the thin pyo3 layer over `vo-core` and `srvo-synth`.
+//!
+//! Numpy arrays come in as read-only views, checked for dtype, shape and contiguity before any
+//! work; heavy calls run with the GIL released through [`arrays::run_detached`]; results go back
+//! as owned arrays or frozen classes. No algorithm lives here.
+#![deny(missing_docs)]
+
+mod arrays;
+mod camera;
+mod errors;
+mod rectify;
+mod render;
+
+use pyo3::prelude::*;
+
+/// The compiled core of srvo.
+#[pymodule(gil_used = false)]
+fn _srvo(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    errors::register(m)?;
+    m.add_class::<camera::Camera>()?;
+    m.add_class::<rectify::Rectifier>()?;
+    m.add_class::<render::Scene>()?;
+    m.add_class::<render::Renderer>()?;
+    Ok(())
+}

@@ -1,0 +1,20 @@
+//! `vo-core`: the pure-Rust engine of srvo.
+//!
+//! This crate knows nothing of Python, files or the command line. It holds the camera models
+//! shared by rectification and odometry ([`camera`]), geometric rectification to a pinhole
+//! output ([`rectify`]), a plain row-major image type ([`image`]) and the typed error enum
+//! ([`error`]).
+//!
+//! Pixel convention (DSO's): the centre of pixel `(0, 0)` is at `(0.0, 0.0)`; the image covers
+//! `[-0.5, w - 0.5] × [-0.5, h - 0.5]`.
+#![deny(missing_docs)]
+
+pub mod camera;
+pub mod error;
+pub mod image;
+pub mod rectify;
+
+pub use camera::{CameraModel, Distortion, Pinhole};
+pub use error::VoError;
+pub use image::Image;
+pub use rectify::Rectifier;
