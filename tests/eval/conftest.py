@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -25,7 +26,8 @@ def rotation_from_rotvec(rotvec: Float64Array) -> Float64Array:
         return np.eye(3)
     k = rotvec / angle
     hat = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + np.sin(angle) * hat + (1.0 - np.cos(angle)) * hat @ hat
+    rotation: Float64Array = np.eye(3) + np.sin(angle) * hat + (1.0 - np.cos(angle)) * hat @ hat
+    return rotation
 
 
 def quaternions_from_rotvecs(rotvecs: Float64Array) -> Float64Array:
@@ -100,8 +102,8 @@ def rng() -> np.random.Generator:
 def pair_factory() -> Callable[..., SyntheticPair]:
     """Builds seeded synthetic (gt, est) pairs: ``pair_factory(seed, **make_pair_kwargs)``."""
 
-    def factory(seed: int, **kwargs: float) -> SyntheticPair:
-        return make_pair(np.random.default_rng(seed), **kwargs)  # type: ignore[arg-type]
+    def factory(seed: int, **kwargs: Any) -> SyntheticPair:
+        return make_pair(np.random.default_rng(seed), **kwargs)
 
     return factory
 

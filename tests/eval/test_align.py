@@ -2,25 +2,28 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
-from srvo.eval import AlignmentError, align
+from srvo.eval import AlignmentError, AlignMethod, align
 from srvo.eval.align import quaternions_xyzw_from_rotation_matrices
 from srvo.eval.trajectory import rotation_matrices_from_quaternions_xyzw
 
 
 def _random_rotation(rng: np.random.Generator) -> np.ndarray:
     q = rng.normal(size=(1, 4))
-    return rotation_matrices_from_quaternions_xyzw(q / np.linalg.norm(q))[0]
+    rotation: np.ndarray = rotation_matrices_from_quaternions_xyzw(q / np.linalg.norm(q))[0]
+    return rotation
 
 
 @pytest.mark.parametrize("method", ["sim3", "paper"])
-def test_recovers_an_exact_similarity(rng: np.random.Generator, method: str) -> None:
+def test_recovers_an_exact_similarity(rng: np.random.Generator, method: AlignMethod) -> None:
     est = rng.normal(size=(50, 3))
     rotation = _random_rotation(rng)
     gt = 2.5 * est @ rotation.T + np.array([1.0, -2.0, 3.0])
-    result = align(gt, est, method)  # type: ignore[arg-type]
+    result = align(gt, est, method)
     np.testing.assert_allclose(result.rotation, rotation, atol=1e-12)
     assert result.scale == pytest.approx(2.5, rel=1e-12)
     np.testing.assert_allclose(result.apply_to_positions(est), gt, atol=1e-12)
@@ -53,27 +56,28 @@ def test_reflection_guard_returns_a_rotation(rng: np.random.Generator) -> None:
     est = rng.normal(size=(40, 3))
     gt = est * np.array([1.0, 1.0, -1.0])  # a mirror image: U V^T would be a reflection
     for method in ("sim3", "se3", "paper"):
-        result = align(gt, est, method)  # type: ignore[arg-type]
+        result = align(gt, est, method)
         assert np.linalg.det(result.rotation) == pytest.approx(1.0)
 
 
 @pytest.mark.parametrize("method", ["sim3", "se3", "paper"])
-def test_degenerate_inputs_raise(method: str) -> None:
+def test_degenerate_inputs_raise(method: AlignMethod) -> None:
     two = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
     with pytest.raises(AlignmentError, match="at least 3 matched poses, got 2"):
-        align(two, two, method)  # type: ignore[arg-type]
+        align(two, two, method)
     line = np.outer(np.arange(5.0), [1.0, 2.0, 3.0])
     with pytest.raises(AlignmentError, match="rank 1 < 2"):
-        align(line, line * 2.0, method)  # type: ignore[arg-type]
+        align(line, line * 2.0, method)
     same = np.ones((5, 3))
     with pytest.raises(AlignmentError, match="rank 0 < 2"):
-        align(same, same, method)  # type: ignore[arg-type]
+        align(same, same, method)
 
 
 def test_bad_arguments_raise() -> None:
     points = np.zeros((4, 3))
+    unknown: Any = "umeyama"
     with pytest.raises(ValueError, match="unknown alignment method 'umeyama'"):
-        align(points, points, "umeyama")  # type: ignore[arg-type]
+        align(points, points, unknown)
     with pytest.raises(ValueError, match=r"\(4, 3\) and \(3, 3\)"):
         align(points, points[:3], "sim3")
 

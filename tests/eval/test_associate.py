@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -29,7 +30,9 @@ def _trajectory(stamps: list[float] | np.ndarray) -> Trajectory:
         ("fr2_desk_groundtruth.txt", "fr2_desk_ORB_kf_mono.txt", 118),
     ],
 )
-def test_reference_pair_counts(trajectory_dir: Path, gt_name: str, est_name: str, pairs: int) -> None:
+def test_reference_pair_counts(
+    trajectory_dir: Path, gt_name: str, est_name: str, pairs: int
+) -> None:
     association = associate(read_tum(trajectory_dir / gt_name), read_tum(trajectory_dir / est_name))
     assert association.pairs == pairs
     assert association.max_diff_secs == 0.01
@@ -57,12 +60,12 @@ def test_matches_evo_on_random_stamps(seed: int, max_diff: float) -> None:
 
 @pytest.mark.parametrize("seed", range(4))
 def test_pair_counts_match_evo_associate_trajectories(
-    seed: int, pair_factory: Callable[..., object]
+    seed: int, pair_factory: Callable[..., Any]
 ) -> None:
     sync = pytest.importorskip("evo.core.sync")
     trajectory = pytest.importorskip("evo.core.trajectory")
     pair = pair_factory(seed)
-    gt, est = pair.gt, pair.est  # type: ignore[attr-defined]
+    gt, est = pair.gt, pair.est
 
     def to_evo(traj: Trajectory) -> object:
         return trajectory.PoseTrajectory3D(
@@ -97,7 +100,7 @@ def test_unsorted_stamps() -> None:
 
 
 def test_no_overlap_raises() -> None:
-    with pytest.raises(AssociationError, match="no matching timestamps within 0.01 s"):
+    with pytest.raises(AssociationError, match=r"no matching timestamps within 0\.01 s"):
         associate(_trajectory([0.0, 1.0]), _trajectory([5.0, 6.0]))
 
 
@@ -107,7 +110,7 @@ def test_negative_tolerance_raises() -> None:
 
 
 def test_associate_every_monovo_rule() -> None:
-    gt_stamps = np.arange(10) * 0.05
+    gt_stamps = np.linspace(0.0, 0.45, 10)
     est_stamps = gt_stamps[[1, 4, 7]] + np.array([0.0009, -0.0009, 0.0])
     np.testing.assert_array_equal(associate_every(est_stamps, gt_stamps), [1, 4, 7])
     with pytest.raises(AssociationError, match=r"1 of 3 estimated stamps .* within 0.001 s"):

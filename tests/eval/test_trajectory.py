@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -50,11 +51,9 @@ def test_matches_evo_reader_on_reference(trajectory_dir: Path) -> None:
     )
 
 
-def test_round_trip_with_evo(
-    tmp_path: Path, pair_factory: Callable[..., object]
-) -> None:
+def test_round_trip_with_evo(tmp_path: Path, pair_factory: Callable[..., Any]) -> None:
     file_interface = pytest.importorskip("evo.tools.file_interface")
-    traj = pair_factory(3).est  # type: ignore[attr-defined]
+    traj = pair_factory(3).est
     path = tmp_path / "est.tum"
     write_tum(path, traj)
 
@@ -101,7 +100,7 @@ def test_reader_accepts_comments_commas_tabs_and_normalises(tmp_path: Path) -> N
 
 def test_missing_file_names_the_path(tmp_path: Path) -> None:
     missing = tmp_path / "nope.tum"
-    with pytest.raises(FileNotFoundError, match="nope.tum"):
+    with pytest.raises(FileNotFoundError, match=r"nope\.tum"):
         read_tum(missing)
 
 
@@ -146,14 +145,12 @@ def test_trajectory_validates_arrays() -> None:
 
 def test_groundtruth_sync_drops_nan_rows(tmp_path: Path) -> None:
     path = tmp_path / "groundtruthSync.txt"
-    path.write_text(
-        "0.00 0 0 0 0 0 0 1\n0.05 NaN NaN NaN NaN NaN NaN NaN\n0.10 1 0 0 0 0 0 1\n"
-    )
+    path.write_text("0.00 0 0 0 0 0 0 1\n0.05 NaN NaN NaN NaN NaN NaN NaN\n0.10 1 0 0 0 0 0 1\n")
     sync = read_groundtruth_sync(path)
     np.testing.assert_array_equal(sync.all_timestamps_secs, [0.0, 0.05, 0.1])
     np.testing.assert_array_equal(sync.valid_rows, [0, 2])
     np.testing.assert_array_equal(sync.trajectory.positions[:, 0], [0.0, 1.0])
-    with pytest.raises(TrajectoryFormatError, match="groundtruthSync.txt:2"):
+    with pytest.raises(TrajectoryFormatError, match=r"groundtruthSync\.txt:2"):
         read_tum(path)
 
 

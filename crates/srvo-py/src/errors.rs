@@ -61,7 +61,11 @@ fn vo_to_pyerr(e: &VoError) -> PyErr {
         VoError::InvalidCamera(_)
         | VoError::SizeMismatch { .. }
         | VoError::BadBuffer { .. }
-        | VoError::InvalidArgument(_) => PyValueError::new_err(e.to_string()),
+        | VoError::InvalidArgument(_)
+        | VoError::TooFewPyramidLevels { .. }
+        | VoError::NonFinite { .. } => PyValueError::new_err(e.to_string()),
+        // The engine ran but the data could not support it (blank images, lost points).
+        VoError::NotEnoughTexture { .. } | VoError::TooFewPoints { .. } => SrvoError::new_err(e.to_string()),
     }
 }
 

@@ -1,6 +1,6 @@
 //! `Rectifier`: remap tables computed once, bilinear rectification per frame.
 
-use numpy::{PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{PyArray2, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use vo_core::rectify::OutputCalibration;
@@ -71,7 +71,8 @@ impl Rectifier {
         let expected = format!("({}, {}) float32 or uint8 image", input.height, input.width);
         let raw: Vec<f32>;
         let f32_arr: PyReadonlyArray2<'py, f32>;
-        let slice: &[f32] = if let Ok(a) = borrow_2d::<f32>(image, "image", &expected) {
+        let slice: &[f32] = if image.cast::<PyArray2<f32>>().is_ok() {
+            let a = borrow_2d::<f32>(image, "image", &expected)?;
             check_shape(a.shape(), input.height, input.width, &expected)?;
             f32_arr = a;
             f32_arr.as_slice().map_err(|e| PyValueError::new_err(e.to_string()))?

@@ -36,6 +36,50 @@ pub enum VoError {
     /// An iterative inversion (undistortion) did not converge.
     #[error("no convergence: {0}")]
     NoConvergence(String),
+    /// The image is too small (or not divisible by 2 often enough) for the pyramid the tracker
+    /// needs.
+    #[error(
+        "a {width}x{height} image gives {levels} pyramid levels, need at least {min} \
+         (width and height divisible by 4 and more than 20000 pixels, e.g. 640x480)"
+    )]
+    TooFewPyramidLevels {
+        /// Image width.
+        width: usize,
+        /// Image height.
+        height: usize,
+        /// Levels the size allows.
+        levels: usize,
+        /// Levels required.
+        min: usize,
+    },
+    /// An input value is NaN or infinite (or, for depths, not positive).
+    #[error("{what}[{index}] = {value} is not a finite positive value")]
+    NonFinite {
+        /// Which input.
+        what: &'static str,
+        /// Index of the first bad value.
+        index: usize,
+        /// The value found.
+        value: f64,
+    },
+    /// The image has too little texture to select or track points (a blank image).
+    #[error("not enough texture: {found} pixels above the gradient threshold, need {needed}")]
+    NotEnoughTexture {
+        /// Pixels (or points) found.
+        found: usize,
+        /// Pixels (or points) needed.
+        needed: usize,
+    },
+    /// Too few reference points project into the target image to track.
+    #[error("too few points: {valid} of {total} points usable, need {needed}")]
+    TooFewPoints {
+        /// Points that were usable.
+        valid: usize,
+        /// Points given.
+        total: usize,
+        /// Points needed.
+        needed: usize,
+    },
 }
 
 /// Result alias used throughout the crate.

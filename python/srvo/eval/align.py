@@ -75,9 +75,7 @@ class Alignment:
 
     def apply_to_positions(self, positions: Float64Array) -> Float64Array:
         """Maps ``(n, 3)`` estimated positions into the ground-truth frame."""
-        result: Float64Array = (
-            self.scale * positions @ self.rotation.T + self.translation
-        )
+        result: Float64Array = self.scale * positions @ self.rotation.T + self.translation
         return result
 
     def apply(self, trajectory: Trajectory) -> Trajectory:
@@ -119,9 +117,7 @@ def align(
         (2.0, [1.0, 1.0, 1.0])
     """
     if method not in ALIGN_METHODS:
-        raise ValueError(
-            f"unknown alignment method {method!r}, expected one of {ALIGN_METHODS}"
-        )
+        raise ValueError(f"unknown alignment method {method!r}, expected one of {ALIGN_METHODS}")
     gt = np.asarray(gt_positions, dtype=np.float64)
     est = np.asarray(est_positions, dtype=np.float64)
     if gt.shape != est.shape or gt.ndim != 2 or gt.shape[1] != 3:

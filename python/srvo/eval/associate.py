@@ -78,9 +78,7 @@ def nearest_stamps(
     """
     order = np.argsort(stamps_secs, kind="stable")
     sorted_stamps = stamps_secs[order]
-    upper = np.clip(
-        np.searchsorted(sorted_stamps, query_secs, side="right"), 0, len(order) - 1
-    )
+    upper = np.clip(np.searchsorted(sorted_stamps, query_secs, side="right"), 0, len(order) - 1)
     lower = np.clip(upper - 1, 0, len(order) - 1)
     diff_upper = np.abs(sorted_stamps[upper] - query_secs)
     diff_lower = np.abs(query_secs - sorted_stamps[lower])

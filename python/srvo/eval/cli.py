@@ -28,15 +28,9 @@ _EVAL_ERRORS = (FileNotFoundError, ValueError)
 _STAT_NAMES = ("rmse", "mean", "median", "std", "min", "max", "sse")
 
 
-def _add_common_arguments(
-    parser: argparse.ArgumentParser, *, default_align: str
-) -> None:
-    parser.add_argument(
-        "gt", type=Path, metavar="GT", help="reference trajectory (TUM format)"
-    )
-    parser.add_argument(
-        "est", type=Path, metavar="EST", help="estimated trajectory (TUM format)"
-    )
+def _add_common_arguments(parser: argparse.ArgumentParser, *, default_align: str) -> None:
+    parser.add_argument("gt", type=Path, metavar="GT", help="reference trajectory (TUM format)")
+    parser.add_argument("est", type=Path, metavar="EST", help="estimated trajectory (TUM format)")
     algorithm = parser.add_argument_group("algorithm options")
     algorithm.add_argument(
         "--align",
@@ -55,9 +49,7 @@ def _add_common_arguments(
         help="max. timestamp difference for association in seconds (default: %(default)s)",
     )
     output = parser.add_argument_group("output options")
-    output.add_argument(
-        "--json", action="store_true", help="print one JSON object to stdout"
-    )
+    output.add_argument("--json", action="store_true", help="print one JSON object to stdout")
 
 
 def add_eval_subcommands(
@@ -116,9 +108,7 @@ def add_eval_subcommands(
 
 def _format_stats(title: str, stats: ErrorStats, unit: str) -> str:
     lines = [title]
-    lines.extend(
-        f"{name:>10}  {getattr(stats, name):.6f} {unit}" for name in _STAT_NAMES
-    )
+    lines.extend(f"{name:>10}  {getattr(stats, name):.6f} {unit}" for name in _STAT_NAMES)
     return "\n".join(lines)
 
 
@@ -137,8 +127,9 @@ def run_ate(args: argparse.Namespace) -> int:
         0 on success, 1 if the evaluation failed (reason on stderr).
     """
     try:
+        gt = read_tum(args.gt)
         result = ate(
-            read_tum(args.gt),
+            gt,
             read_tum(args.est),
             align_method=args.align,
             max_diff_secs=args.max_diff,
@@ -150,11 +141,9 @@ def run_ate(args: argparse.Namespace) -> int:
         try:  # matplotlib is imported only when plotting
             from srvo.eval.plots import save_ate_plot
         except ImportError as error:
-            raise ImportError(
-                "install matplotlib (srvo[eval]) to use --plot"
-            ) from error
+            raise ImportError("install matplotlib (srvo[eval]) to use --plot") from error
 
-        save_ate_plot(result, args.plot, label=args.est.name)
+        save_ate_plot(result, args.plot, gt_positions=gt.positions, label=args.est.name)
         logger.info("saved plot to %s", args.plot)
     if args.json:
         summary = {"gt": str(args.gt), "est": str(args.est), **result.to_dict()}
@@ -200,8 +189,6 @@ def run_rpe(args: argparse.Namespace) -> int:
         return 0
     what = f"delta {result.delta_frames} frames, {args.align} alignment"
     print(_format_stats(f"RPE w.r.t. translation (m), {what}", result.trans, "m"))
-    print(
-        _format_stats(f"RPE w.r.t. rotation angle (deg), {what}", result.rot_deg, "deg")
-    )
+    print(_format_stats(f"RPE w.r.t. rotation angle (deg), {what}", result.rot_deg, "deg"))
     print(f"{'pairs':>10}  {result.rpe_pairs} of {result.pairs} associated poses")
     return 0

@@ -366,9 +366,7 @@ def rpe(
     else:
         first = np.arange(0, count, delta_frames, dtype=np.intp)[:-1]
     if len(first) == 0:
-        raise ValueError(
-            f"delta_frames={delta_frames} leaves no pair among {count} poses"
-        )
+        raise ValueError(f"delta_frames={delta_frames} leaves no pair among {count} poses")
     second = first + delta_frames
     alignment = align(gt_matched.positions, est_matched.positions, align_method)
     est_rot = alignment.rotation @ est_matched.rotations()
@@ -510,9 +508,7 @@ def monovo_drift(
     both = align(gt_positions[both_ids], est.positions[both_ids], "sim3")
 
     def rmse(alignment: Alignment, ids: NDArray[np.intp]) -> float:
-        return _rms_distance(
-            alignment.apply_to_positions(est.positions[ids]), gt_positions[ids]
-        )
+        return _rms_distance(alignment.apply_to_positions(est.positions[ids]), gt_positions[ids])
 
     matched_rows = np.unique(gt_index[has_gt])
     return DriftResult(

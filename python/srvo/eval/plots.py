@@ -76,9 +76,10 @@ class Axes3DLike(Protocol):
 
 
 _AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
-_GT_COLOR = "0.35"
-_GT_LINESTYLE = "--"
-_GT_LINEWIDTH = 1.6
+_GT_COLOR = "0.55"
+_GT_LINESTYLE = "-"
+_GT_LINEWIDTH = 3.0
+_EST_LINEWIDTH = 1.2
 _EST_COLORS = (
     "tab:blue",
     "tab:red",
@@ -121,9 +122,7 @@ def plot_top_view(
         label="ground truth",
     )
     for index, (label, positions) in enumerate(estimates.items()):
-        ax.plot(
-            positions[:, h], positions[:, v], color=_estimate_color(index), label=label
-        )
+        ax.plot(positions[:, h], positions[:, v], color=_estimate_color(index), label=label)
     ax.plot(gt_positions[0, h], gt_positions[0, v], "ko", markersize=5, label="start")
     ax.set_xlabel(f"{plane[0]} ({unit})")
     ax.set_ylabel(f"{plane[1]} ({unit})")
@@ -163,13 +162,12 @@ def plot_trajectory_3d(
             positions[:, 1],
             positions[:, 2],
             color=_estimate_color(index),
+            linewidth=_EST_LINEWIDTH,
             label=label,
         )
     everything = np.vstack([gt_positions, *estimates.values()])
     centre = (everything.max(axis=0) + everything.min(axis=0)) / 2.0
-    half = max(
-        float(np.max(everything.max(axis=0) - everything.min(axis=0))) / 2.0, 1e-9
-    )
+    half = max(float(np.max(everything.max(axis=0) - everything.min(axis=0))) / 2.0, 1e-9)
     ax.set_xlim(centre[0] - half, centre[0] + half)
     ax.set_ylim(centre[1] - half, centre[1] + half)
     ax.set_zlim(centre[2] - half, centre[2] + half)
@@ -187,6 +185,7 @@ def plot_error_over_time(
     errors: Mapping[str, Float64Array],
     *,
     ylabel: str = "position error (m)",
+    unit: str = "m",
 ) -> None:
     """Draws per-pose errors against time since the first stamp, with each RMSE dashed.
 
@@ -195,13 +194,14 @@ def plot_error_over_time(
         timestamps_secs: ``(k,)`` timestamps of the errors (shared by all series).
         errors: Label -> ``(k,)`` errors.
         ylabel: Y-axis label with unit.
+        unit: Unit printed with each RMSE in the legend.
     """
     time = timestamps_secs - timestamps_secs[0]
     for index, (label, values) in enumerate(errors.items()):
         color = _estimate_color(index)
         rmse = float(np.sqrt(np.mean(values**2)))
-        ax.plot(time, values, color=color, label=label)
-        ax.axhline(rmse, color=color, linestyle=":", label=f"{label} RMSE {rmse:.4g}")
+        ax.plot(time, values, color=color, marker=".", markersize=3, label=label)
+        ax.axhline(rmse, color=color, linestyle=":", label=f"RMSE {rmse:.4g} {unit}")
     ax.set_xlabel("time (s)")
     ax.set_ylabel(ylabel)
     ax.set_title("error over time")
@@ -240,6 +240,7 @@ def trajectory_figure(
 def ate_figure(
     result: AteResult,
     *,
+    gt_positions: Float64Array | None = None,
     label: str = "estimate (aligned)",
     plane: TopViewPlane = "xy",
     title: str | None = None,
@@ -248,6 +249,8 @@ def ate_figure(
 
     Args:
         result: The ATE result (matched GT and aligned estimated positions).
+        gt_positions: ``(n, 3)`` full ground-truth path to draw; by default only the
+            ground-truth positions matched to the estimate.
         label: Legend label of the estimate.
         plane: World axes of the top view.
         title: Figure title; by default the method, RMSE, scale and pair count.
@@ -261,13 +264,12 @@ def ate_figure(
             f"scale {result.alignment.scale:.6f}, {result.pairs} pairs"
         )
     estimates = {label: result.est_positions}
+    gt = result.gt_positions if gt_positions is None else gt_positions
     fig = Figure(figsize=(16.0, 5.0), layout="constrained")
-    plot_top_view(fig.add_subplot(1, 3, 1), result.gt_positions, estimates, plane=plane)
+    plot_top_view(fig.add_subplot(1, 3, 1), gt, estimates, plane=plane)
     ax3d = cast(Axes3DLike, fig.add_subplot(1, 3, 2, projection="3d"))
-    plot_trajectory_3d(ax3d, result.gt_positions, estimates)
-    plot_error_over_time(
-        fig.add_subplot(1, 3, 3), result.timestamps_secs, {label: result.errors}
-    )
+    plot_trajectory_3d(ax3d, gt, estimates)
+    plot_error_over_time(fig.add_subplot(1, 3, 3), result.timestamps_secs, {label: result.errors})
     fig.suptitle(title)
     return fig
 
@@ -276,6 +278,7 @@ def save_ate_plot(
     result: AteResult,
     path: str | Path,
     *,
+    gt_positions: Float64Array | None = None,
     label: str = "estimate (aligned)",
     plane: TopViewPlane = "xy",
     title: str | None = None,
@@ -285,6 +288,7 @@ def save_ate_plot(
     Args:
         result: The ATE result.
         path: Output file.
+        gt_positions: ``(n, 3)`` full ground-truth path to draw (default: matched poses only).
         label: Legend label of the estimate.
         plane: World axes of the top view.
         title: Figure title (default: method, RMSE, scale, pairs).
@@ -293,6 +297,6 @@ def save_ate_plot(
         The path written.
     """
     path = Path(path)
-    fig = ate_figure(result, label=label, plane=plane, title=title)
+    fig = ate_figure(result, gt_positions=gt_positions, label=label, plane=plane, title=title)
     fig.savefig(path, dpi=_DPI)
     return path

@@ -43,15 +43,11 @@ _TUM_EXPECTED = f"{_TUM_ENTRIES} entries 'timestamp tx ty tz qx qy qz qw'"
 Float64Array = NDArray[np.float64]
 
 
-def _as_float_array(
-    values: ArrayLike, name: str, shape_tail: tuple[int, ...]
-) -> Float64Array:
+def _as_float_array(values: ArrayLike, name: str, shape_tail: tuple[int, ...]) -> Float64Array:
     array = np.array(values, dtype=np.float64)
     if array.ndim != 1 + len(shape_tail) or array.shape[1:] != shape_tail:
         expected = "(n" + "".join(f", {k}" for k in shape_tail) + ")"
-        raise TrajectoryFormatError(
-            f"expected {name} of shape {expected}, got {array.shape}"
-        )
+        raise TrajectoryFormatError(f"expected {name} of shape {expected}, got {array.shape}")
     return array
 
 
@@ -111,9 +107,7 @@ class Trajectory:
         ):
             if not np.all(np.isfinite(array)):
                 row = int(np.argwhere(~np.isfinite(array))[0][0])
-                raise TrajectoryFormatError(
-                    f"non-finite value in {name} at index {row}"
-                )
+                raise TrajectoryFormatError(f"non-finite value in {name} at index {row}")
         norms = np.linalg.norm(quats, axis=1)
         if np.any(norms < QUATERNION_MIN_NORM):
             row = int(np.argmax(norms < QUATERNION_MIN_NORM))
@@ -184,9 +178,7 @@ def _parse_rows(path: Path, *, allow_nan_poses: bool) -> tuple[list[int], Float6
             fields = text.replace(",", " ").replace("\t", " ").split()
             where = f"{path}:{line_number}"
             if len(fields) != _TUM_ENTRIES:
-                raise TrajectoryFormatError(
-                    f"{where}: expected {_TUM_EXPECTED}, got {len(fields)}"
-                )
+                raise TrajectoryFormatError(f"{where}: expected {_TUM_EXPECTED}, got {len(fields)}")
             try:
                 values = [float(field) for field in fields]
             except ValueError as error:
@@ -195,12 +187,8 @@ def _parse_rows(path: Path, *, allow_nan_poses: bool) -> tuple[list[int], Float6
                 ) from None
             finite = [math.isfinite(v) for v in values]
             all_pose_nan = all(math.isnan(v) for v in values[1:])
-            if not finite[0] or not (
-                all(finite[1:]) or (allow_nan_poses and all_pose_nan)
-            ):
-                raise TrajectoryFormatError(
-                    f"{where}: expected finite {_TUM_EXPECTED}: {text!r}"
-                )
+            if not finite[0] or not (all(finite[1:]) or (allow_nan_poses and all_pose_nan)):
+                raise TrajectoryFormatError(f"{where}: expected finite {_TUM_EXPECTED}: {text!r}")
             if all(finite[1:]) and math.hypot(*values[4:]) < QUATERNION_MIN_NORM:
                 raise TrajectoryFormatError(
                     f"{where}: quaternion qx qy qz qw has norm ~0, expected a unit quaternion"
@@ -208,9 +196,7 @@ def _parse_rows(path: Path, *, allow_nan_poses: bool) -> tuple[list[int], Float6
             line_numbers.append(line_number)
             rows.append(values)
     if not rows:
-        raise TrajectoryFormatError(
-            f"{path}: no poses, expected rows of {_TUM_EXPECTED}"
-        )
+        raise TrajectoryFormatError(f"{path}: no poses, expected rows of {_TUM_EXPECTED}")
     return line_numbers, np.array(rows, dtype=np.float64)
 
 
@@ -268,9 +254,7 @@ def read_groundtruth_sync(path: str | Path) -> GroundTruthSync:
     _, values = _parse_rows(path, allow_nan_poses=True)
     valid_rows = np.flatnonzero(np.isfinite(values[:, 1])).astype(np.intp)
     if len(valid_rows) == 0:
-        raise TrajectoryFormatError(
-            f"{path}: every row is NaN, expected some ground-truth poses"
-        )
+        raise TrajectoryFormatError(f"{path}: every row is NaN, expected some ground-truth poses")
     rows = values[valid_rows]
     trajectory = Trajectory(rows[:, 0], rows[:, 1:4], rows[:, 4:8])
     stamps = values[:, 0].copy()

@@ -1,0 +1,43 @@
+# One place for the developer and CI commands. `make demo` and `make test` are the README's
+# quick start; `.ci/run` calls `make ci`.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+EXTRAS ?= dev,train
+export VIRTUAL_ENV := $(abspath $(VENV))
+export PATH := $(abspath $(VENV))/bin:$(PATH)
+
+.PHONY: setup demo test test-rust test-python lint bench ci
+
+$(PY):
+	python3 -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip "maturin>=1.9,<2"
+
+# Release build of the extension plus the Python dependencies (and the extras tests need).
+setup: $(PY)
+	$(VENV)/bin/maturin develop --release --quiet --extras $(EXTRAS)
+
+demo: setup
+	$(VENV)/bin/srvo demo
+
+test-rust:
+	cargo test --workspace --exclude srvo-py
+	cargo test --benches --workspace --exclude srvo-py
+
+test-python: setup
+	$(PY) -m pytest
+
+test: test-rust test-python
+
+lint: setup
+	cargo fmt --all -- --check
+	cargo clippy --workspace --all-targets -- -D warnings
+	$(VENV)/bin/ruff check python tests bench
+	$(VENV)/bin/ruff format --check python tests bench
+	$(VENV)/bin/mypy
+	$(PY) -m mypy.stubtest srvo._srvo --allowlist .stubtest-allowlist
+
+bench: setup
+	cargo bench -p srvo-synth
+	$(PY) bench/bench_data.py
+
+ci: lint test

@@ -1,0 +1,292 @@
+//! Image pyramids: intensity and gradients per level in one contiguous, row-major buffer.
+//!
+//! Each pixel is a `[f32; 4]` = `(I, ∂I/∂x, ∂I/∂y, |∇I|²)`: one 16-byte load per bilinear tap,
+//! so the tracker reads intensity and gradient together (DSO's interleaved `dIp`, padded to 16
+//! bytes, with the pad slot holding the squared gradient used by pixel selection).
+//!
+//! - Level `l + 1` is the 2×2 box average of level `l`.
+//! - Gradients are central differences `0.5 (I[x+1] − I[x−1])`, one-sided (halved) on the border.
+//! - The number of levels follows DSO: keep halving while width and height are both even and the
+//!   level has more than [`MIN_PIXELS_TO_HALVE`] pixels, up to [`MAX_PYRAMID_LEVELS`]; sizes that
+//!   give fewer than [`MIN_PYRAMID_LEVELS`] are rejected. 640×480 gives 4 levels (coarsest 80×60).
+//! - Intensities are in 0–255 units.
+
+use crate::camera::Pinhole;
+use crate::config::{MAX_PYRAMID_LEVELS, MIN_PIXELS_TO_HALVE, MIN_PYRAMID_LEVELS};
+use crate::error::{Result, VoError};
+
+/// Index of the intensity in a pixel.
+pub const INTENSITY: usize = 0;
+/// Index of the x gradient in a pixel.
+pub const GRAD_X: usize = 1;
+/// Index of the y gradient in a pixel.
+pub const GRAD_Y: usize = 2;
+/// Index of the squared gradient magnitude in a pixel.
+pub const GRAD_SQUARED: usize = 3;
+
+/// Number of pyramid levels DSO's rule gives for a `width × height` image.
+#[must_use]
+pub fn pyramid_level_count(width: usize, height: usize) -> usize {
+    let (mut w, mut h, mut levels) = (width, height, 1);
+    while w % 2 == 0 && h % 2 == 0 && w * h > MIN_PIXELS_TO_HALVE && levels < MAX_PYRAMID_LEVELS {
+        w /= 2;
+        h /= 2;
+        levels += 1;
+    }
+    levels
+}
+
+/// One pyramid level: its camera and `(I, gx, gy, |∇I|²)` per pixel, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PyramidLevel {
+    camera: Pinhole,
+    data: Vec<[f32; 4]>,
+}
+
+impl PyramidLevel {
+    /// Width, pixels.
+    #[must_use]
+    pub fn width(&self) -> usize {
+        self.camera.width
+    }
+
+    /// Height, pixels.
+    #[must_use]
+    pub fn height(&self) -> usize {
+        self.camera.height
+    }
+
+    /// The camera of this level.
+    #[must_use]
+    pub fn camera(&self) -> &Pinhole {
+        &self.camera
+    }
+
+    /// The pixels `(I, gx, gy, |∇I|²)`, row-major.
+    #[must_use]
+    pub fn pixels(&self) -> &[[f32; 4]] {
+        &self.data
+    }
+
+    /// Consumes the level and returns its buffer flattened to `4·w·h` floats (no copy).
+    #[must_use]
+    pub fn into_flat(self) -> Vec<f32> {
+        self.data.into_flattened()
+    }
+
+    /// Bilinear sample of `(I, gx, gy)` at `(x, y)`; the caller guarantees
+    /// `0 ≤ x < w − 1` and `0 ≤ y < h − 1` (the tracker checks a margin first).
+    #[must_use]
+    #[inline]
+    pub fn sample_unchecked(&self, x: f32, y: f32) -> [f32; 3] {
+        // Truncation is the floor: callers pass non-negative coordinates.
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let (ix, iy) = (x as usize, y as usize);
+        #[allow(clippy::cast_precision_loss)]
+        let (fx, fy) = (x - ix as f32, y - iy as f32);
+        let w = self.camera.width;
+        let i = iy * w + ix;
+        let (p00, p10, p01, p11) = (self.data[i], self.data[i + 1], self.data[i + w], self.data[i + w + 1]);
+        let (w00, w10, w01, w11) = ((1.0 - fx) * (1.0 - fy), fx * (1.0 - fy), (1.0 - fx) * fy, fx * fy);
+        let mut out = [0.0; 3];
+        for (c, o) in out.iter_mut().enumerate() {
+            *o = w00 * p00[c] + w10 * p10[c] + w01 * p01[c] + w11 * p11[c];
+        }
+        out
+    }
+
+    /// Bilinear sample of `(I, gx, gy)`, or `None` unless `(x, y)` lies at least `margin`
+    /// pixels inside the image.
+    #[must_use]
+    #[inline]
+    #[allow(clippy::cast_precision_loss)]
+    pub fn sample(&self, x: f32, y: f32, margin: f32) -> Option<[f32; 3]> {
+        let margin = margin.max(0.0);
+        let inside = x >= margin
+            && y >= margin
+            && x < self.camera.width as f32 - 1.0 - margin
+            && y < self.camera.height as f32 - 1.0 - margin;
+        inside.then(|| self.sample_unchecked(x, y))
+    }
+}
+
+/// An image pyramid with gradients (see the module docs for the layout and rules).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pyramid {
+    levels: Vec<PyramidLevel>,
+}
+
+impl Pyramid {
+    /// Builds the pyramid of a `camera.width × camera.height` image of `f32` intensities in
+    /// 0–255 units, row-major.
+    ///
+    /// # Errors
+    /// [`VoError::BadBuffer`] when the buffer does not match the camera's size,
+    /// [`VoError::TooFewPyramidLevels`] for sizes that give fewer than [`MIN_PYRAMID_LEVELS`],
+    /// [`VoError::NonFinite`] for a NaN or infinite pixel.
+    pub fn from_f32(camera: &Pinhole, image: &[f32]) -> Result<Self> {
+        check_size(camera, image.len())?;
+        if let Some(index) = image.iter().position(|v| !v.is_finite()) {
+            return Err(VoError::NonFinite { what: "image", index, value: f64::from(image[index]) });
+        }
+        Self::build(camera, image.to_vec())
+    }
+
+    /// Builds the pyramid of an 8-bit image (intensities 0–255), row-major.
+    ///
+    /// # Errors
+    /// As [`Pyramid::from_f32`] (an 8-bit image is always finite).
+    pub fn from_u8(camera: &Pinhole, image: &[u8]) -> Result<Self> {
+        check_size(camera, image.len())?;
+        Self::build(camera, image.iter().map(|&v| f32::from(v)).collect())
+    }
+
+    fn build(camera: &Pinhole, level0: Vec<f32>) -> Result<Self> {
+        let count = pyramid_level_count(camera.width, camera.height);
+        if count < MIN_PYRAMID_LEVELS {
+            return Err(VoError::TooFewPyramidLevels {
+                width: camera.width,
+                height: camera.height,
+                levels: count,
+                min: MIN_PYRAMID_LEVELS,
+            });
+        }
+        let mut levels = Vec::with_capacity(count);
+        let mut intensity = level0;
+        for l in 0..count {
+            let cam = camera.level(l)?;
+            let data = with_gradients(&intensity, cam.width, cam.height);
+            if l + 1 < count {
+                intensity = halve(&intensity, cam.width, cam.height);
+            }
+            levels.push(PyramidLevel { camera: cam, data });
+        }
+        Ok(Self { levels })
+    }
+
+    /// Number of levels.
+    #[must_use]
+    pub fn num_levels(&self) -> usize {
+        self.levels.len()
+    }
+
+    /// Level `l` (0 = full resolution), if it exists.
+    #[must_use]
+    pub fn level(&self, l: usize) -> Option<&PyramidLevel> {
+        self.levels.get(l)
+    }
+
+    /// All levels, finest first.
+    #[must_use]
+    pub fn levels(&self) -> &[PyramidLevel] {
+        &self.levels
+    }
+
+    /// Consumes the pyramid and returns its levels.
+    #[must_use]
+    pub fn into_levels(self) -> Vec<PyramidLevel> {
+        self.levels
+    }
+
+    /// The full-resolution camera.
+    #[must_use]
+    pub fn camera(&self) -> &Pinhole {
+        // `build` never makes an empty pyramid.
+        &self.levels[0].camera
+    }
+}
+
+fn check_size(camera: &Pinhole, len: usize) -> Result<()> {
+    if len == camera.width * camera.height {
+        Ok(())
+    } else {
+        Err(VoError::BadBuffer { len, width: camera.width, height: camera.height })
+    }
+}
+
+/// The 2×2 box average of a `w × h` image (`w`, `h` even).
+fn halve(src: &[f32], w: usize, h: usize) -> Vec<f32> {
+    let (wh, hh) = (w / 2, h / 2);
+    let mut out = vec![0.0; wh * hh];
+    for (y, row) in out.chunks_exact_mut(wh).enumerate() {
+        let top = &src[2 * y * w..(2 * y + 1) * w];
+        let bottom = &src[(2 * y + 1) * w..(2 * y + 2) * w];
+        for (x, o) in row.iter_mut().enumerate() {
+            *o = 0.25 * (top[2 * x] + top[2 * x + 1] + bottom[2 * x] + bottom[2 * x + 1]);
+        }
+    }
+    out
+}
+
+/// Interleaves intensity, central-difference gradients and their squared norm.
+fn with_gradients(img: &[f32], w: usize, h: usize) -> Vec<[f32; 4]> {
+    let mut out = vec![[0.0; 4]; w * h];
+    for y in 0..h {
+        let row = &img[y * w..(y + 1) * w];
+        let up = &img[y.saturating_sub(1) * w..(y.saturating_sub(1) + 1) * w];
+        let yd = (y + 1).min(h - 1);
+        let down = &img[yd * w..(yd + 1) * w];
+        let out_row = &mut out[y * w..(y + 1) * w];
+        for x in 0..w {
+            let gx = 0.5 * (row[(x + 1).min(w - 1)] - row[x.saturating_sub(1)]);
+            let gy = 0.5 * (down[x] - up[x]);
+            out_row[x] = [row[x], gx, gy, gx * gx + gy * gy];
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn camera(w: usize, h: usize) -> Pinhole {
+        Pinhole::new(500.0, 500.0, w as f64 / 2.0 - 0.5, h as f64 / 2.0 - 0.5, w, h).unwrap()
+    }
+
+    #[test]
+    fn level_count_follows_dso() {
+        assert_eq!(pyramid_level_count(640, 480), 4);
+        assert_eq!(pyramid_level_count(1280, 1024), 6);
+        assert_eq!(pyramid_level_count(424, 320), 4);
+        assert_eq!(pyramid_level_count(641, 480), 1);
+        assert_eq!(pyramid_level_count(100, 50), 1);
+    }
+
+    #[test]
+    fn pyramid_of_a_ramp() {
+        let (w, h) = (640, 480);
+        let img: Vec<f32> = (0..w * h).map(|i| (i % w) as f32 * 0.25 + (i / w) as f32 * 0.1).collect();
+        let p = Pyramid::from_f32(&camera(w, h), &img).unwrap();
+        assert_eq!(p.num_levels(), 4);
+        let l2 = p.level(2).unwrap();
+        assert_eq!((l2.width(), l2.height()), (160, 120));
+        let px = l2.pixels()[10 * 160 + 10];
+        // A ramp stays a ramp; its slope per pixel doubles per level.
+        assert!((px[GRAD_X] - 1.0).abs() < 1e-4, "{px:?}");
+        assert!((px[GRAD_Y] - 0.4).abs() < 1e-4, "{px:?}");
+        assert!((px[GRAD_SQUARED] - 1.16).abs() < 1e-3);
+        // Level-2 pixel (10, 10) averages level-0 pixels 40..44: mean x = 41.5.
+        assert!((px[INTENSITY] - (41.5 * 0.25 + 41.5 * 0.1)).abs() < 1e-3);
+        assert_eq!(l2.camera().cx, (319.5 + 0.5) / 4.0 - 0.5);
+        let s = l2.sample(10.5, 10.25, 1.0).unwrap();
+        assert!((s[0] - (px[0] + 0.5 * 1.0 + 0.25 * 0.4)).abs() < 1e-3);
+        assert!(l2.sample(158.5, 10.0, 1.0).is_none());
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let small = camera(100, 50);
+        assert!(matches!(
+            Pyramid::from_u8(&small, &vec![0; 5000]),
+            Err(VoError::TooFewPyramidLevels { levels: 1, .. })
+        ));
+        assert!(matches!(Pyramid::from_u8(&camera(640, 480), &[0; 10]), Err(VoError::BadBuffer { .. })));
+        let mut img = vec![1.0f32; 640 * 480];
+        img[77] = f32::NAN;
+        assert!(matches!(
+            Pyramid::from_f32(&camera(640, 480), &img),
+            Err(VoError::NonFinite { index: 77, .. })
+        ));
+    }
+}

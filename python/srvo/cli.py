@@ -1,0 +1,168 @@
+"""The ``srvo`` command line: one argparse subcommand per job, same names as the Python API.
+
+``srvo demo`` is the quick start's main job; ``srvo synth``, ``srvo degrade`` and ``srvo info``
+make and inspect sequences; ``srvo ate`` / ``srvo rpe`` score trajectories.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Sequence as Seq
+from pathlib import Path
+
+__all__ = ["main", "parse_size"]
+
+logger = logging.getLogger(__name__)
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """Parses ``WxH`` (e.g. ``640x480``)."""
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 640x480, got {text!r}") from None
+    if w < 1 or h < 1:
+        raise argparse.ArgumentTypeError(f"size must be positive, got {text!r}")
+    return w, h
+
+
+def _add_synth(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    from srvo.data.scene import SCENES
+    from srvo.data.synth import LENSES
+
+    p = sub.add_parser("synth", help="render a synthetic sequence with exact ground truth")
+    p.add_argument("out", type=Path, help="sequence folder to write")
+    scene = p.add_argument_group("scene")
+    scene.add_argument("--scene", choices=SCENES, default="room")
+    scene.add_argument("--frames", type=int, default=100)
+    scene.add_argument("--seed", type=int, default=0)
+    scene.add_argument("--fps", type=float, default=30.0)
+    scene.add_argument("--speed", type=float, default=None, help="mean camera speed, m/s")
+    cam = p.add_argument_group("camera")
+    cam.add_argument("--size", type=parse_size, default=(640, 480), help="WxH (default 640x480)")
+    cam.add_argument("--lens", choices=LENSES, default="pinhole")
+    cam.add_argument("--exposure-ms", type=float, default=10.0)
+    cam.add_argument("--exposure-stops", type=float, default=0.0, help="amplitude of exposure drift")
+    cam.add_argument("--vignette", type=float, default=0.0, help="v in 1 - v*r^2")
+    cam.add_argument("--blur-samples", type=int, default=1, help="sub-frame renders for motion blur")
+    out = p.add_argument_group("output")
+    out.add_argument("--format", choices=("png", "jpg"), default="png")
+    out.add_argument("--overwrite", action="store_true")
+    p.set_defaults(func=_run_synth)
+
+
+def _run_synth(args: argparse.Namespace) -> int:
+    from srvo.data.synth import SynthConfig, synthesize
+
+    w, h = args.size
+    config = SynthConfig(
+        frames=args.frames, width=w, height=h, scene=args.scene, seed=args.seed, fps=args.fps,
+        lens=args.lens, speed_mps=args.speed, exposure_ms=args.exposure_ms,
+        exposure_stops=args.exposure_stops, vignette=args.vignette,
+        blur_samples=args.blur_samples, image_format=args.format,
+    )
+    print(synthesize(args.out, config, overwrite=args.overwrite))
+    return 0
+
+
+def _add_degrade(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    from srvo.data.degrade import ASPECT_RULES
+
+    p = sub.add_parser("degrade", help="downsample and add salt-and-pepper noise (the paper's degradation)")
+    p.add_argument("sequence", type=Path, help="source sequence folder")
+    p.add_argument("out", type=Path, help="sequence folder to write")
+    p.add_argument("--size", type=parse_size, default=(320, 240), help="WxH (default 320x240)")
+    p.add_argument("--noise", type=float, default=0.004, help="salt-and-pepper fraction (default 0.004)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--aspect", choices=ASPECT_RULES, default="crop")
+    p.add_argument("--no-antialias", action="store_true", help="plain OpenCV cubic when downscaling")
+    p.add_argument("--overwrite", action="store_true")
+    p.set_defaults(func=_run_degrade)
+
+
+def _run_degrade(args: argparse.Namespace) -> int:
+    from srvo.data.degrade import DegradeConfig, degrade_sequence
+
+    w, h = args.size
+    config = DegradeConfig(w, h, args.noise, args.seed, args.aspect, not args.no_antialias)
+    print(degrade_sequence(args.sequence, args.out, config, overwrite=args.overwrite))
+    return 0
+
+
+def _add_info(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser("info", help="summarise a sequence folder")
+    p.add_argument("sequence", type=Path)
+    p.set_defaults(func=_run_info)
+
+
+def _run_info(args: argparse.Namespace) -> int:
+    from srvo.data.sequence import Sequence
+
+    seq = Sequence(args.sequence)
+    cal = seq.calibration
+    t = seq.timestamps_secs
+    print(f"{seq.root}: {len(seq)} frames from {seq.images.location.name}, {t[-1] - t[0]:.3f} s")
+    print(f"  camera   {cal.camera}")
+    print(f"  output   {cal.output} {cal.output_width}x{cal.output_height}")
+    print(f"  exposure {'reported' if seq.exposures_ms is not None else 'not reported'}")
+    print(f"  photometric: response {'yes' if seq.photometric.inverse_response is not None else 'linear'}, "
+          f"vignette {'yes' if seq.photometric.vignette is not None else 'none'}")
+    gt = seq.groundtruth
+    print(f"  ground truth: {len(gt) if gt is not None else 0} poses")
+    seq.close()
+    return 0
+
+
+def _add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser("demo", help="the quick start: render, degrade and summarise a built-in sequence")
+    p.add_argument("--out", type=Path, default=Path("out/demo"), help="folder for the demo's sequences")
+    p.add_argument("--frames", type=int, default=90)
+    p.set_defaults(func=_run_demo)
+
+
+def _run_demo(args: argparse.Namespace) -> int:
+    from srvo.data.degrade import DegradeConfig, degrade_sequence
+    from srvo.data.sequence import Sequence
+    from srvo.data.synth import SynthConfig, synthesize
+
+    hr = args.out / "room_704x528"
+    print(synthesize(hr, SynthConfig(frames=args.frames, width=704, height=528), overwrite=True))
+    for w, h in ((320, 240), (192, 144)):
+        lr = args.out / f"room_{w}x{h}_sp0.4"
+        print(degrade_sequence(hr, lr, DegradeConfig(w, h, noise=0.004, seed=1), overwrite=True))
+        seq = Sequence(lr)
+        frame = seq.frame(0)
+        impulses = int(((frame == 0) | (frame == 255)).sum())
+        print(f"  camera {seq.calibration.camera}; frame 0 has {impulses} pixels at 0/255")
+        seq.close()
+    print(f"ground truth: {hr / 'groundtruth.txt'} (camera-to-world, TUM format)")
+    return 0
+
+
+def _parser() -> argparse.ArgumentParser:
+    from srvo import __version__
+    from srvo.eval.cli import add_eval_subcommands
+
+    parser = argparse.ArgumentParser(prog="srvo", description=__doc__.splitlines()[0] if __doc__ else None)
+    parser.add_argument("--version", action="version", version=f"srvo {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log progress")
+    sub = parser.add_subparsers(dest="command", required=True)
+    _add_demo(sub)
+    _add_synth(sub)
+    _add_degrade(sub)
+    _add_info(sub)
+    add_eval_subcommands(sub)
+    return parser
+
+
+def main(argv: Seq[str] | None = None) -> int:
+    """Runs the CLI; returns the process exit code (errors print one line, exit code 1)."""
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(name)s: %(message)s")
+    try:
+        return int(args.func(args))
+    except (FileNotFoundError, FileExistsError, ValueError) as error:
+        print(f"srvo {args.command}: error: {error}", file=sys.stderr)
+        return 1

@@ -1,0 +1,279 @@
+"""A sequence folder in the TUM monoVO layout, read lazily, and its writer.
+
+```
+SEQ/
+  images/ or images.zip   frames, sorted by name (png/jpg, grey or colour)
+  times.txt               id timestamp_secs [exposure_ms], one line per frame
+  camera.txt              raw camera and rectified output (see srvo.data.camera_file)
+  pcalib.txt              optional inverse response
+  vignette.png            optional vignette at the raw size
+  groundtruth.txt         optional TUM trajectory (camera-to-world), or
+  groundtruthSync.txt     optional, one TUM row per frame, NaN rows where there is none
+  depth/00000.npy         optional float32 z-depth per frame (synthetic sequences)
+```
+"""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Iterator
+from functools import cached_property
+from pathlib import Path
+from types import TracebackType
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from srvo._srvo import Rectifier
+from srvo.data.camera_file import CameraCalibration, read_camera_file, write_camera_file
+from srvo.data.images import ImageSource
+from srvo.data.photometric import (
+    PhotometricCalibration,
+    read_pcalib,
+    read_vignette,
+    write_pcalib,
+    write_vignette,
+)
+from srvo.data.times import FrameTimes, read_times, write_times
+from srvo.errors import SequenceFormatError
+from srvo.eval.align import quaternions_xyzw_from_rotation_matrices
+from srvo.eval.trajectory import (
+    GroundTruthSync,
+    Trajectory,
+    read_groundtruth_sync,
+    read_tum,
+    write_tum,
+)
+
+__all__ = ["Sequence", "SequenceWriter", "trajectory_from_poses"]
+
+_MAX_FRAMES = 100_000  # 5-digit frame names keep name order == frame order
+
+
+def trajectory_from_poses(
+    timestamps_secs: NDArray[np.float64], world_from_camera: NDArray[np.float64]
+) -> Trajectory:
+    """A :class:`Trajectory` from ``(n, 4, 4)`` camera-to-world matrices."""
+    poses = np.asarray(world_from_camera, dtype=np.float64)
+    if poses.ndim != 3 or poses.shape[1:] != (4, 4):
+        raise ValueError(f"expected (n, 4, 4) poses, got {poses.shape}")
+    quats = quaternions_xyzw_from_rotation_matrices(poses[:, :3, :3])
+    return Trajectory(timestamps_secs, poses[:, :3, 3], quats)
+
+
+class Sequence:
+    """One sequence folder, validated on open, frames decoded on demand.
+
+    Args:
+        root: The sequence folder.
+
+    Raises:
+        FileNotFoundError: ``root``, the images, ``times.txt`` or ``camera.txt`` is missing.
+        SequenceFormatError: A file is malformed or the files disagree (frame count, sizes).
+
+    Examples:
+        >>> seq = Sequence("out/room")          # doctest: +SKIP
+        >>> raw = seq.frame(0)                  # uint8 (H, W), raw camera
+        >>> img = seq.rectified(0)              # float32, pinhole output, photometrically corrected
+    """
+
+    def __init__(self, root: str | Path) -> None:
+        self.root = Path(root)
+        if not self.root.is_dir():
+            raise FileNotFoundError(f"sequence folder not found: {self.root}")
+        self.images = ImageSource(self.root)
+        self.calibration: CameraCalibration = read_camera_file(self.root / "camera.txt")
+        times_path = self.root / "times.txt"
+        self.times: FrameTimes = read_times(times_path)
+        if len(self.times) != len(self.images):
+            raise SequenceFormatError(
+                times_path,
+                f"{len(self.times)} timestamps for {len(self.images)} images in {self.images.location}",
+            )
+        self.photometric = PhotometricCalibration(
+            read_pcalib(self.root / "pcalib.txt") if (self.root / "pcalib.txt").exists() else None,
+            read_vignette(self.root / "vignette.png") if (self.root / "vignette.png").exists() else None,
+        )
+        cam = self.calibration.camera
+        vig = self.photometric.vignette
+        if vig is not None and vig.shape != (cam.height, cam.width):
+            raise SequenceFormatError(
+                self.root / "vignette.png",
+                f"vignette is {vig.shape[1]}x{vig.shape[0]}, camera.txt says {cam.width}x{cam.height}",
+            )
+        self.groundtruth_sync: GroundTruthSync | None = None
+        self.groundtruth: Trajectory | None = None
+        sync_path, tum_path = self.root / "groundtruthSync.txt", self.root / "groundtruth.txt"
+        if sync_path.exists():
+            self.groundtruth_sync = read_groundtruth_sync(sync_path)
+            if len(self.groundtruth_sync.all_timestamps_secs) != len(self.images):
+                raise SequenceFormatError(
+                    sync_path,
+                    f"{len(self.groundtruth_sync.all_timestamps_secs)} rows for {len(self.images)} images",
+                )
+            self.groundtruth = self.groundtruth_sync.trajectory
+        elif tum_path.exists():
+            self.groundtruth = read_tum(tum_path)
+
+    def __len__(self) -> int:
+        return len(self.images)
+
+    def __iter__(self) -> Iterator[NDArray[np.uint8]]:
+        for i in range(len(self)):
+            yield self.frame(i)
+
+    @property
+    def timestamps_secs(self) -> NDArray[np.float64]:
+        """Frame timestamps, seconds."""
+        return self.times.timestamps_secs
+
+    @property
+    def exposures_ms(self) -> NDArray[np.float64] | None:
+        """Frame exposure times in milliseconds, when the sequence reports them."""
+        return self.times.exposures_ms
+
+    @cached_property
+    def rectifier(self) -> Rectifier:
+        """The rectification to the pinhole output (built once, on first use)."""
+        return self.calibration.rectifier()
+
+    def frame(self, index: int) -> NDArray[np.uint8]:
+        """The raw 8-bit grey frame ``index``.
+
+        Raises:
+            IndexError: No such frame.
+            SequenceFormatError: The image is unreadable or its size differs from ``camera.txt``.
+        """
+        image = self.images.read(index)
+        cam = self.calibration.camera
+        if image.shape != (cam.height, cam.width):
+            raise SequenceFormatError(
+                self.images.path_of(index),
+                f"image is {image.shape[1]}x{image.shape[0]}, camera.txt says {cam.width}x{cam.height}",
+            )
+        return image
+
+    def rectified(self, index: int, *, photometric: bool = True) -> NDArray[np.float32]:
+        """Frame ``index`` rectified to the pinhole output (float32, 0 outside the raw image),
+        photometrically corrected first unless ``photometric=False``."""
+        raw = self.frame(index)
+        image = self.photometric.correct(raw) if photometric else raw.astype(np.float32)
+        result: NDArray[np.float32] = self.rectifier.rectify(image)
+        return result
+
+    def depth(self, index: int) -> NDArray[np.float32] | None:
+        """The z-depth map of frame ``index`` (metres) if the sequence has one."""
+        path = self.root / "depth" / f"{index:05d}.npy"
+        if not path.exists():
+            return None
+        depth = np.load(path, allow_pickle=False)
+        cam = self.calibration.camera
+        if depth.shape != (cam.height, cam.width) or depth.dtype != np.float32:
+            raise SequenceFormatError(path, f"expected ({cam.height}, {cam.width}) float32 depth, got {depth.dtype} {depth.shape}")
+        return np.asarray(depth, dtype=np.float32)
+
+    def close(self) -> None:
+        """Releases open archives."""
+        self.images.close()
+
+
+class SequenceWriter:
+    """Writes a sequence folder frame by frame; :meth:`close` writes the per-sequence files.
+
+    Args:
+        root: The folder to create.
+        calibration: Raw camera and rectification, written as ``camera.txt``.
+        photometric: Optional inverse response / vignette to write.
+        overwrite: Replace an existing folder instead of refusing.
+        image_format: ``"png"`` (lossless) or ``"jpg"``.
+    """
+
+    def __init__(
+        self,
+        root: str | Path,
+        calibration: CameraCalibration,
+        *,
+        photometric: PhotometricCalibration | None = None,
+        overwrite: bool = False,
+        image_format: str = "png",
+    ) -> None:
+        self.root = Path(root)
+        if self.root.exists():
+            if not overwrite:
+                raise FileExistsError(f"{self.root} exists (pass overwrite=True to replace it)")
+            shutil.rmtree(self.root)
+        if image_format not in ("png", "jpg"):
+            raise ValueError(f"image_format must be 'png' or 'jpg', got {image_format!r}")
+        self.calibration = calibration
+        self.image_format = image_format
+        (self.root / "images").mkdir(parents=True)
+        write_camera_file(self.root / "camera.txt", calibration)
+        if photometric is not None:
+            if photometric.inverse_response is not None:
+                write_pcalib(self.root / "pcalib.txt", photometric.inverse_response)
+            if photometric.vignette is not None:
+                write_vignette(self.root / "vignette.png", photometric.vignette)
+        self._stamps: list[float] = []
+        self._exposures: list[float | None] = []
+        self._poses: list[NDArray[np.float64] | None] = []
+
+    def add(
+        self,
+        image: NDArray[np.uint8],
+        timestamp_secs: float,
+        *,
+        exposure_ms: float | None = None,
+        depth: NDArray[np.float32] | None = None,
+        world_from_camera: NDArray[np.float64] | None = None,
+    ) -> None:
+        """Appends one frame (raw 8-bit grey at the camera size)."""
+        cam = self.calibration.camera
+        if image.dtype != np.uint8 or image.shape != (cam.height, cam.width):
+            raise ValueError(
+                f"expected ({cam.height}, {cam.width}) uint8 frame, got {image.dtype} {image.shape}"
+            )
+        index = len(self._stamps)
+        if index >= _MAX_FRAMES:
+            raise ValueError(f"a sequence holds at most {_MAX_FRAMES} frames")
+        if self._stamps and not timestamp_secs > self._stamps[-1]:
+            raise ValueError(f"timestamps must increase: {timestamp_secs} after {self._stamps[-1]}")
+        name = self.root / "images" / f"{index:05d}.{self.image_format}"
+        if not cv2.imwrite(str(name), image):
+            raise OSError(f"could not write {name}")
+        if depth is not None:
+            if depth.shape != image.shape:
+                raise ValueError(f"depth {depth.shape} does not match the frame {image.shape}")
+            (self.root / "depth").mkdir(exist_ok=True)
+            np.save(self.root / "depth" / f"{index:05d}.npy", np.asarray(depth, dtype=np.float32))
+        self._stamps.append(float(timestamp_secs))
+        self._exposures.append(exposure_ms)
+        self._poses.append(None if world_from_camera is None else np.asarray(world_from_camera, dtype=np.float64))
+
+    def __len__(self) -> int:
+        return len(self._stamps)
+
+    def close(self) -> None:
+        """Writes ``times.txt`` and, if every frame had a pose, ``groundtruth.txt``."""
+        n = len(self._stamps)
+        exposures = None
+        if n and all(e is not None for e in self._exposures):
+            exposures = np.asarray(self._exposures, dtype=np.float64)
+        stamps = np.asarray(self._stamps, dtype=np.float64)
+        write_times(self.root / "times.txt", FrameTimes(np.arange(n, dtype=np.int64), stamps, exposures))
+        poses = self._poses
+        if n and all(p is not None for p in poses):
+            stacked = np.stack([p for p in poses if p is not None])
+            write_tum(self.root / "groundtruth.txt", trajectory_from_poses(stamps, stacked))
+
+    def __enter__(self) -> SequenceWriter:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if exc_type is None:
+            self.close()
