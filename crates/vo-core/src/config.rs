@@ -27,8 +27,10 @@ pub struct SelectionConfig {
     pub histogram_max: usize,
     /// Threshold factor per coarser fallback level (0.75).
     pub downweight_per_level: f32,
-    /// Initial block size of the hierarchical selection ("potential", 3).
-    pub initial_block: usize,
+    /// Initial block size of the hierarchical selection ("potential"). `None` starts from
+    /// `sqrt(w·h / target_points)`, where a fully textured image lands; DSO starts at 3 on its
+    /// first keyframe and then carries the last value over.
+    pub initial_block: Option<usize>,
     /// Rounds of block-size adaptation towards the target count (5).
     pub max_adaptations: usize,
     /// Seed of the random directions and the final subsampling (DSO's `srand(3141592)`).
@@ -44,7 +46,7 @@ impl Default for SelectionConfig {
             threshold_offset: 7.0,
             histogram_max: 48,
             downweight_per_level: 0.75,
-            initial_block: 3,
+            initial_block: None,
             max_adaptations: 5,
             seed: 3_141_592,
         }
@@ -70,7 +72,7 @@ impl SelectionConfig {
         if !(self.threshold_offset.is_finite() && self.threshold_offset >= 0.0) {
             return bad("threshold_offset must be finite and non-negative");
         }
-        if self.histogram_max == 0 || self.initial_block == 0 {
+        if self.histogram_max == 0 || self.initial_block == Some(0) {
             return bad("histogram_max and initial_block must be positive");
         }
         if !(self.downweight_per_level > 0.0 && self.downweight_per_level <= 1.0) {

@@ -1,0 +1,151 @@
+"""The renderer's ground truth is exact, and output is deterministic per seed."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from srvo._srvo import Camera, Renderer
+from srvo.data.camera_path import path_for_scene
+from srvo.data.scene import SCENES, build_scene
+from srvo.data.sequence import Sequence
+from srvo.data.synth import SynthConfig, synthesize
+
+
+def warp_error(
+    camera: Camera,
+    image_a: np.ndarray,
+    depth_a: np.ndarray,
+    pose_a: np.ndarray,
+    image_b: np.ndarray,
+    depth_b: np.ndarray,
+    pose_b: np.ndarray,
+) -> tuple[np.ndarray, float]:
+    """Photometric error of B's pixels warped into A with the true depth and poses, on pixels that
+    A sees unoccluded and away from depth edges; returns the errors and the fraction kept."""
+    h, w = depth_b.shape
+    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    z = depth_b.astype(np.float64)
+    points_b = np.stack([(u - camera.cx) / camera.fx * z, (v - camera.cy) / camera.fy * z, z], axis=-1)
+    a_from_b = np.linalg.inv(pose_a) @ pose_b
+    points_a = points_b @ a_from_b[:3, :3].T + a_from_b[:3, 3]
+    ua = camera.fx * points_a[..., 0] / points_a[..., 2] + camera.cx
+    va = camera.fy * points_a[..., 1] / points_a[..., 2] + camera.cy
+    map_x, map_y = ua.astype(np.float32), va.astype(np.float32)
+    sampled = cv2.remap(image_a.astype(np.float32), map_x, map_y, cv2.INTER_LINEAR, borderValue=np.nan)
+    sampled_depth = cv2.remap(depth_a.astype(np.float32), map_x, map_y, cv2.INTER_NEAREST, borderValue=np.nan)
+    # Away from depth discontinuities and creases in B (silhouettes are anti-aliased mixtures):
+    # inverse depth is affine in (u, v) on a plane, so its Laplacian vanishes there.
+    inv = 1.0 / z
+    crease = np.abs(cv2.Laplacian(inv, cv2.CV_64F)) > 1e-3 * inv
+    smooth = cv2.erode((~crease).astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    # ... and where A sees the same surface (not occluded), inside A's image.
+    visible = np.abs(sampled_depth - points_a[..., 2]) < 0.01 * points_a[..., 2]
+    inside = (ua > 1) & (ua < w - 2) & (va > 1) & (va < h - 2)
+    keep = smooth & visible & inside & np.isfinite(sampled)
+    return np.abs(sampled[keep] - image_b[keep]), float(keep.mean())
+
+
+@pytest.mark.parametrize("scene_name", SCENES)
+def test_warping_with_true_pose_and_depth_is_photo_consistent(scene_name: str) -> None:
+    spec = build_scene(scene_name, 5)
+    path = path_for_scene(spec, 5)
+    camera = Camera(320, 240, 192.0, 192.0, 159.5, 119.5)
+    renderer, scene = Renderer(camera), spec.compile()
+    pose_a, pose_b = path.world_from_camera(1.0), path.world_from_camera(1.1)
+    image_a, depth_a = renderer.render(scene, pose_a)
+    image_b, depth_b = renderer.render(scene, pose_b)
+    assert np.linalg.norm(pose_a[:3, 3] - pose_b[:3, 3]) > 0.04  # real motion between the frames
+    errors, kept = warp_error(camera, image_a, depth_a, pose_a, image_b, depth_b, pose_b)
+    assert kept > 0.5
+    # Radiance is in [0, 1]: a median error of 0.004 is about one 8-bit grey level.
+    assert float(np.median(errors)) < 0.004
+    assert float(np.percentile(errors, 95)) < 0.03
+    # A wrong pose is clearly worse, so the check has teeth.
+    shifted = pose_b.copy()
+    shifted[:3, 3] += 0.02
+    worse, _ = warp_error(camera, image_a, depth_a, pose_a, image_b, depth_b, shifted)
+    assert float(np.median(worse)) > 3 * float(np.median(errors))
+
+
+def test_written_sequence_is_exact_ground_truth(room_sequence: Path) -> None:
+    seq = Sequence(room_sequence)
+    gt = seq.groundtruth
+    assert gt is not None and len(gt) == len(seq) == 8
+    poses = np.tile(np.eye(4), (len(gt), 1, 1))
+    poses[:, :3, :3] = gt.rotations()
+    poses[:, :3, 3] = gt.positions
+    cam = seq.calibration.camera
+    a, b = 0, 5
+    depth_a, depth_b = seq.depth(a), seq.depth(b)
+    assert depth_a is not None and depth_b is not None
+    errors, kept = warp_error(cam, seq.frame(a), depth_a, poses[a], seq.frame(b), depth_b, poses[b])
+    assert kept > 0.5
+    assert float(np.median(errors)) < 1.5  # 8-bit grey levels
+    assert float(np.percentile(errors, 90)) < 8.0
+
+
+def _digest(folder: Path) -> str:
+    h = hashlib.sha256()
+    for p in sorted(folder.rglob("*")):
+        if p.is_file():
+            h.update(p.relative_to(folder).as_posix().encode())
+            h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def test_same_seed_same_bytes(tmp_path: Path) -> None:
+    config = SynthConfig(frames=3, width=96, height=72, scene="corridor", seed=9, vignette=0.1, exposure_stops=0.3)
+    synthesize(tmp_path / "a", config)
+    synthesize(tmp_path / "b", config)
+    synthesize(tmp_path / "c", SynthConfig(frames=3, width=96, height=72, scene="corridor", seed=10))
+    assert _digest(tmp_path / "a") == _digest(tmp_path / "b")
+    assert _digest(tmp_path / "a") != _digest(tmp_path / "c")
+
+
+def test_any_size_including_tum_and_paper_sizes(tmp_path: Path) -> None:
+    for w, h in ((1280, 1024), (704, 528), (37, 23)):
+        summary = synthesize(tmp_path / f"s{w}", SynthConfig(frames=1, width=w, height=h))
+        assert Sequence(summary.path).frame(0).shape == (h, w)
+
+
+def test_effects_are_recorded(fov_sequence: Path) -> None:
+    seq = Sequence(fov_sequence)
+    assert seq.calibration.camera.distortion == "fov"
+    assert seq.photometric.vignette is not None and seq.photometric.inverse_response is not None
+    exposures = seq.exposures_ms
+    assert exposures is not None and np.ptp(exposures) > 0
+    rectified = seq.rectified(0)
+    assert rectified.shape == (128, 160)
+    assert (Path(fov_sequence) / "synth.json").exists()
+
+
+def test_motion_blur_smooths_the_frame(tmp_path: Path) -> None:
+    sharp = synthesize(tmp_path / "sharp", SynthConfig(frames=2, width=160, height=120, speed_mps=3.0))
+    blurred = synthesize(
+        tmp_path / "blur", SynthConfig(frames=2, width=160, height=120, speed_mps=3.0, blur_samples=5, exposure_ms=30)
+    )
+    def sharpness(p: Path) -> float:
+        f = Sequence(p).frame(1).astype(np.float64)
+        return float(np.abs(np.diff(f, axis=1)).mean())
+    assert sharpness(blurred.path) < 0.95 * sharpness(sharp.path)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "fragment"),
+    [
+        ({"frames": 0}, "frames must be"),
+        ({"scene": "moon"}, "unknown scene"),
+        ({"lens": "fisheye"}, "unknown lens"),
+        ({"exposure_ms": 50.0}, "does not fit"),
+        ({"vignette": 1.5}, "vignette must be"),
+        ({"width": 8}, "at least 16x16"),
+    ],
+)
+def test_bad_settings(tmp_path: Path, kwargs: dict[str, object], fragment: str) -> None:
+    with pytest.raises(ValueError, match=fragment):
+        synthesize(tmp_path / "x", SynthConfig(**kwargs))  # type: ignore[arg-type]
