@@ -22,7 +22,9 @@ def parse_size(text: str) -> tuple[int, int]:
     try:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 640x480, got {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"expected WIDTHxHEIGHT such as 640x480, got {text!r}"
+        ) from None
     if w < 1 or h < 1:
         raise argparse.ArgumentTypeError(f"size must be positive, got {text!r}")
     return w, h
@@ -44,9 +46,13 @@ def _add_synth(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     cam.add_argument("--size", type=parse_size, default=(640, 480), help="WxH (default 640x480)")
     cam.add_argument("--lens", choices=LENSES, default="pinhole")
     cam.add_argument("--exposure-ms", type=float, default=10.0)
-    cam.add_argument("--exposure-stops", type=float, default=0.0, help="amplitude of exposure drift")
+    cam.add_argument(
+        "--exposure-stops", type=float, default=0.0, help="amplitude of exposure drift"
+    )
     cam.add_argument("--vignette", type=float, default=0.0, help="v in 1 - v*r^2")
-    cam.add_argument("--blur-samples", type=int, default=1, help="sub-frame renders for motion blur")
+    cam.add_argument(
+        "--blur-samples", type=int, default=1, help="sub-frame renders for motion blur"
+    )
     out = p.add_argument_group("output")
     out.add_argument("--format", choices=("png", "jpg"), default="png")
     out.add_argument("--overwrite", action="store_true")
@@ -58,10 +64,19 @@ def _run_synth(args: argparse.Namespace) -> int:
 
     w, h = args.size
     config = SynthConfig(
-        frames=args.frames, width=w, height=h, scene=args.scene, seed=args.seed, fps=args.fps,
-        lens=args.lens, speed_mps=args.speed, exposure_ms=args.exposure_ms,
-        exposure_stops=args.exposure_stops, vignette=args.vignette,
-        blur_samples=args.blur_samples, image_format=args.format,
+        frames=args.frames,
+        width=w,
+        height=h,
+        scene=args.scene,
+        seed=args.seed,
+        fps=args.fps,
+        lens=args.lens,
+        speed_mps=args.speed,
+        exposure_ms=args.exposure_ms,
+        exposure_stops=args.exposure_stops,
+        vignette=args.vignette,
+        blur_samples=args.blur_samples,
+        image_format=args.format,
     )
     print(synthesize(args.out, config, overwrite=args.overwrite))
     return 0
@@ -70,14 +85,20 @@ def _run_synth(args: argparse.Namespace) -> int:
 def _add_degrade(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     from srvo.data.degrade import ASPECT_RULES
 
-    p = sub.add_parser("degrade", help="downsample and add salt-and-pepper noise (the paper's degradation)")
+    p = sub.add_parser(
+        "degrade", help="downsample and add salt-and-pepper noise (the paper's degradation)"
+    )
     p.add_argument("sequence", type=Path, help="source sequence folder")
     p.add_argument("out", type=Path, help="sequence folder to write")
     p.add_argument("--size", type=parse_size, default=(320, 240), help="WxH (default 320x240)")
-    p.add_argument("--noise", type=float, default=0.004, help="salt-and-pepper fraction (default 0.004)")
+    p.add_argument(
+        "--noise", type=float, default=0.004, help="salt-and-pepper fraction (default 0.004)"
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--aspect", choices=ASPECT_RULES, default="crop")
-    p.add_argument("--no-antialias", action="store_true", help="plain OpenCV cubic when downscaling")
+    p.add_argument(
+        "--no-antialias", action="store_true", help="plain OpenCV cubic when downscaling"
+    )
     p.add_argument("--overwrite", action="store_true")
     p.set_defaults(func=_run_degrade)
 
@@ -107,8 +128,11 @@ def _run_info(args: argparse.Namespace) -> int:
     print(f"  camera   {cal.camera}")
     print(f"  output   {cal.output} {cal.output_width}x{cal.output_height}")
     print(f"  exposure {'reported' if seq.exposures_ms is not None else 'not reported'}")
-    print(f"  photometric: response {'yes' if seq.photometric.inverse_response is not None else 'linear'}, "
-          f"vignette {'yes' if seq.photometric.vignette is not None else 'none'}")
+    print(
+        "  photometric: response "
+        f"{'yes' if seq.photometric.inverse_response is not None else 'linear'}, "
+        f"vignette {'yes' if seq.photometric.vignette is not None else 'none'}"
+    )
     gt = seq.groundtruth
     print(f"  ground truth: {len(gt) if gt is not None else 0} poses")
     seq.close()
@@ -116,8 +140,12 @@ def _run_info(args: argparse.Namespace) -> int:
 
 
 def _add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    p = sub.add_parser("demo", help="the quick start: render, degrade and summarise a built-in sequence")
-    p.add_argument("--out", type=Path, default=Path("out/demo"), help="folder for the demo's sequences")
+    p = sub.add_parser(
+        "demo", help="the quick start: render, degrade and summarise a built-in sequence"
+    )
+    p.add_argument(
+        "--out", type=Path, default=Path("out/demo"), help="folder for the demo's sequences"
+    )
     p.add_argument("--frames", type=int, default=90)
     p.set_defaults(func=_run_demo)
 
@@ -145,7 +173,9 @@ def _parser() -> argparse.ArgumentParser:
     from srvo import __version__
     from srvo.eval.cli import add_eval_subcommands
 
-    parser = argparse.ArgumentParser(prog="srvo", description=__doc__.splitlines()[0] if __doc__ else None)
+    parser = argparse.ArgumentParser(
+        prog="srvo", description=__doc__.splitlines()[0] if __doc__ else None
+    )
     parser.add_argument("--version", action="version", version=f"srvo {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="log progress")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -160,7 +190,9 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: Seq[str] | None = None) -> int:
     """Runs the CLI; returns the process exit code (errors print one line, exit code 1)."""
     args = _parser().parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(name)s: %(message)s")
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING, format="%(name)s: %(message)s"
+    )
     try:
         return int(args.func(args))
     except (FileNotFoundError, FileExistsError, ValueError) as error:

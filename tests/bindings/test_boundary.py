@@ -6,16 +6,18 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
+from srvo._srvo import Camera, ConvergenceError, Rectifier, Renderer, Scene, SrvoError
 
 import srvo
-from srvo._srvo import Camera, ConvergenceError, Rectifier, Renderer, Scene, SrvoError
 from srvo.data.scene import build_scene
 from srvo.errors import SequenceFormatError
 
 
 def test_exception_hierarchy() -> None:
     assert issubclass(ConvergenceError, SrvoError)
-    assert issubclass(SequenceFormatError, SrvoError) and issubclass(SequenceFormatError, ValueError)
+    assert issubclass(SequenceFormatError, SrvoError) and issubclass(
+        SequenceFormatError, ValueError
+    )
     assert srvo.__version__
 
 
@@ -31,7 +33,14 @@ def test_exception_hierarchy() -> None:
     ],
 )
 def test_bad_cameras_raise_value_error(kwargs: dict[str, object], fragment: str) -> None:
-    args: dict[str, object] = {"width": 64, "height": 48, "fx": 50.0, "fy": 50.0, "cx": 31.5, "cy": 23.5}
+    args: dict[str, object] = {
+        "width": 64,
+        "height": 48,
+        "fx": 50.0,
+        "fy": 50.0,
+        "cx": 31.5,
+        "cy": 23.5,
+    }
     args.update(kwargs)
     with pytest.raises(ValueError, match=fragment):
         Camera(**args)  # type: ignore[arg-type]

@@ -30,6 +30,8 @@ def fov_sequence(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("seq") / "fov"
     synthesize(
         out,
-        SynthConfig(frames=4, width=320, height=256, lens="fov", vignette=0.2, exposure_stops=0.5, seed=1),
+        SynthConfig(
+            frames=4, width=320, height=256, lens="fov", vignette=0.2, exposure_stops=0.5, seed=1
+        ),
     )
     return out

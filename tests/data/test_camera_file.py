@@ -6,8 +6,8 @@ import re
 from pathlib import Path
 
 import pytest
-
 from srvo._srvo import Camera
+
 from srvo.data.camera_file import CameraCalibration, read_camera_file, write_camera_file
 from srvo.errors import SequenceFormatError
 
@@ -47,12 +47,23 @@ def test_explicit_relative_output(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(
     ("distortion", "params"),
-    [("none", []), ("fov", [0.9]), ("radtan", [-0.2, 0.05, 1e-3, -2e-3]), ("equidistant", [0.01, -0.002, 3e-4, -1e-5])],
+    [
+        ("none", []),
+        ("fov", [0.9]),
+        ("radtan", [-0.2, 0.05, 1e-3, -2e-3]),
+        ("equidistant", [0.01, -0.002, 3e-4, -1e-5]),
+    ],
 )
-def test_write_read_round_trip_is_exact(tmp_path: Path, distortion: str, params: list[float]) -> None:
-    cam = Camera(752, 480, 458.654321, 457.296789, 367.215, 248.375, distortion=distortion, params=params)
+def test_write_read_round_trip_is_exact(
+    tmp_path: Path, distortion: str, params: list[float]
+) -> None:
+    cam = Camera(
+        752, 480, 458.654321, 457.296789, 367.215, 248.375, distortion=distortion, params=params
+    )
     output = "none" if distortion == "none" else Camera(640, 400, 300.1, 300.2, 319.5, 199.5)
-    cal = CameraCalibration(cam, output, 752 if distortion == "none" else 640, 480 if distortion == "none" else 400)
+    cal = CameraCalibration(
+        cam, output, 752 if distortion == "none" else 640, 480 if distortion == "none" else 400
+    )
     write_camera_file(tmp_path / "camera.txt", cal)
     assert read_camera_file(tmp_path / "camera.txt") == cal
 
@@ -60,7 +71,11 @@ def test_write_read_round_trip_is_exact(tmp_path: Path, distortion: str, params:
 @pytest.mark.parametrize(
     ("text", "line", "fragment"),
     [
-        ("1 2 3\n640 480\ncrop\n640 480\n", 1, "expected 5 (FOV/pinhole) or 8 (RadTan) values, got 3"),
+        (
+            "1 2 3\n640 480\ncrop\n640 480\n",
+            1,
+            "expected 5 (FOV/pinhole) or 8 (RadTan) values, got 3",
+        ),
         ("RadTan 1 2 3 4 5\n640 480\ncrop\n640 480\n", 1, "model radtan expects 8 values"),
         ("Pinhole 400 400 319.5 239.5 0.2\n640 480\nnone\n640 480\n", 1, "trailing 0"),
         ("400 400 319.5 239.5 0\n640\nnone\n640 480\n", 2, "expected 2 values 'width height'"),

@@ -12,11 +12,34 @@ from srvo.data.sequence import Sequence
 
 def test_synth_degrade_info(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     hr, lr = tmp_path / "hr", tmp_path / "lr"
-    assert main(["synth", str(hr), "--frames", "3", "--size", "128x96", "--scene", "open", "--seed", "2"]) == 0
-    assert main(["degrade", str(hr), str(lr), "--size", "64x48", "--noise", "0.01", "--seed", "1"]) == 0
+    assert (
+        main(
+            [
+                "synth",
+                str(hr),
+                "--frames",
+                "3",
+                "--size",
+                "128x96",
+                "--scene",
+                "open",
+                "--seed",
+                "2",
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(["degrade", str(hr), str(lr), "--size", "64x48", "--noise", "0.01", "--seed", "1"])
+        == 0
+    )
     assert main(["info", str(lr)]) == 0
     out = capsys.readouterr().out
-    assert "3 frames 128x96 of 'open'" in out and "salt-and-pepper 1.00 %" in out and "ground truth: 3 poses" in out
+    assert (
+        "3 frames 128x96 of 'open'" in out
+        and "salt-and-pepper 1.00 %" in out
+        and "ground truth: 3 poses" in out
+    )
     assert Sequence(lr).frame(0).shape == (48, 64)
 
 

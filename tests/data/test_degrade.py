@@ -9,8 +9,8 @@ import cv2
 import numpy as np
 import pytest
 from PIL import Image
-
 from srvo._srvo import Camera
+
 from srvo.data.degrade import DegradeConfig, degrade_sequence, plan_resize, salt_and_pepper
 from srvo.data.resize import bicubic_resize
 from srvo.data.sequence import Sequence
@@ -41,7 +41,9 @@ def test_salt_and_pepper_is_seeded_and_validated() -> None:
 
 
 @pytest.mark.parametrize(("w", "h"), [(704, 528), (320, 240), (192, 144), (101, 77)])
-def test_antialiased_downscale_matches_pil_bicubic(rng: np.random.Generator, w: int, h: int) -> None:
+def test_antialiased_downscale_matches_pil_bicubic(
+    rng: np.random.Generator, w: int, h: int
+) -> None:
     image = rng.uniform(0, 255, (480, 640)).astype(np.float32)
     image = cv2.GaussianBlur(image, (0, 0), 1.0)
     ours = bicubic_resize(image, w, h) if w < 640 else bicubic_resize(image[:, :], w, h)
@@ -71,7 +73,9 @@ def test_crop_rule_for_tum_to_paper_size() -> None:
 
 @pytest.mark.parametrize("aspect", ["crop", "stretch"])
 @pytest.mark.parametrize(("w", "h"), [(704, 528), (320, 240), (192, 144)])
-def test_a_point_projects_to_the_same_place_at_both_resolutions(aspect: str, w: int, h: int) -> None:
+def test_a_point_projects_to_the_same_place_at_both_resolutions(
+    aspect: str, w: int, h: int
+) -> None:
     camera = Camera(1280, 1024, 446.9, 447.1, 630.7, 510.5)
     plan = plan_resize(1280, 1024, w, h, aspect)
     small = plan.camera(camera)

@@ -7,18 +7,21 @@ import math
 import cv2
 import numpy as np
 import pytest
-
 from srvo._srvo import Camera, Rectifier
 
 
 def output_grid(out: Camera) -> tuple[np.ndarray, np.ndarray]:
-    u, v = np.meshgrid(np.arange(out.width, dtype=np.float64), np.arange(out.height, dtype=np.float64))
+    u, v = np.meshgrid(
+        np.arange(out.width, dtype=np.float64), np.arange(out.height, dtype=np.float64)
+    )
     return (u - out.cx) / out.fx, (v - out.cy) / out.fy
 
 
 def test_radtan_remap_matches_opencv() -> None:
     k1, k2, p1, p2 = -0.28340811, 0.07395907, 0.00019359, 1.76187114e-05
-    cam = Camera(752, 480, 458.654, 457.296, 367.215, 248.375, distortion="radtan", params=[k1, k2, p1, p2])
+    cam = Camera(
+        752, 480, 458.654, 457.296, 367.215, 248.375, distortion="radtan", params=[k1, k2, p1, p2]
+    )
     rect = Rectifier(cam, "crop", 640, 400)
     out = rect.output
     k_in = np.array([[cam.fx, 0, cam.cx], [0, cam.fy, cam.cy], [0, 0, 1]])
@@ -33,14 +36,24 @@ def test_radtan_remap_matches_opencv() -> None:
     assert np.abs(ours[..., 1] - map_y).max() < 2e-3
     # And the image itself matches cv2.remap's bilinear sampling of the same table.
     raw = (np.random.default_rng(0).uniform(0, 255, (480, 752))).astype(np.float32)
-    ref = cv2.remap(raw, ours[..., 0], ours[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    ref = cv2.remap(
+        raw, ours[..., 0], ours[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT
+    )
     assert np.abs(rect.rectify(raw) - ref).max() < 0.05
 
 
 def test_fov_remap_matches_the_analytic_model() -> None:
     omega = 0.933271
-    cam = Camera(1280, 1024, 0.349153 * 1280, 0.436593 * 1024, 0.49314 * 1280 - 0.5, 0.499021 * 1024 - 0.5,
-                 distortion="fov", params=[omega])
+    cam = Camera(
+        1280,
+        1024,
+        0.349153 * 1280,
+        0.436593 * 1024,
+        0.49314 * 1280 - 0.5,
+        0.499021 * 1024 - 0.5,
+        distortion="fov",
+        params=[omega],
+    )
     rect = Rectifier(cam, "crop", 640, 480)
     x, y = output_grid(rect.output)
     r = np.hypot(x, y)
@@ -64,7 +77,9 @@ def test_full_keeps_the_field_of_view_with_black_borders() -> None:
 
 
 def test_undistort_inverts_distort() -> None:
-    cam = Camera(640, 480, 300, 300, 319.5, 239.5, distortion="radtan", params=[-0.3, 0.08, 1e-3, -1e-3])
+    cam = Camera(
+        640, 480, 300, 300, 319.5, 239.5, distortion="radtan", params=[-0.3, 0.08, 1e-3, -1e-3]
+    )
     xy = np.random.default_rng(1).uniform(-0.6, 0.6, (100, 2))
     back = cam.normalized_from_pixel(cam.pixel_from_normalized(xy))
     assert np.abs(back - xy).max() < 1e-9
@@ -72,7 +87,9 @@ def test_undistort_inverts_distort() -> None:
 
 def test_bad_images_are_value_errors() -> None:
     rect = Rectifier(Camera(64, 48, 50, 50, 31.5, 23.5), "none", 64, 48)
-    with pytest.raises(ValueError, match=r"expected \(48, 64\) float32 or uint8 image, got shape \[48, 63\]"):
+    with pytest.raises(
+        ValueError, match=r"expected \(48, 64\) float32 or uint8 image, got shape \[48, 63\]"
+    ):
         rect.rectify(np.zeros((48, 63), np.float32))
     with pytest.raises(ValueError, match="float64"):
         rect.rectify(np.zeros((48, 64), np.float64))

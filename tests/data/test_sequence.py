@@ -8,15 +8,17 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-
 from srvo._srvo import Camera
+
 from srvo.data.camera_file import CameraCalibration
 from srvo.data.photometric import PhotometricCalibration
 from srvo.data.sequence import Sequence, SequenceWriter
 from srvo.errors import SequenceFormatError
 
 
-def make(tmp_path: Path, rng: np.random.Generator, n: int = 5) -> tuple[Path, list[np.ndarray], np.ndarray]:
+def make(
+    tmp_path: Path, rng: np.random.Generator, n: int = 5
+) -> tuple[Path, list[np.ndarray], np.ndarray]:
     cam = Camera(32, 24, 30.0, 30.0, 15.5, 11.5)
     frames = [rng.integers(0, 256, (24, 32), dtype=np.uint8) for _ in range(n)]
     poses = np.tile(np.eye(4), (n, 1, 1))
@@ -27,8 +29,13 @@ def make(tmp_path: Path, rng: np.random.Generator, n: int = 5) -> tuple[Path, li
     photometric = PhotometricCalibration(response, vignette)
     with SequenceWriter(root, CameraCalibration(cam, "none", 32, 24), photometric=photometric) as w:
         for i, f in enumerate(frames):
-            w.add(f, 0.05 * i, exposure_ms=5.0 + i, depth=np.full((24, 32), 2.0, np.float32),
-                  world_from_camera=poses[i])
+            w.add(
+                f,
+                0.05 * i,
+                exposure_ms=5.0 + i,
+                depth=np.full((24, 32), 2.0, np.float32),
+                world_from_camera=poses[i],
+            )
     return root, frames, poses
 
 
@@ -45,12 +52,16 @@ def test_write_read_round_trip(tmp_path: Path, rng: np.random.Generator) -> None
     depth = seq.depth(2)
     assert depth is not None and np.all(depth == 2.0)
     assert seq.photometric.vignette is not None
-    assert np.abs(seq.photometric.vignette - np.linspace(0.5, 1.0, 768).reshape(24, 32)).max() < 1e-4
+    assert (
+        np.abs(seq.photometric.vignette - np.linspace(0.5, 1.0, 768).reshape(24, 32)).max() < 1e-4
+    )
     corrected = seq.rectified(0)
     assert corrected == pytest.approx(frames[0] / seq.photometric.vignette, rel=1e-5)
 
 
-def test_writer_refuses_existing_folders_and_bad_frames(tmp_path: Path, rng: np.random.Generator) -> None:
+def test_writer_refuses_existing_folders_and_bad_frames(
+    tmp_path: Path, rng: np.random.Generator
+) -> None:
     root, _, _ = make(tmp_path, rng)
     cal = Sequence(root).calibration
     with pytest.raises(FileExistsError):
@@ -75,7 +86,9 @@ def test_image_size_must_match_camera(tmp_path: Path, rng: np.random.Generator) 
     cv2.imwrite(str(root / "images" / "00003.png"), np.zeros((24, 30), np.uint8))
     seq = Sequence(root)  # frames are read lazily, so the bad one only fails when read
     seq.frame(2)
-    with pytest.raises(SequenceFormatError, match=r"00003\.png: image is 30x24, camera\.txt says 32x24"):
+    with pytest.raises(
+        SequenceFormatError, match=r"00003\.png: image is 30x24, camera\.txt says 32x24"
+    ):
         seq.frame(3)
 
 

@@ -8,8 +8,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-
 from srvo._srvo import Camera, Renderer
+
 from srvo.data.camera_path import path_for_scene
 from srvo.data.scene import SCENES, build_scene
 from srvo.data.sequence import Sequence
@@ -30,14 +30,20 @@ def warp_error(
     h, w = depth_b.shape
     u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
     z = depth_b.astype(np.float64)
-    points_b = np.stack([(u - camera.cx) / camera.fx * z, (v - camera.cy) / camera.fy * z, z], axis=-1)
+    points_b = np.stack(
+        [(u - camera.cx) / camera.fx * z, (v - camera.cy) / camera.fy * z, z], axis=-1
+    )
     a_from_b = np.linalg.inv(pose_a) @ pose_b
     points_a = points_b @ a_from_b[:3, :3].T + a_from_b[:3, 3]
     ua = camera.fx * points_a[..., 0] / points_a[..., 2] + camera.cx
     va = camera.fy * points_a[..., 1] / points_a[..., 2] + camera.cy
     map_x, map_y = ua.astype(np.float32), va.astype(np.float32)
-    sampled = cv2.remap(image_a.astype(np.float32), map_x, map_y, cv2.INTER_LINEAR, borderValue=np.nan)
-    sampled_depth = cv2.remap(depth_a.astype(np.float32), map_x, map_y, cv2.INTER_NEAREST, borderValue=np.nan)
+    sampled = cv2.remap(
+        image_a.astype(np.float32), map_x, map_y, cv2.INTER_LINEAR, borderValue=np.nan
+    )
+    sampled_depth = cv2.remap(
+        depth_a.astype(np.float32), map_x, map_y, cv2.INTER_NEAREST, borderValue=np.nan
+    )
     # Away from depth discontinuities and creases in B (silhouettes are anti-aliased mixtures):
     # inverse depth is affine in (u, v) on a plane, so its Laplacian vanishes there.
     inv = 1.0 / z
@@ -99,10 +105,14 @@ def _digest(folder: Path) -> str:
 
 
 def test_same_seed_same_bytes(tmp_path: Path) -> None:
-    config = SynthConfig(frames=3, width=96, height=72, scene="corridor", seed=9, vignette=0.1, exposure_stops=0.3)
+    config = SynthConfig(
+        frames=3, width=96, height=72, scene="corridor", seed=9, vignette=0.1, exposure_stops=0.3
+    )
     synthesize(tmp_path / "a", config)
     synthesize(tmp_path / "b", config)
-    synthesize(tmp_path / "c", SynthConfig(frames=3, width=96, height=72, scene="corridor", seed=10))
+    synthesize(
+        tmp_path / "c", SynthConfig(frames=3, width=96, height=72, scene="corridor", seed=10)
+    )
     assert _digest(tmp_path / "a") == _digest(tmp_path / "b")
     assert _digest(tmp_path / "a") != _digest(tmp_path / "c")
 
@@ -125,13 +135,18 @@ def test_effects_are_recorded(fov_sequence: Path) -> None:
 
 
 def test_motion_blur_smooths_the_frame(tmp_path: Path) -> None:
-    sharp = synthesize(tmp_path / "sharp", SynthConfig(frames=2, width=160, height=120, speed_mps=3.0))
-    blurred = synthesize(
-        tmp_path / "blur", SynthConfig(frames=2, width=160, height=120, speed_mps=3.0, blur_samples=5, exposure_ms=30)
+    sharp = synthesize(
+        tmp_path / "sharp", SynthConfig(frames=2, width=160, height=120, speed_mps=3.0)
     )
+    blurred = synthesize(
+        tmp_path / "blur",
+        SynthConfig(frames=2, width=160, height=120, speed_mps=3.0, blur_samples=5, exposure_ms=30),
+    )
+
     def sharpness(p: Path) -> float:
         f = Sequence(p).frame(1).astype(np.float64)
         return float(np.abs(np.diff(f, axis=1)).mean())
+
     assert sharpness(blurred.path) < 0.95 * sharpness(sharp.path)
 
 

@@ -54,7 +54,9 @@ def _png(image: np.ndarray) -> bytes:
     return bytes(data)
 
 
-def test_folder_and_zip_sources_agree_and_sort_by_name(tmp_path: Path, rng: np.random.Generator) -> None:
+def test_folder_and_zip_sources_agree_and_sort_by_name(
+    tmp_path: Path, rng: np.random.Generator
+) -> None:
     frames = [rng.integers(0, 256, (12, 16), dtype=np.uint8) for _ in range(3)]
     (tmp_path / "a" / "images").mkdir(parents=True)
     (tmp_path / "b").mkdir()
@@ -83,10 +85,10 @@ def test_colour_and_16_bit_become_8_bit_grey(tmp_path: Path) -> None:
 
 
 def test_unreadable_and_missing_images(tmp_path: Path) -> None:
-    with pytest.raises(FileNotFoundError, match="no images/ folder or images.zip"):
+    with pytest.raises(FileNotFoundError, match=r"no images/ folder or images\.zip"):
         ImageSource(tmp_path)
     (tmp_path / "images").mkdir()
-    with pytest.raises(FileNotFoundError, match="no .png/.jpg frames"):
+    with pytest.raises(FileNotFoundError, match=r"no \.png/\.jpg frames"):
         ImageSource(tmp_path)
     (tmp_path / "images" / "00000.png").write_bytes(b"not a png")
     with pytest.raises(SequenceFormatError, match=r"00000\.png: unreadable image"):

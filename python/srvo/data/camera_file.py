@@ -150,7 +150,8 @@ def read_camera_file(path: str | Path) -> CameraCalibration:
         if output == "none" and (out_width, out_height) != (width, height):
             raise SequenceFormatError(
                 path,
-                f"output 'none' needs the input size {width} {height}, got {out_width} {out_height}",
+                f"output 'none' needs the input size {width} {height}, "
+                f"got {out_width} {out_height}",
                 line=4,
             )
     elif len(out_tokens) == 5:
@@ -163,7 +164,8 @@ def read_camera_file(path: str | Path) -> CameraCalibration:
     else:
         raise SequenceFormatError(
             path,
-            f"expected 'crop', 'full', 'none' or 5 values 'fx fy cx cy 0', got {lines[2].strip()!r}",
+            "expected 'crop', 'full', 'none' or 5 values 'fx fy cx cy 0', "
+            f"got {lines[2].strip()!r}",
             line=3,
         )
     return CameraCalibration(camera, output, out_width, out_height)
@@ -182,10 +184,7 @@ def write_camera_file(path: str | Path, calibration: CameraCalibration) -> None:
     else:
         first = "KannalaBrandt " + k + " " + " ".join(repr(p) for p in cam.params)
     out = calibration.output
-    if isinstance(out, str):
-        third = out
-    else:
-        third = f"{out.fx!r} {out.fy!r} {out.cx!r} {out.cy!r} 0"
+    third = out if isinstance(out, str) else f"{out.fx!r} {out.fy!r} {out.cx!r} {out.cy!r} 0"
     text = (
         f"{first}\n{cam.width} {cam.height}\n{third}\n"
         f"{calibration.output_width} {calibration.output_height}\n"

@@ -25,7 +25,11 @@ def world_from_camera_from_angles(
 ) -> NDArray[np.float64]:
     """The 4×4 camera-to-world pose looking along (yaw, pitch), rolled about the view axis."""
     forward = np.array(
-        [math.cos(pitch_rad) * math.cos(yaw_rad), math.cos(pitch_rad) * math.sin(yaw_rad), math.sin(pitch_rad)]
+        [
+            math.cos(pitch_rad) * math.cos(yaw_rad),
+            math.cos(pitch_rad) * math.sin(yaw_rad),
+            math.sin(pitch_rad),
+        ]
     )
     right = np.cross(forward, _UP)
     right /= np.linalg.norm(right)
@@ -88,13 +92,18 @@ class CameraPath:
 def path_for_scene(scene: SceneSpec, seed: int, *, speed_mps: float | None = None) -> CameraPath:
     """A seeded path that stays in ``scene``'s free region."""
     rng = np.random.default_rng([seed, 7])
-    phases = tuple(float(v) for v in rng.uniform(0, 2 * math.pi, size=5))
+    p = [float(v) for v in rng.uniform(0, 2 * math.pi, size=5)]
+    phases = (p[0], p[1], p[2], p[3], p[4])
     r = scene.path_radius
     if scene.name == "corridor":
         start = (-scene.length / 2 + 1.5, 0.0, scene.path_centre[2])
-        return CameraPath(start, (0.0, 0.0), speed_mps or 0.8, 0.0, (r, 0.1, 0.35, 0.08, 0.05), phases)  # type: ignore[arg-type]
+        return CameraPath(
+            start, (0.0, 0.0), speed_mps or 0.8, 0.0, (r, 0.1, 0.35, 0.08, 0.05), phases
+        )
     # Loops look outwards-forward: sideways motion gives the parallax monocular start-up needs.
     speed = speed_mps or (0.5 if scene.name == "room" else 1.2)
     radii = (r * float(rng.uniform(0.9, 1.1)), r * float(rng.uniform(0.7, 0.9)))
     look = -math.radians(float(rng.uniform(50, 70)))
-    return CameraPath(scene.path_centre, radii, speed, look, (0.15 * r, 0.1, 0.2, 0.08, 0.05), phases)  # type: ignore[arg-type]
+    return CameraPath(
+        scene.path_centre, radii, speed, look, (0.15 * r, 0.1, 0.2, 0.08, 0.05), phases
+    )

@@ -32,9 +32,9 @@ from srvo.data.sequence import Sequence, SequenceWriter
 
 __all__ = [
     "ASPECT_RULES",
+    "CropResize",
     "DegradeConfig",
     "DegradeSummary",
-    "CropResize",
     "degrade_sequence",
     "plan_resize",
     "salt_and_pepper",
@@ -75,7 +75,9 @@ class CropResize:
 
     def apply(self, image: NDArray[np.generic], *, antialias: bool = True) -> NDArray[np.float32]:
         """Crops and resamples one image (float32 out)."""
-        cropped = image[self.top : self.top + self.crop_height, self.left : self.left + self.crop_width]
+        cropped = image[
+            self.top : self.top + self.crop_height, self.left : self.left + self.crop_width
+        ]
         return bicubic_resize(cropped, self.width, self.height, antialias=antialias)
 
     def camera(self, camera: Camera) -> Camera:
@@ -84,7 +86,9 @@ class CropResize:
         return cropped.scaled(self.scale_x, self.scale_y, self.width, self.height)
 
 
-def plan_resize(in_width: int, in_height: int, width: int, height: int, aspect: str = "crop") -> CropResize:
+def plan_resize(
+    in_width: int, in_height: int, width: int, height: int, aspect: str = "crop"
+) -> CropResize:
     """How a ``in_width × in_height`` frame becomes ``width × height`` under ``aspect``.
 
     Raises:
@@ -170,7 +174,9 @@ class DegradeSummary:
         )
 
 
-def degrade_frame(plan: CropResize, raw: NDArray[np.uint8], config: DegradeConfig, index: int) -> NDArray[np.uint8]:
+def degrade_frame(
+    plan: CropResize, raw: NDArray[np.uint8], config: DegradeConfig, index: int
+) -> NDArray[np.uint8]:
     """Degrades one raw frame (resize, round to 8 bits, salt and pepper)."""
     resized = plan.apply(raw, antialias=config.antialias)
     image = np.clip(np.rint(resized), 0, 255).astype(np.uint8)
@@ -216,7 +222,10 @@ def degrade_sequence(
     photometric = PhotometricCalibration(seq.photometric.inverse_response, vignette)
     exposures = seq.exposures_ms
     with SequenceWriter(
-        out, _output_calibration(plan, seq.calibration), photometric=photometric, overwrite=overwrite
+        out,
+        _output_calibration(plan, seq.calibration),
+        photometric=photometric,
+        overwrite=overwrite,
     ) as writer:
         for i in range(len(seq)):
             writer.add(
@@ -230,4 +239,6 @@ def degrade_sequence(
     record = {"source": str(seq.root), **asdict(config), "crop": asdict(plan)}
     (Path(out) / "degrade.json").write_text(json.dumps(record, indent=2) + "\n")
     seq.close()
-    return DegradeSummary(Path(out), len(seq), config.width, config.height, config.noise, time.perf_counter() - start)
+    return DegradeSummary(
+        Path(out), len(seq), config.width, config.height, config.noise, time.perf_counter() - start
+    )

@@ -41,14 +41,19 @@ def read_pcalib(path: str | Path) -> NDArray[np.float32]:
     lines = [ln for ln in path.read_text().splitlines() if ln.strip()]
     tokens = lines[0].split() if lines else []
     if len(tokens) != _RESPONSE_SIZE:
-        raise SequenceFormatError(path, f"expected {_RESPONSE_SIZE} values, got {len(tokens)}", line=1)
+        raise SequenceFormatError(
+            path, f"expected {_RESPONSE_SIZE} values, got {len(tokens)}", line=1
+        )
     try:
         g = np.array([float(t) for t in tokens], dtype=np.float64)
     except ValueError:
         raise SequenceFormatError(path, f"expected {_RESPONSE_SIZE} numbers", line=1) from None
     if not np.all(np.isfinite(g)) or not np.all(np.diff(g) > 0):
-        raise SequenceFormatError(path, "the inverse response must be finite and strictly increasing", line=1)
-    return (255.0 * (g - g[0]) / (g[-1] - g[0])).astype(np.float32)
+        raise SequenceFormatError(
+            path, "the inverse response must be finite and strictly increasing", line=1
+        )
+    rescaled: NDArray[np.float32] = (255.0 * (g - g[0]) / (g[-1] - g[0])).astype(np.float32)
+    return rescaled
 
 
 def write_pcalib(path: str | Path, inverse_response: NDArray[np.floating]) -> None:
@@ -75,7 +80,8 @@ def read_vignette(path: str | Path) -> NDArray[np.float32]:
     v = image.astype(np.float32)
     if v.max() <= 0:
         raise SequenceFormatError(path, "vignette is zero everywhere")
-    return v / v.max()
+    normalised: NDArray[np.float32] = v / v.max()
+    return normalised
 
 
 def write_vignette(path: str | Path, vignette: NDArray[np.floating]) -> None:
@@ -113,6 +119,8 @@ class PhotometricCalibration:
             irradiance = self.inverse_response[raw]
         if self.vignette is not None:
             if self.vignette.shape != raw.shape:
-                raise ValueError(f"frame {raw.shape} does not match the vignette {self.vignette.shape}")
+                raise ValueError(
+                    f"frame {raw.shape} does not match the vignette {self.vignette.shape}"
+                )
             irradiance = irradiance / self.vignette
         return np.ascontiguousarray(irradiance, dtype=np.float32)

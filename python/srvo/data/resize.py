@@ -46,7 +46,7 @@ def _weights(in_size: int, out_size: int) -> sparse.csr_matrix:
         lo = max(int(centre - support + 0.5), 0)
         hi = min(int(centre + support + 0.5), in_size)
         j = np.arange(lo, hi)
-        w = _keys((j + 0.5 - centre) / stretch, _A_ANTIALIAS)
+        w = _keys((j.astype(np.float64) + 0.5 - centre) / stretch, _A_ANTIALIAS)
         w /= w.sum()
         rows += [i] * len(j)
         cols += j.tolist()
@@ -72,12 +72,16 @@ def bicubic_resize(
     src = np.ascontiguousarray(image, dtype=np.float32)
     h, w = src.shape
     if not antialias or (width >= w and height >= h):
-        return cv2.resize(src, (width, height), interpolation=cv2.INTER_CUBIC)
-    out = src
+        up = np.asarray(cv2.resize(src, (width, height), interpolation=cv2.INTER_CUBIC), np.float32)
+        return up
+    out: NDArray[np.float32] = src
     if height < h:
         out = np.asarray(_weights(h, height) @ out.astype(np.float64), dtype=np.float32)
     if width < w:
         out = np.asarray((_weights(w, width) @ out.T.astype(np.float64)).T, dtype=np.float32)
     if out.shape != (height, width):  # the other axis grows
-        out = cv2.resize(np.ascontiguousarray(out), (width, height), interpolation=cv2.INTER_CUBIC)
+        out = np.asarray(
+            cv2.resize(np.ascontiguousarray(out), (width, height), interpolation=cv2.INTER_CUBIC),
+            dtype=np.float32,
+        )
     return np.ascontiguousarray(out)

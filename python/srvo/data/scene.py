@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -56,7 +57,20 @@ class BoxSpec:
     def row(self) -> NDArray[np.float64]:
         """The renderer's 46-value row for this box."""
         c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
-        pose = [c, -s, 0.0, self.centre[0], s, c, 0.0, self.centre[1], 0.0, 0.0, 1.0, self.centre[2]]
+        pose = [
+            c,
+            -s,
+            0.0,
+            self.centre[0],
+            s,
+            c,
+            0.0,
+            self.centre[1],
+            0.0,
+            0.0,
+            1.0,
+            self.centre[2],
+        ]
         values = [*pose, *self.half_extents, 1.0 if self.inside else 0.0]
         for f in range(_FACES):
             values += [
@@ -99,19 +113,23 @@ class SceneSpec:
         return Scene(self.textures, rows, light_towards=self.light_towards, ambient=self.ambient)
 
 
-def _faces(rng: np.random.Generator, n_textures: int, tpm: tuple[float, float]) -> dict[str, tuple]:
+def _faces(rng: np.random.Generator, n_textures: int, tpm: tuple[float, float]) -> dict[str, Any]:
     return {
         "textures": tuple(int(rng.integers(n_textures)) for _ in range(_FACES)),
         "texels_per_metre": tuple(float(rng.uniform(*tpm)) for _ in range(_FACES)),
         "albedo": tuple(float(rng.uniform(0.75, 1.0)) for _ in range(_FACES)),
-        "offsets": tuple((float(rng.uniform(0, 512)), float(rng.uniform(0, 512))) for _ in range(_FACES)),
+        "offsets": tuple(
+            (float(rng.uniform(0, 512)), float(rng.uniform(0, 512))) for _ in range(_FACES)
+        ),
     }
 
 
 def _room(rng: np.random.Generator) -> SceneSpec:
     textures = make_textures(rng, 12)
     hx, hy, hz = 3.0, 2.5, 1.4
-    boxes = [BoxSpec((0.0, 0.0, hz), 0.0, (hx, hy, hz), True, **_faces(rng, len(textures), (150, 220)))]
+    boxes = [
+        BoxSpec((0.0, 0.0, hz), 0.0, (hx, hy, hz), True, **_faces(rng, len(textures), (150, 220)))
+    ]
     # Furniture along the walls: cabinets, shelves, tables; the middle stays free for the camera.
     for k in range(10):
         side = k % 4
@@ -124,23 +142,35 @@ def _room(rng: np.random.Generator) -> SceneSpec:
             y = (hy - by - 0.05) * (1 if side == 2 else -1)
             centre, yaw = (along * (hx - bx), y, bz), 0.0
         yaw += rng.uniform(-0.25, 0.25)
-        boxes.append(BoxSpec(centre, yaw, (bx, by, bz), False, **_faces(rng, len(textures), (180, 300))))
+        boxes.append(
+            BoxSpec(centre, yaw, (bx, by, bz), False, **_faces(rng, len(textures), (180, 300)))
+        )
     return SceneSpec("room", boxes, textures, (0.3, 0.2, 1.0), 0.45, (0.0, 0.0, 1.3), 0.9)
 
 
 def _corridor(rng: np.random.Generator, length: float) -> SceneSpec:
     textures = make_textures(rng, 12)
     hx, hy, hz = length / 2, 1.1, 1.5
-    boxes = [BoxSpec((0.0, 0.0, hz), 0.0, (hx, hy, hz), True, **_faces(rng, len(textures), (120, 200)))]
+    boxes = [
+        BoxSpec((0.0, 0.0, hz), 0.0, (hx, hy, hz), True, **_faces(rng, len(textures), (120, 200)))
+    ]
     x = -hx + 1.0
     while x < hx - 1.0:
         side = 1 if rng.random() < 0.5 else -1
         bx, by, bz = rng.uniform(0.3, 0.8), rng.uniform(0.08, 0.25), rng.uniform(0.4, 1.2)
         boxes.append(
-            BoxSpec((x + bx, side * (hy - by), bz), 0.0, (bx, by, bz), False, **_faces(rng, len(textures), (180, 300)))
+            BoxSpec(
+                (x + bx, side * (hy - by), bz),
+                0.0,
+                (bx, by, bz),
+                False,
+                **_faces(rng, len(textures), (180, 300)),
+            )
         )
         x += 2 * bx + rng.uniform(0.4, 1.5)
-    return SceneSpec("corridor", boxes, textures, (0.2, -0.3, 1.0), 0.5, (0.0, 0.0, 1.4), 0.25, length)
+    return SceneSpec(
+        "corridor", boxes, textures, (0.2, -0.3, 1.0), 0.5, (0.0, 0.0, 1.4), 0.25, length
+    )
 
 
 def _open(rng: np.random.Generator) -> SceneSpec:
@@ -152,12 +182,24 @@ def _open(rng: np.random.Generator) -> SceneSpec:
         r, a = rng.uniform(9.0, 28.0), rng.uniform(0, 2 * math.pi)
         half = (rng.uniform(1.0, 4.0), rng.uniform(1.0, 4.0), rng.uniform(1.5, 6.0))
         centre = (r * math.cos(a), r * math.sin(a), half[2])
-        boxes.append(BoxSpec(centre, rng.uniform(0, math.pi), half, False, **_faces(rng, len(textures), (40, 90))))
+        boxes.append(
+            BoxSpec(
+                centre, rng.uniform(0, math.pi), half, False, **_faces(rng, len(textures), (40, 90))
+            )
+        )
     for _ in range(10):  # benches and crates near the path give close-range parallax
         r, a = rng.uniform(5.5, 8.0), rng.uniform(0, 2 * math.pi)
         half = (rng.uniform(0.3, 0.9), rng.uniform(0.3, 0.9), rng.uniform(0.2, 0.8))
         centre = (r * math.cos(a), r * math.sin(a), half[2])
-        boxes.append(BoxSpec(centre, rng.uniform(0, math.pi), half, False, **_faces(rng, len(textures), (120, 220))))
+        boxes.append(
+            BoxSpec(
+                centre,
+                rng.uniform(0, math.pi),
+                half,
+                False,
+                **_faces(rng, len(textures), (120, 220)),
+            )
+        )
     return SceneSpec("open", boxes, textures, (0.4, 0.3, 1.0), 0.4, (0.0, 0.0, 1.6), 3.5)
 
 

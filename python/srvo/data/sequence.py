@@ -89,18 +89,22 @@ class Sequence:
         if len(self.times) != len(self.images):
             raise SequenceFormatError(
                 times_path,
-                f"{len(self.times)} timestamps for {len(self.images)} images in {self.images.location}",
+                f"{len(self.times)} timestamps for {len(self.images)} images "
+                f"in {self.images.location}",
             )
         self.photometric = PhotometricCalibration(
             read_pcalib(self.root / "pcalib.txt") if (self.root / "pcalib.txt").exists() else None,
-            read_vignette(self.root / "vignette.png") if (self.root / "vignette.png").exists() else None,
+            read_vignette(self.root / "vignette.png")
+            if (self.root / "vignette.png").exists()
+            else None,
         )
         cam = self.calibration.camera
         vig = self.photometric.vignette
         if vig is not None and vig.shape != (cam.height, cam.width):
             raise SequenceFormatError(
                 self.root / "vignette.png",
-                f"vignette is {vig.shape[1]}x{vig.shape[0]}, camera.txt says {cam.width}x{cam.height}",
+                f"vignette is {vig.shape[1]}x{vig.shape[0]}, "
+                f"camera.txt says {cam.width}x{cam.height}",
             )
         self.groundtruth_sync: GroundTruthSync | None = None
         self.groundtruth: Trajectory | None = None
@@ -110,7 +114,8 @@ class Sequence:
             if len(self.groundtruth_sync.all_timestamps_secs) != len(self.images):
                 raise SequenceFormatError(
                     sync_path,
-                    f"{len(self.groundtruth_sync.all_timestamps_secs)} rows for {len(self.images)} images",
+                    f"{len(self.groundtruth_sync.all_timestamps_secs)} rows "
+                    f"for {len(self.images)} images",
                 )
             self.groundtruth = self.groundtruth_sync.trajectory
         elif tum_path.exists():
@@ -150,7 +155,8 @@ class Sequence:
         if image.shape != (cam.height, cam.width):
             raise SequenceFormatError(
                 self.images.path_of(index),
-                f"image is {image.shape[1]}x{image.shape[0]}, camera.txt says {cam.width}x{cam.height}",
+                f"image is {image.shape[1]}x{image.shape[0]}, "
+                f"camera.txt says {cam.width}x{cam.height}",
             )
         return image
 
@@ -170,7 +176,11 @@ class Sequence:
         depth = np.load(path, allow_pickle=False)
         cam = self.calibration.camera
         if depth.shape != (cam.height, cam.width) or depth.dtype != np.float32:
-            raise SequenceFormatError(path, f"expected ({cam.height}, {cam.width}) float32 depth, got {depth.dtype} {depth.shape}")
+            raise SequenceFormatError(
+                path,
+                f"expected ({cam.height}, {cam.width}) float32 depth, "
+                f"got {depth.dtype} {depth.shape}",
+            )
         return np.asarray(depth, dtype=np.float32)
 
     def close(self) -> None:
@@ -248,7 +258,9 @@ class SequenceWriter:
             np.save(self.root / "depth" / f"{index:05d}.npy", np.asarray(depth, dtype=np.float32))
         self._stamps.append(float(timestamp_secs))
         self._exposures.append(exposure_ms)
-        self._poses.append(None if world_from_camera is None else np.asarray(world_from_camera, dtype=np.float64))
+        self._poses.append(
+            None if world_from_camera is None else np.asarray(world_from_camera, dtype=np.float64)
+        )
 
     def __len__(self) -> int:
         return len(self._stamps)
@@ -260,7 +272,9 @@ class SequenceWriter:
         if n and all(e is not None for e in self._exposures):
             exposures = np.asarray(self._exposures, dtype=np.float64)
         stamps = np.asarray(self._stamps, dtype=np.float64)
-        write_times(self.root / "times.txt", FrameTimes(np.arange(n, dtype=np.int64), stamps, exposures))
+        write_times(
+            self.root / "times.txt", FrameTimes(np.arange(n, dtype=np.int64), stamps, exposures)
+        )
         poses = self._poses
         if n and all(p is not None for p in poses):
             stacked = np.stack([p for p in poses if p is not None])

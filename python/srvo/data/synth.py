@@ -126,8 +126,14 @@ def make_camera(lens: str, width: int, height: int) -> CameraCalibration:
         return CameraCalibration(cam, "none", width, height)
     fx, fy, cx, cy, omega = _TUM_WIDE_FOV
     cam = Camera(
-        width, height, fx * width, fy * height, cx * width - 0.5, cy * height - 0.5,
-        distortion="fov", params=[omega],
+        width,
+        height,
+        fx * width,
+        fy * height,
+        cx * width - 0.5,
+        cy * height - 0.5,
+        distortion="fov",
+        params=[omega],
     )
     return CameraCalibration(cam, "crop", width // 2, height // 2)
 
@@ -141,7 +147,8 @@ def vignette_map(width: int, height: int, strength: float) -> NDArray[np.float32
 
 
 def _exposure_ms(cfg: SynthConfig, t: float, phase: float) -> float:
-    return cfg.exposure_ms * 2.0 ** (cfg.exposure_stops * math.sin(2 * math.pi * t / 6.0 + phase))
+    drift = cfg.exposure_stops * math.sin(2 * math.pi * t / 6.0 + phase)
+    return float(cfg.exposure_ms * 2.0**drift)
 
 
 def _path_length(path: CameraPath, times: NDArray[np.float64]) -> float:
@@ -170,14 +177,20 @@ def synthesize(out: str | Path, config: SynthConfig, *, overwrite: bool = False)
     scene = scene_spec.compile()
     calibration = make_camera(config.lens, config.width, config.height)
     renderer = Renderer(calibration.camera)
-    vignette = vignette_map(config.width, config.height, config.vignette) if config.vignette > 0 else None
+    vignette = (
+        vignette_map(config.width, config.height, config.vignette) if config.vignette > 0 else None
+    )
     photometric = None
     if vignette is not None or config.exposure_stops > 0:
         photometric = PhotometricCalibration(np.arange(256, dtype=np.float32), vignette)
     phase = float(np.random.default_rng([config.seed, 11]).uniform(0, 2 * math.pi))
     depth_sum, depth_count = 0.0, 0
     with SequenceWriter(
-        out, calibration, photometric=photometric, overwrite=overwrite, image_format=config.image_format
+        out,
+        calibration,
+        photometric=photometric,
+        overwrite=overwrite,
+        image_format=config.image_format,
     ) as writer:
         for t in times:
             pose = path.world_from_camera(float(t))
@@ -185,7 +198,12 @@ def synthesize(out: str | Path, config: SynthConfig, *, overwrite: bool = False)
             exposure = _exposure_ms(config, float(t), phase)
             if config.blur_samples > 1:
                 offsets = (np.arange(config.blur_samples) + 0.5) / config.blur_samples - 0.5
-                sub = [renderer.render(scene, path.world_from_camera(float(t) + o * exposure / 1000.0))[0] for o in offsets]
+                sub = [
+                    renderer.render(
+                        scene, path.world_from_camera(float(t) + o * exposure / 1000.0)
+                    )[0]
+                    for o in offsets
+                ]
                 radiance = np.mean(sub, axis=0, dtype=np.float32)
             irradiance = radiance * (exposure / config.exposure_ms)
             if vignette is not None:

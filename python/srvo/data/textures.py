@@ -7,7 +7,7 @@ used) and reduced to at most 512 texels a side.
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import cv2
 import numpy as np
@@ -34,9 +34,9 @@ PHOTOS = (
 _MAX_SIDE = 512
 
 
-@lru_cache(maxsize=None)
+@cache
 def photo(name: str) -> NDArray[np.float32]:
-    """A bundled scikit-image photograph as grey float32 in ``[0, 1]``, at most 512 texels a side."""
+    """A bundled scikit-image photograph: grey float32 in ``[0, 1]``, at most 512 texels a side."""
     from skimage import data  # imported lazily: it is slow and only needed here
 
     image = np.asarray(getattr(data, name)())
@@ -47,13 +47,15 @@ def photo(name: str) -> NDArray[np.float32]:
     scale = _MAX_SIDE / max(gray.shape)
     if scale < 1.0:
         size = (round(gray.shape[1] * scale), round(gray.shape[0] * scale))
-        gray = cv2.resize(gray, size, interpolation=cv2.INTER_AREA)
+        gray = np.asarray(cv2.resize(gray, size, interpolation=cv2.INTER_AREA), dtype=np.float32)
     out = np.ascontiguousarray(gray)
     out.setflags(write=False)
     return out
 
 
-def _fractal_noise(rng: np.random.Generator, height: int, width: int, octaves: int = 4) -> NDArray[np.float32]:
+def _fractal_noise(
+    rng: np.random.Generator, height: int, width: int, octaves: int = 4
+) -> NDArray[np.float32]:
     """Tileable multi-octave value noise in roughly ``[-1, 1]``."""
     total = np.zeros((height, width), dtype=np.float32)
     amplitude, weight = 1.0, 0.0
@@ -70,7 +72,7 @@ def _fractal_noise(rng: np.random.Generator, height: int, width: int, octaves: i
 
 
 def make_textures(rng: np.random.Generator, count: int) -> list[NDArray[np.float32]]:
-    """``count`` distinct textures: photographs (cycled) times ``1 + 0.35·noise``, in ``[0.02, 1]``."""
+    """``count`` distinct textures: photographs (cycled) times ``1 + 0.35·noise``, in [0.02, 1]."""
     textures = []
     for i in range(count):
         base = photo(PHOTOS[i % len(PHOTOS)])

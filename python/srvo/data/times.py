@@ -54,7 +54,9 @@ def read_times(path: str | Path) -> FrameTimes:
             continue
         if len(tokens) not in (2, 3):
             raise SequenceFormatError(
-                path, f"expected 'id timestamp [exposure_ms]', got {len(tokens)} values", line=line_no
+                path,
+                f"expected 'id timestamp [exposure_ms]', got {len(tokens)} values",
+                line=line_no,
             )
         try:
             frame_id = int(tokens[0])
@@ -62,7 +64,9 @@ def read_times(path: str | Path) -> FrameTimes:
             exposure = float(tokens[2]) if len(tokens) == 3 else math.nan
         except ValueError:
             raise SequenceFormatError(
-                path, f"expected 'id timestamp [exposure_ms]' numbers, got {line.strip()!r}", line=line_no
+                path,
+                f"expected 'id timestamp [exposure_ms]' numbers, got {line.strip()!r}",
+                line=line_no,
             ) from None
         if not math.isfinite(stamp):
             raise SequenceFormatError(path, f"non-finite timestamp {tokens[1]!r}", line=line_no)
@@ -70,9 +74,13 @@ def read_times(path: str | Path) -> FrameTimes:
         if with_exposure is None:
             with_exposure = has
         elif with_exposure != has:
-            raise SequenceFormatError(path, "some lines have an exposure and some do not", line=line_no)
+            raise SequenceFormatError(
+                path, "some lines have an exposure and some do not", line=line_no
+            )
         if has and not (math.isfinite(exposure) and exposure > 0):
-            raise SequenceFormatError(path, f"exposure must be positive, got {tokens[2]!r}", line=line_no)
+            raise SequenceFormatError(
+                path, f"exposure must be positive, got {tokens[2]!r}", line=line_no
+            )
         if stamps and stamp <= stamps[-1]:
             raise SequenceFormatError(
                 path, f"timestamps must increase: {stamp!r} after {stamps[-1]!r}", line=line_no
