@@ -7,11 +7,20 @@ use pyo3::types::PyAnyMethods;
 
 /// Describes an object's dtype and shape for an error message ("float64 array of shape (3, 4)").
 fn describe(obj: &Bound<'_, PyAny>) -> String {
-    let dtype = obj.getattr("dtype").and_then(|d| d.str()).map(|s| s.to_string());
-    let shape = obj.getattr("shape").and_then(|s| s.str()).map(|s| s.to_string());
+    let dtype = obj
+        .getattr("dtype")
+        .and_then(|d| d.str())
+        .map(|s| s.to_string());
+    let shape = obj
+        .getattr("shape")
+        .and_then(|s| s.str())
+        .map(|s| s.to_string());
     match (dtype, shape) {
         (Ok(d), Ok(s)) => format!("{d} array of shape {s}"),
-        _ => obj.get_type().name().map_or_else(|_| "an object".to_owned(), |n| n.to_string()),
+        _ => obj
+            .get_type()
+            .name()
+            .map_or_else(|_| "an object".to_owned(), |n| n.to_string()),
     }
 }
 
@@ -60,7 +69,9 @@ pub fn array_2d<'py, T: numpy::Element>(
     rows: usize,
     cols: usize,
 ) -> PyResult<Bound<'py, PyAny>> {
-    Ok(PyArray1::from_vec(py, data).reshape([rows, cols])?.into_any())
+    Ok(PyArray1::from_vec(py, data)
+        .reshape([rows, cols])?
+        .into_any())
 }
 
 /// Runs `f` with the GIL released (any call that may take over about a millisecond goes here).

@@ -37,11 +37,18 @@ fn distortion_from(name: &str, params: &[f64]) -> PyResult<Distortion> {
         }
         "radtan" => {
             need(4)?;
-            Ok(Distortion::RadTan { k1: params[0], k2: params[1], p1: params[2], p2: params[3] })
+            Ok(Distortion::RadTan {
+                k1: params[0],
+                k2: params[1],
+                p1: params[2],
+                p2: params[3],
+            })
         }
         "equidistant" => {
             need(4)?;
-            Ok(Distortion::Equidistant { k: [params[0], params[1], params[2], params[3]] })
+            Ok(Distortion::Equidistant {
+                k: [params[0], params[1], params[2], params[3]],
+            })
         }
         other => Err(PyValueError::new_err(format!(
             "unknown distortion '{other}': expected none, fov, radtan or equidistant"
@@ -65,7 +72,10 @@ impl Camera {
         params: Vec<f64>,
     ) -> PyResult<Self> {
         let pinhole = to_py(Pinhole::new(fx, fy, cx, cy, width, height))?;
-        let inner = to_py(CameraModel::new(pinhole, distortion_from(distortion, &params)?))?;
+        let inner = to_py(CameraModel::new(
+            pinhole,
+            distortion_from(distortion, &params)?,
+        ))?;
         Ok(Self { inner })
     }
 
@@ -132,24 +142,39 @@ impl Camera {
     /// (`cx' = (cx + 0.5)·s − 0.5`); the distortion acts on normalised points and is kept.
     fn scaled(&self, scale_x: f64, scale_y: f64, width: usize, height: usize) -> PyResult<Self> {
         let pinhole = to_py(self.inner.pinhole.scaled(scale_x, scale_y, width, height))?;
-        Ok(Self { inner: CameraModel { pinhole, ..self.inner } })
+        Ok(Self {
+            inner: CameraModel {
+                pinhole,
+                ..self.inner
+            },
+        })
     }
 
     /// The camera after cropping `left` columns and `top` rows, keeping `width × height`.
     fn cropped(&self, left: usize, top: usize, width: usize, height: usize) -> PyResult<Self> {
         let pinhole = to_py(self.inner.pinhole.cropped(left, top, width, height))?;
-        Ok(Self { inner: CameraModel { pinhole, ..self.inner } })
+        Ok(Self {
+            inner: CameraModel {
+                pinhole,
+                ..self.inner
+            },
+        })
     }
 
     /// Pixels of `(N, 3)` points in the camera frame; NaN rows for points behind the camera.
-    fn project<'py>(&self, py: Python<'py>, points_in_camera: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn project<'py>(
+        &self,
+        py: Python<'py>,
+        points_in_camera: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let arr = borrow_points(points_in_camera, "points_in_camera", 3)?;
         let view = arr.as_array();
         let cam = self.inner;
         let out: Vec<f64> = run_detached(py, || {
             view.outer_iter()
                 .flat_map(|p| {
-                    cam.project(&Vector3::new(p[0], p[1], p[2])).map_or([f64::NAN; 2], |uv| [uv.x, uv.y])
+                    cam.project(&Vector3::new(p[0], p[1], p[2]))
+                        .map_or([f64::NAN; 2], |uv| [uv.x, uv.y])
                 })
                 .collect()
         });
@@ -157,7 +182,11 @@ impl Camera {
     }
 
     /// Raw-image pixels of `(N, 2)` normalised undistorted points.
-    fn pixel_from_normalized<'py>(&self, py: Python<'py>, xy: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn pixel_from_normalized<'py>(
+        &self,
+        py: Python<'py>,
+        xy: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let arr = borrow_points(xy, "xy", 2)?;
         let view = arr.as_array();
         let cam = self.inner;
@@ -173,14 +202,19 @@ impl Camera {
     }
 
     /// Normalised undistorted points of `(N, 2)` raw pixels; NaN rows where none exists.
-    fn normalized_from_pixel<'py>(&self, py: Python<'py>, uv: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn normalized_from_pixel<'py>(
+        &self,
+        py: Python<'py>,
+        uv: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let arr = borrow_points(uv, "uv", 2)?;
         let view = arr.as_array();
         let cam = self.inner;
         let out: Vec<f64> = run_detached(py, || {
             view.outer_iter()
                 .flat_map(|p| {
-                    cam.normalized_from_pixel(Point2::new(p[0], p[1])).map_or([f64::NAN; 2], |xy| [xy.x, xy.y])
+                    cam.normalized_from_pixel(Point2::new(p[0], p[1]))
+                        .map_or([f64::NAN; 2], |xy| [xy.x, xy.y])
                 })
                 .collect()
         });
@@ -190,7 +224,9 @@ impl Camera {
     /// The 3×3 calibration matrix.
     fn k_matrix<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let k = self.inner.pinhole.k_matrix();
-        let rows: Vec<f64> = (0..3).flat_map(|r| (0..3).map(move |c| k[(r, c)])).collect();
+        let rows: Vec<f64> = (0..3)
+            .flat_map(|r| (0..3).map(move |c| k[(r, c)]))
+            .collect();
         array_2d(py, rows, 3, 3)
     }
 

@@ -10,7 +10,12 @@ use pyo3::prelude::*;
 use srvo_synth::SynthError;
 use vo_core::VoError;
 
-create_exception!(srvo._srvo, SrvoError, PyException, "Base class of srvo's engine errors.");
+create_exception!(
+    srvo._srvo,
+    SrvoError,
+    PyException,
+    "Base class of srvo's engine errors."
+);
 create_exception!(
     srvo._srvo,
     ConvergenceError,
@@ -65,7 +70,9 @@ fn vo_to_pyerr(e: &VoError) -> PyErr {
         | VoError::TooFewPyramidLevels { .. }
         | VoError::NonFinite { .. } => PyValueError::new_err(e.to_string()),
         // The engine ran but the data could not support it (blank images, lost points).
-        VoError::NotEnoughTexture { .. } | VoError::TooFewPoints { .. } => SrvoError::new_err(e.to_string()),
+        VoError::NotEnoughTexture { .. } | VoError::TooFewPoints { .. } => {
+            SrvoError::new_err(e.to_string())
+        }
     }
 }
 

@@ -19,7 +19,12 @@ pub struct Rectifier {
 impl Rectifier {
     /// `output` is `"crop"`, `"full"`, `"none"` or a distortion-free [`Camera`] of the output size.
     #[new]
-    fn new(camera: &Camera, output: &Bound<'_, PyAny>, width: usize, height: usize) -> PyResult<Self> {
+    fn new(
+        camera: &Camera,
+        output: &Bound<'_, PyAny>,
+        width: usize,
+        height: usize,
+    ) -> PyResult<Self> {
         let spec = if let Ok(name) = output.extract::<String>() {
             match name.as_str() {
                 "crop" => OutputCalibration::Crop,
@@ -33,26 +38,39 @@ impl Rectifier {
             }
         } else if let Ok(cam) = output.extract::<PyRef<'_, Camera>>() {
             if !matches!(cam.inner.distortion, vo_core::Distortion::None) {
-                return Err(PyValueError::new_err("explicit output camera must be undistorted"));
+                return Err(PyValueError::new_err(
+                    "explicit output camera must be undistorted",
+                ));
             }
             OutputCalibration::Explicit(cam.inner.pinhole)
         } else {
-            return Err(PyValueError::new_err("output must be 'crop', 'full', 'none' or a Camera"));
+            return Err(PyValueError::new_err(
+                "output must be 'crop', 'full', 'none' or a Camera",
+            ));
         };
-        Ok(Self { inner: to_py(vo_core::Rectifier::new(camera.inner, spec, width, height))? })
+        Ok(Self {
+            inner: to_py(vo_core::Rectifier::new(camera.inner, spec, width, height))?,
+        })
     }
 
     /// The pinhole camera of rectified frames.
     #[getter]
     fn output(&self) -> Camera {
         let pinhole = self.inner.output();
-        Camera { inner: vo_core::CameraModel { pinhole, distortion: vo_core::Distortion::None } }
+        Camera {
+            inner: vo_core::CameraModel {
+                pinhole,
+                distortion: vo_core::Distortion::None,
+            },
+        }
     }
 
     /// The raw camera.
     #[getter]
     fn input(&self) -> Camera {
-        Camera { inner: self.inner.input() }
+        Camera {
+            inner: self.inner.input(),
+        }
     }
 
     /// Raw-image `(x, y)` per output pixel as an `(H, W, 2)` float32 array (NaN where none):
@@ -66,7 +84,11 @@ impl Rectifier {
 
     /// Rectifies an `(H, W)` float32 or uint8 raw frame; returns float32 at the output size
     /// (0 where the source falls outside the raw frame).
-    fn rectify<'py>(&self, py: Python<'py>, image: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    fn rectify<'py>(
+        &self,
+        py: Python<'py>,
+        image: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let input = self.inner.input().pinhole;
         let expected = format!("({}, {}) float32 or uint8 image", input.height, input.width);
         let raw: Vec<f32>;
@@ -75,11 +97,15 @@ impl Rectifier {
             let a = borrow_2d::<f32>(image, "image", &expected)?;
             check_shape(a.shape(), input.height, input.width, &expected)?;
             f32_arr = a;
-            f32_arr.as_slice().map_err(|e| PyValueError::new_err(e.to_string()))?
+            f32_arr
+                .as_slice()
+                .map_err(|e| PyValueError::new_err(e.to_string()))?
         } else {
             let a = borrow_2d::<u8>(image, "image", &expected)?;
             check_shape(a.shape(), input.height, input.width, &expected)?;
-            let bytes = a.as_slice().map_err(|e| PyValueError::new_err(e.to_string()))?;
+            let bytes = a
+                .as_slice()
+                .map_err(|e| PyValueError::new_err(e.to_string()))?;
             raw = bytes.iter().map(|&b| f32::from(b)).collect();
             &raw
         };
@@ -93,6 +119,8 @@ fn check_shape(shape: &[usize], h: usize, w: usize, expected: &str) -> PyResult<
     if shape == [h, w] {
         Ok(())
     } else {
-        Err(PyValueError::new_err(format!("image: expected {expected}, got shape {shape:?}")))
+        Err(PyValueError::new_err(format!(
+            "image: expected {expected}, got shape {shape:?}"
+        )))
     }
 }

@@ -23,11 +23,17 @@ pub struct Scene {
 }
 
 fn isometry_from_rows(rows: &[f64], what: &str) -> PyResult<Isometry3<f64>> {
-    let r = Matrix3::new(rows[0], rows[1], rows[2], rows[4], rows[5], rows[6], rows[8], rows[9], rows[10]);
+    let r = Matrix3::new(
+        rows[0], rows[1], rows[2], rows[4], rows[5], rows[6], rows[8], rows[9], rows[10],
+    );
     let t = Vector3::new(rows[3], rows[7], rows[11]);
     let err = (r.transpose() * r - Matrix3::identity()).abs().max();
-    if !(err < ROTATION_TOLERANCE && r.determinant() > 0.0) || !t.iter().all(|v| v.is_finite()) {
-        return Err(PyValueError::new_err(format!("{what}: the 3x3 block is not a rotation (|RᵀR − I| = {err:e})")));
+    let is_pose =
+        err < ROTATION_TOLERANCE && r.determinant() > 0.0 && t.iter().all(|v| v.is_finite());
+    if !is_pose {
+        return Err(PyValueError::new_err(format!(
+            "{what}: the 3x3 block is not a rotation (|RᵀR − I| = {err:e})"
+        )));
     }
     let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
     Ok(Isometry3::from_parts(Translation3::from(t), rot))
@@ -47,27 +53,46 @@ impl Scene {
         for (index, t) in textures.iter().enumerate() {
             let arr = borrow_2d::<f32>(t, &format!("textures[{index}]"), "(H, W) float32 array")?;
             let (h, w) = (arr.shape()[0], arr.shape()[1]);
-            let data = arr.as_slice().map_err(|e| PyValueError::new_err(e.to_string()))?.to_vec();
-            texs.push(Texture::new(w, h, data).map_err(|e| PyValueError::new_err(format!("textures[{index}]: {e}")))?);
+            let data = arr
+                .as_slice()
+                .map_err(|e| PyValueError::new_err(e.to_string()))?
+                .to_vec();
+            texs.push(
+                Texture::new(w, h, data)
+                    .map_err(|e| PyValueError::new_err(format!("textures[{index}]: {e}")))?,
+            );
         }
         let expected = format!("(N, {BOX_COLUMNS}) float64 array");
         let arr = borrow_2d::<f64>(boxes, "boxes", &expected)?;
         if arr.shape()[1] != BOX_COLUMNS {
-            return Err(PyValueError::new_err(format!("boxes: expected {expected}, got shape {:?}", arr.shape())));
+            return Err(PyValueError::new_err(format!(
+                "boxes: expected {expected}, got shape {:?}",
+                arr.shape()
+            )));
         }
         let view = arr.as_array();
         let mut prims = Vec::with_capacity(view.nrows());
         for (index, row) in view.outer_iter().enumerate() {
             let row: Vec<f64> = row.iter().copied().collect();
             if !row.iter().all(|v| v.is_finite()) {
-                return Err(PyValueError::new_err(format!("boxes[{index}]: non-finite value")));
+                return Err(PyValueError::new_err(format!(
+                    "boxes[{index}]: non-finite value"
+                )));
             }
             let world_from_box = isometry_from_rows(&row[..12], &format!("boxes[{index}]"))?;
-            let mut faces = [FaceMaterial { texture: 0, texels_per_metre: 1.0, offset: [0.0; 2], albedo: 1.0 }; FACES];
+            let mut faces = [FaceMaterial {
+                texture: 0,
+                texels_per_metre: 1.0,
+                offset: [0.0; 2],
+                albedo: 1.0,
+            }; FACES];
             for (f, face) in faces.iter_mut().enumerate() {
                 let c = &row[16 + f * 5..21 + f * 5];
                 if c[0] < 0.0 || c[0].fract() != 0.0 {
-                    return Err(PyValueError::new_err(format!("boxes[{index}]: face {f} texture index {}", c[0])));
+                    return Err(PyValueError::new_err(format!(
+                        "boxes[{index}]: face {f} texture index {}",
+                        c[0]
+                    )));
                 }
                 #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
                 let texture = c[0] as usize;
@@ -88,7 +113,9 @@ impl Scene {
             });
         }
         let light = Vector3::new(light_towards.0, light_towards.1, light_towards.2);
-        Ok(Self { inner: to_py(srvo_synth::Scene::new(texs, prims, light, ambient))? })
+        Ok(Self {
+            inner: to_py(srvo_synth::Scene::new(texs, prims, light, ambient))?,
+        })
     }
 
     /// Number of boxes.
@@ -114,13 +141,17 @@ pub struct Renderer {
 impl Renderer {
     #[new]
     fn new(camera: &Camera) -> PyResult<Self> {
-        Ok(Self { inner: to_py(srvo_synth::Renderer::new(camera.inner))? })
+        Ok(Self {
+            inner: to_py(srvo_synth::Renderer::new(camera.inner))?,
+        })
     }
 
     /// The camera.
     #[getter]
     fn camera(&self) -> Camera {
-        Camera { inner: *self.inner.camera() }
+        Camera {
+            inner: *self.inner.camera(),
+        }
     }
 
     /// Renders `scene` from the 4×4 camera-to-world pose; returns `(intensity, depth)`, both
@@ -131,7 +162,11 @@ impl Renderer {
         scene: &Scene,
         world_from_camera: &Bound<'py, PyAny>,
     ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
-        let arr = borrow_2d::<f64>(world_from_camera, "world_from_camera", "(4, 4) float64 array")?;
+        let arr = borrow_2d::<f64>(
+            world_from_camera,
+            "world_from_camera",
+            "(4, 4) float64 array",
+        )?;
         if arr.shape() != [4, 4] {
             return Err(PyValueError::new_err(format!(
                 "world_from_camera: expected (4, 4) float64 array, got shape {:?}",
@@ -142,6 +177,9 @@ impl Renderer {
         let pose = isometry_from_rows(&rows[..12], "world_from_camera")?;
         let frame = run_detached(py, || self.inner.render(&scene.inner, &pose));
         let (w, h) = (frame.width, frame.height);
-        Ok((array_2d(py, frame.intensity, h, w)?, array_2d(py, frame.depth, h, w)?))
+        Ok((
+            array_2d(py, frame.intensity, h, w)?,
+            array_2d(py, frame.depth, h, w)?,
+        ))
     }
 }

@@ -19,7 +19,12 @@ const TILE: usize = 16;
 /// Hits closer than this along the ray (metres of depth) are ignored.
 const MIN_DEPTH: f32 = 1e-4;
 /// Sub-pixel offsets of the 4-sample rotated grid used on geometric edges.
-const EDGE_SAMPLES: [(f32, f32); 4] = [(-0.125, -0.375), (0.375, -0.125), (0.125, 0.375), (-0.375, 0.125)];
+const EDGE_SAMPLES: [(f32, f32); 4] = [
+    (-0.125, -0.375),
+    (0.375, -0.125),
+    (0.125, 0.375),
+    (-0.375, 0.125),
+];
 /// Identifier of "no surface hit".
 const MISS: u32 = u32::MAX;
 
@@ -84,7 +89,10 @@ impl Renderer {
     pub fn new(camera: CameraModel) -> Result<Self> {
         let (width, height) = (camera.pinhole.width, camera.pinhole.height);
         let ray_at = |u: f64, v: f64| -> Option<Vector2<f64>> {
-            camera.normalized_from_pixel(Point2::new(u, v)).ok().filter(|p| p.iter().all(|c| c.is_finite()))
+            camera
+                .normalized_from_pixel(Point2::new(u, v))
+                .ok()
+                .filter(|p| p.iter().all(|c| c.is_finite()))
         };
         #[allow(clippy::cast_precision_loss, clippy::cast_possible_truncation)]
         let rays: Vec<[f32; 2]> = (0..width * height)
@@ -97,13 +105,22 @@ impl Renderer {
         #[allow(clippy::cast_precision_loss, clippy::cast_possible_truncation)]
         let derivative = |i: usize, du: f64, dv: f64| -> [f32; 2] {
             let (u, v) = ((i % width) as f64, (i / width) as f64);
-            match (ray_at(u + du * 0.5, v + dv * 0.5), ray_at(u - du * 0.5, v - dv * 0.5)) {
+            match (
+                ray_at(u + du * 0.5, v + dv * 0.5),
+                ray_at(u - du * 0.5, v - dv * 0.5),
+            ) {
                 (Some(a), Some(b)) => [(a.x - b.x) as f32, (a.y - b.y) as f32],
                 _ => [0.0, 0.0],
             }
         };
-        let ray_du: Vec<[f32; 2]> = (0..width * height).into_par_iter().map(|i| derivative(i, 1.0, 0.0)).collect();
-        let ray_dv: Vec<[f32; 2]> = (0..width * height).into_par_iter().map(|i| derivative(i, 0.0, 1.0)).collect();
+        let ray_du: Vec<[f32; 2]> = (0..width * height)
+            .into_par_iter()
+            .map(|i| derivative(i, 1.0, 0.0))
+            .collect();
+        let ray_dv: Vec<[f32; 2]> = (0..width * height)
+            .into_par_iter()
+            .map(|i| derivative(i, 0.0, 1.0))
+            .collect();
         let tiles_x = width.div_ceil(TILE);
         let tiles_y = height.div_ceil(TILE);
         let mut tile_axis = Vec::with_capacity(tiles_x * tiles_y);
@@ -115,7 +132,18 @@ impl Renderer {
                 tile_half_angle.push(half_angle);
             }
         }
-        Ok(Self { camera, width, height, rays, ray_du, ray_dv, tiles_x, tiles_y, tile_axis, tile_half_angle })
+        Ok(Self {
+            camera,
+            width,
+            height,
+            rays,
+            ray_du,
+            ray_dv,
+            tiles_x,
+            tiles_y,
+            tile_axis,
+            tile_half_angle,
+        })
     }
 
     /// The camera this renderer shoots rays through.
@@ -128,8 +156,18 @@ impl Renderer {
     #[must_use]
     pub fn render(&self, scene: &Scene, world_from_camera: &Isometry3<f64>) -> Frame {
         let n = self.width * self.height;
-        let mut frame = Frame { width: self.width, height: self.height, intensity: vec![0.0; n], depth: vec![0.0; n] };
-        self.render_buffers(scene, world_from_camera, &mut frame.intensity, &mut frame.depth);
+        let mut frame = Frame {
+            width: self.width,
+            height: self.height,
+            intensity: vec![0.0; n],
+            depth: vec![0.0; n],
+        };
+        self.render_buffers(
+            scene,
+            world_from_camera,
+            &mut frame.intensity,
+            &mut frame.depth,
+        );
         frame
     }
 
@@ -154,7 +192,13 @@ impl Renderer {
         Ok(())
     }
 
-    fn render_buffers(&self, scene: &Scene, world_from_camera: &Isometry3<f64>, intensity: &mut [f32], depth: &mut [f32]) {
+    fn render_buffers(
+        &self,
+        scene: &Scene,
+        world_from_camera: &Isometry3<f64>,
+        intensity: &mut [f32],
+        depth: &mut [f32],
+    ) {
         let placed = place_boxes(scene, world_from_camera);
         let tile_boxes = self.cull(scene, world_from_camera);
         let w = self.width;
@@ -172,10 +216,12 @@ impl Renderer {
                     let candidates = &tile_boxes[(v / TILE) * self.tiles_x + u / TILE];
                     match nearest_hit(&placed, candidates, x, y) {
                         Some(hit) => {
-                            irow[u] = shade(scene, &placed, &hit, [x, y], self.ray_du[i], self.ray_dv[i]);
+                            irow[u] =
+                                shade(scene, &placed, &hit, [x, y], self.ray_du[i], self.ray_dv[i]);
                             drow[u] = hit.t;
                             #[allow(clippy::cast_possible_truncation)]
-                            let id = (hit.box_index * FACES + face_index(hit.axis, hit.positive)) as u32;
+                            let id =
+                                (hit.box_index * FACES + face_index(hit.axis, hit.positive)) as u32;
                             idrow[u] = id;
                         }
                         None => {
@@ -188,36 +234,39 @@ impl Renderer {
         // Pass 2: supersample pixels on a geometric edge.
         let h = self.height;
         let ids = &ids;
-        intensity.par_chunks_mut(w).enumerate().for_each(|(v, irow)| {
-            for u in 0..w {
-                let id = ids[v * w + u];
-                let differs = (u > 0 && ids[v * w + u - 1] != id)
-                    || (u + 1 < w && ids[v * w + u + 1] != id)
-                    || (v > 0 && ids[(v - 1) * w + u] != id)
-                    || (v + 1 < h && ids[(v + 1) * w + u] != id);
-                if !differs {
-                    continue;
-                }
-                let i = v * w + u;
-                let [x, y] = self.rays[i];
-                if !x.is_finite() {
-                    continue;
-                }
-                let (du, dv) = (self.ray_du[i], self.ray_dv[i]);
-                let candidates = &tile_boxes[(v / TILE) * self.tiles_x + u / TILE];
-                let mut sum = 0.0;
-                for (ox, oy) in EDGE_SAMPLES {
-                    let sx = x + ox * du[0] + oy * dv[0];
-                    let sy = y + ox * du[1] + oy * dv[1];
-                    if let Some(hit) = nearest_hit(&placed, candidates, sx, sy) {
-                        sum += shade(scene, &placed, &hit, [sx, sy], du, dv);
+        intensity
+            .par_chunks_mut(w)
+            .enumerate()
+            .for_each(|(v, irow)| {
+                for u in 0..w {
+                    let id = ids[v * w + u];
+                    let differs = (u > 0 && ids[v * w + u - 1] != id)
+                        || (u + 1 < w && ids[v * w + u + 1] != id)
+                        || (v > 0 && ids[(v - 1) * w + u] != id)
+                        || (v + 1 < h && ids[(v + 1) * w + u] != id);
+                    if !differs {
+                        continue;
                     }
+                    let i = v * w + u;
+                    let [x, y] = self.rays[i];
+                    if !x.is_finite() {
+                        continue;
+                    }
+                    let (du, dv) = (self.ray_du[i], self.ray_dv[i]);
+                    let candidates = &tile_boxes[(v / TILE) * self.tiles_x + u / TILE];
+                    let mut sum = 0.0;
+                    for (ox, oy) in EDGE_SAMPLES {
+                        let sx = x + ox * du[0] + oy * dv[0];
+                        let sy = y + ox * du[1] + oy * dv[1];
+                        if let Some(hit) = nearest_hit(&placed, candidates, sx, sy) {
+                            sum += shade(scene, &placed, &hit, [sx, sy], du, dv);
+                        }
+                    }
+                    #[allow(clippy::cast_precision_loss)]
+                    let mean = sum / EDGE_SAMPLES.len() as f32;
+                    irow[u] = mean;
                 }
-                #[allow(clippy::cast_precision_loss)]
-                let mean = sum / EDGE_SAMPLES.len() as f32;
-                irow[u] = mean;
-            }
-        });
+            });
     }
 
     /// Per tile, the boxes whose bounding sphere meets the tile's cone of rays.
@@ -285,7 +334,8 @@ fn tile_cone(
     let mut half_angle: f32 = 0.0;
     for &i in &valid {
         // Pad by one pixel of ray motion so edge sub-samples stay inside the cone.
-        let pad = Vector2::new(ray_du[i][0], ray_du[i][1]).norm() + Vector2::new(ray_dv[i][0], ray_dv[i][1]).norm();
+        let pad = Vector2::new(ray_du[i][0], ray_du[i][1]).norm()
+            + Vector2::new(ray_dv[i][0], ray_dv[i][1]).norm();
         let angle = axis.dot(&unit(i)).clamp(-1.0, 1.0).acos() + pad;
         half_angle = half_angle.max(angle);
     }
@@ -298,7 +348,11 @@ fn place_boxes(scene: &Scene, world_from_camera: &Isometry3<f64>) -> Vec<PlacedB
         .iter()
         .map(|b| {
             let box_from_camera = b.world_from_box.inverse() * world_from_camera;
-            let rot = box_from_camera.rotation.to_rotation_matrix().into_inner().cast::<f32>();
+            let rot = box_from_camera
+                .rotation
+                .to_rotation_matrix()
+                .into_inner()
+                .cast::<f32>();
             let camera_in_box = box_from_camera.translation.vector.cast::<f32>();
             let world_rot = b.world_from_box.rotation;
             let mut shade = [0.0; FACES];
@@ -316,7 +370,13 @@ fn place_boxes(scene: &Scene, world_from_camera: &Isometry3<f64>) -> Vec<PlacedB
                 *s = scene.ambient + (1.0 - scene.ambient) * lambert;
             }
             #[allow(clippy::cast_possible_truncation)]
-            PlacedBox { box_from_camera_rot: rot, camera_in_box, half: b.half_extents.cast::<f32>(), inside: b.inside, shade }
+            PlacedBox {
+                box_from_camera_rot: rot,
+                camera_in_box,
+                half: b.half_extents.cast::<f32>(),
+                inside: b.inside,
+                shade,
+            }
         })
         .collect()
 }
@@ -358,9 +418,19 @@ fn nearest_hit(placed: &[PlacedBox], candidates: &[u32], x: f32, y: f32) -> Opti
             continue;
         }
         let candidate = if b.inside {
-            (t_far > MIN_DEPTH).then(|| Hit { t: t_far, box_index: k, axis: far_axis, positive: d[far_axis] > 0.0 })
+            (t_far > MIN_DEPTH).then(|| Hit {
+                t: t_far,
+                box_index: k,
+                axis: far_axis,
+                positive: d[far_axis] > 0.0,
+            })
         } else {
-            (t_near > MIN_DEPTH).then(|| Hit { t: t_near, box_index: k, axis: near_axis, positive: d[near_axis] < 0.0 })
+            (t_near > MIN_DEPTH).then(|| Hit {
+                t: t_near,
+                box_index: k,
+                axis: near_axis,
+                positive: d[near_axis] < 0.0,
+            })
         };
         if let Some(c) = candidate {
             if best.is_none_or(|bh| c.t < bh.t) {
@@ -372,7 +442,14 @@ fn nearest_hit(placed: &[PlacedBox], candidates: &[u32], x: f32, y: f32) -> Opti
 }
 
 #[inline]
-fn shade(scene: &Scene, placed: &[PlacedBox], hit: &Hit, xy: [f32; 2], du: [f32; 2], dv: [f32; 2]) -> f32 {
+fn shade(
+    scene: &Scene,
+    placed: &[PlacedBox],
+    hit: &Hit,
+    xy: [f32; 2],
+    du: [f32; 2],
+    dv: [f32; 2],
+) -> f32 {
     let b = &placed[hit.box_index];
     let face = face_index(hit.axis, hit.positive);
     let material = &scene.boxes[hit.box_index].faces[face];
@@ -406,8 +483,15 @@ mod tests {
     use vo_core::{Distortion, Pinhole};
 
     fn room_scene() -> Scene {
-        let tex: Vec<f32> = (0..64 * 64).map(|i| ((i * 7919) % 97) as f32 / 97.0).collect();
-        let material = FaceMaterial { texture: 0, texels_per_metre: 40.0, offset: [0.0, 0.0], albedo: 1.0 };
+        let tex: Vec<f32> = (0..64 * 64)
+            .map(|i| ((i * 7919) % 97) as f32 / 97.0)
+            .collect();
+        let material = FaceMaterial {
+            texture: 0,
+            texels_per_metre: 40.0,
+            offset: [0.0, 0.0],
+            albedo: 1.0,
+        };
         let room = BoxPrimitive {
             world_from_box: Isometry3::identity(),
             half_extents: Vector3::new(3.0, 3.0, 1.5),
@@ -415,22 +499,40 @@ mod tests {
             faces: [material; FACES],
         };
         let crate_box = BoxPrimitive {
-            world_from_box: Isometry3::from_parts(Translation3::new(2.0, 0.0, -1.0), UnitQuaternion::from_euler_angles(0.0, 0.0, 0.3)),
+            world_from_box: Isometry3::from_parts(
+                Translation3::new(2.0, 0.0, -1.0),
+                UnitQuaternion::from_euler_angles(0.0, 0.0, 0.3),
+            ),
             half_extents: Vector3::new(0.4, 0.4, 0.5),
             inside: false,
             faces: [material; FACES],
         };
-        Scene::new(vec![Texture::new(64, 64, tex).unwrap()], vec![room, crate_box], Vector3::new(0.3, 0.2, 1.0), 0.4).unwrap()
+        Scene::new(
+            vec![Texture::new(64, 64, tex).unwrap()],
+            vec![room, crate_box],
+            Vector3::new(0.3, 0.2, 1.0),
+            0.4,
+        )
+        .unwrap()
     }
 
     fn camera() -> CameraModel {
-        CameraModel::new(Pinhole::new(100.0, 100.0, 79.5, 59.5, 160, 120).unwrap(), Distortion::None).unwrap()
+        CameraModel::new(
+            Pinhole::new(100.0, 100.0, 79.5, 59.5, 160, 120).unwrap(),
+            Distortion::None,
+        )
+        .unwrap()
     }
 
     /// Camera at the room centre looking along +x (camera z = world x, camera y = world −z).
     fn looking_along_x() -> Isometry3<f64> {
-        let rot = nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0));
-        Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_rotation_matrix(&rot))
+        let rot = nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::new(
+            0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0,
+        ));
+        Isometry3::from_parts(
+            Translation3::identity(),
+            UnitQuaternion::from_rotation_matrix(&rot),
+        )
     }
 
     #[test]
@@ -479,6 +581,8 @@ mod tests {
         let r = Renderer::new(camera()).unwrap();
         let mut a = vec![0.0; 10];
         let mut b = vec![0.0; 160 * 120];
-        assert!(r.render_into(&room_scene(), &looking_along_x(), &mut a, &mut b).is_err());
+        assert!(r
+            .render_into(&room_scene(), &looking_along_x(), &mut a, &mut b)
+            .is_err());
     }
 }

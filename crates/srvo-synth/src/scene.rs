@@ -65,12 +65,18 @@ impl Scene {
         ambient: f32,
     ) -> Result<Self> {
         if textures.is_empty() {
-            return Err(SynthError::InvalidTexture { index: 0, reason: "no textures".into() });
+            return Err(SynthError::InvalidTexture {
+                index: 0,
+                reason: "no textures".into(),
+            });
         }
         for (index, b) in boxes.iter().enumerate() {
             let bad = |reason: String| SynthError::InvalidBox { index, reason };
             if !b.half_extents.iter().all(|&h| h.is_finite() && h > 0.0) {
-                return Err(bad(format!("half extents must be positive, got {:?}", b.half_extents)));
+                return Err(bad(format!(
+                    "half extents must be positive, got {:?}",
+                    b.half_extents
+                )));
             }
             let m = b.world_from_box.to_homogeneous();
             if !m.iter().all(|v| v.is_finite()) {
@@ -84,21 +90,28 @@ impl Scene {
                         textures.len()
                     )));
                 }
-                if !(f.texels_per_metre.is_finite() && f.texels_per_metre > 0.0)
-                    || !f.albedo.is_finite()
-                    || !f.offset.iter().all(|v| v.is_finite())
-                {
+                let valid = f.texels_per_metre.is_finite()
+                    && f.texels_per_metre > 0.0
+                    && f.albedo.is_finite()
+                    && f.offset.iter().all(|v| v.is_finite());
+                if !valid {
                     return Err(bad(format!("invalid face material {f:?}")));
                 }
             }
         }
         let norm = light_towards.norm();
-        if !(norm.is_finite() && norm > 0.0) || !(0.0..=1.0).contains(&ambient) {
+        let light_ok = norm.is_finite() && norm > 0.0 && (0.0..=1.0).contains(&ambient);
+        if !light_ok {
             return Err(SynthError::InvalidBox {
                 index: usize::MAX,
                 reason: format!("invalid light {light_towards:?} / ambient {ambient}"),
             });
         }
-        Ok(Self { textures, boxes, light_towards: light_towards / norm, ambient })
+        Ok(Self {
+            textures,
+            boxes,
+            light_towards: light_towards / norm,
+            ambient,
+        })
     }
 }

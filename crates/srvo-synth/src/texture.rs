@@ -26,12 +26,19 @@ impl Texture {
     pub fn new(width: usize, height: usize, data: Vec<f32>) -> Result<Self> {
         let bad = |reason: String| SynthError::InvalidTexture { index: 0, reason };
         if width == 0 || height == 0 || data.len() != width * height {
-            return Err(bad(format!("{} values for a {width}x{height} texture", data.len())));
+            return Err(bad(format!(
+                "{} values for a {width}x{height} texture",
+                data.len()
+            )));
         }
         if !data.iter().all(|v| v.is_finite()) {
             return Err(bad("non-finite texel".into()));
         }
-        let mut levels = vec![Level { width, height, data }];
+        let mut levels = vec![Level {
+            width,
+            height,
+            data,
+        }];
         while let Some(last) = levels.last() {
             if last.width == 1 && last.height == 1 {
                 break;
@@ -118,7 +125,11 @@ fn downsample(src: &Level) -> Level {
             data[y * width + x] = sum / count;
         }
     }
-    Level { width, height, data }
+    Level {
+        width,
+        height,
+        data,
+    }
 }
 
 #[cfg(test)]

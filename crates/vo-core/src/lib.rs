@@ -10,11 +10,22 @@
 #![deny(missing_docs)]
 
 pub mod camera;
+pub mod config;
 pub mod error;
+pub mod geometry;
 pub mod image;
+pub mod pyramid;
 pub mod rectify;
+pub mod residual;
+pub mod select;
+pub mod track;
 
 pub use camera::{CameraModel, Distortion, Pinhole};
 pub use error::VoError;
 pub use image::Image;
 pub use rectify::Rectifier;
+pub use config::{SelectionConfig, TrackerConfig};
+pub use pyramid::{Pyramid, PyramidLevel};
+pub use residual::AffineBrightness;
+pub use select::{select_pixels, SelectedPixel};
+pub use track::{motion_hypotheses, FlowIndicators, Tracker, TrackingPrior, TrackingQuality, TrackingReference, TrackingResult};

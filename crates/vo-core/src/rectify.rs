@@ -79,7 +79,7 @@ impl Rectifier {
             OutputCalibration::Crop => pinhole_from_rect(crop_rect(&input)?, width, height)?,
             OutputCalibration::Full => pinhole_from_rect(full_rect(&input)?, width, height)?,
         };
-        let remap = if matches!(output_is_identity(&input, &output), true) {
+        let remap = if output_is_identity(&input, &output) {
             identity_remap(width, height)
         } else {
             build_remap(&input, &output)

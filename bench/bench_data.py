@@ -1,0 +1,123 @@
+"""Data-layer benchmarks: renderer and degradation throughput, written to bench/results/.
+
+Run: ``python bench/bench_data.py`` (after ``make setup``). Each case reports the median of
+repeated runs on this machine; the renderer is compared with the 20 frames/s target at 640×480
+and the degradation with the time to read the frame it degrades (the I/O baseline in the same
+process), so noisy machines still give a meaningful ratio.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import os
+import platform
+import statistics
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from srvo._srvo import Renderer
+from srvo.data.camera_path import path_for_scene
+from srvo.data.degrade import DegradeConfig, degrade_frame, plan_resize
+from srvo.data.scene import build_scene
+from srvo.data.sequence import Sequence
+from srvo.data.synth import SynthConfig, make_camera, synthesize
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def median_secs(fn: Callable[[], object], repeats: int) -> float:
+    fn()  # warm-up
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--frames", type=int, default=60, help="frames for the end-to-end synth run")
+    args = parser.parse_args()
+    rows: list[dict[str, object]] = []
+
+    for scene_name in ("room", "corridor", "open"):
+        for w, h in ((640, 480), (704, 528), (1280, 1024)):
+            spec = build_scene(scene_name, 0)
+            scene, path = spec.compile(), path_for_scene(spec, 0)
+            renderer = Renderer(make_camera("pinhole", w, h).camera)
+            poses = [path.world_from_camera(0.1 * k) for k in range(8)]
+            k = iter(range(10**9))
+            secs = median_secs(lambda: renderer.render(scene, poses[next(k) % 8]), args.repeats)
+            rows.append({"case": f"render {scene_name} {w}x{h}", "ms": 1e3 * secs, "fps": 1 / secs})
+
+    with tempfile.TemporaryDirectory() as tmp:
+        seq_path = Path(tmp) / "room"
+        summary = synthesize(seq_path, SynthConfig(frames=args.frames, width=640, height=480))
+        rows.append({
+            "case": f"synth to disk room 640x480 ({args.frames} frames, png + depth + gt)",
+            "ms": 1e3 * summary.seconds / args.frames,
+            "fps": args.frames / summary.seconds,
+        })
+        hr_path = Path(tmp) / "hr"
+        synthesize(hr_path, SynthConfig(frames=10, width=1280, height=1024))
+        seq = Sequence(hr_path)
+        read = median_secs(lambda: seq.frame(3), args.repeats)
+        rows.append({"case": "read 1280x1024 png frame (baseline)", "ms": 1e3 * read, "fps": 1 / read})
+        raw = seq.frame(3)
+        for w, h in ((704, 528), (320, 240), (192, 144)):
+            plan = plan_resize(1280, 1024, w, h)
+            cfg = DegradeConfig(w, h, noise=0.004)
+            secs = median_secs(lambda: degrade_frame(plan, raw, cfg, 0), args.repeats)
+            rows.append({
+                "case": f"degrade 1280x1024 -> {w}x{h} + 0.4% S&P",
+                "ms": 1e3 * secs,
+                "fps": 1 / secs,
+                "vs_read": secs / read,
+            })
+
+    stamp = dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    lines = [
+        "# Data-layer benchmarks",
+        "",
+        f"- date: {stamp}",
+        f"- machine: {machine()}",
+        f"- command: `python bench/bench_data.py --repeats {args.repeats} --frames {args.frames}`",
+        "- target: renderer ≥ 20 frames/s at 640x480 (≤ 50 ms/frame)",
+        "",
+        "| case | ms/frame | frames/s | ratio to png read |",
+        "|---|---:|---:|---:|",
+    ]
+    for r in rows:
+        ratio = f"{r['vs_read']:.2f}" if "vs_read" in r else ""
+        lines.append(f"| {r['case']} | {r['ms']:.2f} | {r['fps']:.1f} | {ratio} |")
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "data_benchmarks.md").write_text("\n".join(lines) + "\n")
+    (RESULTS / "data_benchmarks.json").write_text(
+        json.dumps({"date": stamp, "machine": machine(), "rows": rows}, indent=2) + "\n"
+    )
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,707 @@
+//! Frame-to-keyframe direct alignment (DSO's coarse tracker): Levenberg–Marquardt over
+//! SE(3) + affine brightness, coarse to fine, with motion hypotheses and early abort.
+//!
+//! # Maths and conventions
+//! - Unknowns `x = [ρ; ω; a; b]`: a left perturbation `target_from_reference ← exp([ρ; ω]) ·
+//!   target_from_reference` (tangent order of [`crate::geometry`]) and the brightness transfer
+//!   `I_target ≈ a_rel I_reference + b` with `a_rel = e^a · exposure_ratio`.
+//! - Residuals, weights and Jacobians are those of [`crate::residual`] (8-pixel pattern,
+//!   factorised Jacobian).
+//! - Per level: the normal equations `H δ = −g` are damped Marquardt-style, `H_ii ← (1 + λ) H_ii`;
+//!   λ starts at 0.01, halves on an accepted step and quadruples on a rejected one; below
+//!   `λ = 10⁻³` the step is extrapolated by `(10⁻³ / λ)^¼`. A step is accepted when the energy per
+//!   residual term drops. A level stops after its iteration budget (10, 20, 50, … finest first)
+//!   or when the step norm (translation in units of the mean scene depth) falls below
+//!   `convergence_step · 2^level`.
+//! - If more than 60 % of the residuals exceed the cutoff at the start of a level, the cutoff
+//!   doubles (up to 50×) and the level restarts.
+//! - Points per level: level 0 uses the given points; a coarser level averages the inverse
+//!   depths of the points falling into each of its pixels (DSO's pooled depth map, without
+//!   dilation).
+//! - Hypotheses ([`motion_hypotheses`]) are tried in order; one aborts as soon as a level ends
+//!   with an RMSE above 1.5× the best seen at that level, and the search stops once the finest
+//!   RMSE is below 1.5× the previous frame's (or at the first good result without one).
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3, Vector6};
+
+use crate::camera::Pinhole;
+use crate::config::{TrackerConfig, MAX_PYRAMID_LEVELS};
+use crate::error::{Result, VoError};
+use crate::geometry::{exp_se3, scale_pose};
+use crate::pyramid::Pyramid;
+use crate::residual::{
+    accumulate, AffineBrightness, NormalEquations, ReferencePoints, ResidualParams, Vector8, WarpModel,
+};
+
+/// Fewest reference points a tracking call accepts.
+pub const MIN_TRACK_POINTS: usize = 10;
+/// Rotation perturbation of the last-resort hypotheses, radians (DSO: 0.02).
+pub const ROTATION_PERTURBATION: f64 = 0.02;
+/// Keyframe rule: weight of the translational RMS flow (DSO `0.04 · (640 + 480)`).
+pub const KF_SHIFT_WEIGHT_T: f64 = 0.04 * 1120.0;
+/// Keyframe rule: weight of the full (rotation + translation) RMS flow (`0.02 · (640 + 480)`).
+pub const KF_SHIFT_WEIGHT_RT: f64 = 0.02 * 1120.0;
+/// Keyframe rule: weight of `|log a_rel|` (2).
+pub const KF_AFFINE_WEIGHT: f64 = 2.0;
+/// Intensity scale of `b` in the step norm.
+const INTENSITY_SCALE: f64 = 255.0;
+
+/// How a tracking call ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TrackingQuality {
+    /// Converged with enough points and a plausible brightness change.
+    Good,
+    /// Too few points warped inside the target image.
+    TooFewPoints,
+    /// The brightness transfer left its plausible range (`|log a_rel| > 1.5` or `|b| > 200`).
+    AffineOutOfRange,
+    /// The estimate became non-finite.
+    Diverged,
+}
+
+impl TrackingQuality {
+    /// A short lowercase name (`"good"`, `"too_few_points"`, ...).
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Good => "good",
+            Self::TooFewPoints => "too_few_points",
+            Self::AffineOutOfRange => "affine_out_of_range",
+            Self::Diverged => "diverged",
+        }
+    }
+}
+
+/// Optical-flow magnitudes of the estimated motion (DSO's keyframe indicators), RMS over the
+/// level-0 reference points, in level-0 pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FlowIndicators {
+    /// Flow of the translation alone (rotation set to identity).
+    pub translation_px: f64,
+    /// Flow of the full motion.
+    pub rotation_translation_px: f64,
+}
+
+impl FlowIndicators {
+    /// DSO's keyframe score: a new keyframe is due when it exceeds 1.
+    ///
+    /// `score = (w_T · flow_T + w_RT · flow_RT) / (width + height) + w_a · |log a_rel|`.
+    #[must_use]
+    #[allow(clippy::cast_precision_loss)]
+    pub fn keyframe_score(&self, width: usize, height: usize, log_affine: f64) -> f64 {
+        let size = (width + height) as f64;
+        (KF_SHIFT_WEIGHT_T * self.translation_px + KF_SHIFT_WEIGHT_RT * self.rotation_translation_px) / size
+            + KF_AFFINE_WEIGHT * log_affine.abs()
+    }
+}
+
+/// What the tracker returns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackingResult {
+    /// The estimated pose of the target camera relative to the reference.
+    pub target_from_reference: Isometry3<f64>,
+    /// The estimated brightness parameters: `I_target ≈ e^a · exposure_ratio · I_ref + b`.
+    pub affine: AffineBrightness,
+    /// `log a_rel = a + log(exposure_ratio)`.
+    pub log_affine: f64,
+    /// Final robust RMSE per pyramid level, finest first (intensity units).
+    pub rmse_per_level: Vec<f64>,
+    /// LM iterations spent per level, finest first.
+    pub iterations_per_level: Vec<usize>,
+    /// Flow indicators for a keyframe rule.
+    pub flow: FlowIndicators,
+    /// Fraction of level-0 reference points inside the target at the end.
+    pub valid_fraction: f64,
+    /// Fraction of level-0 residuals above the (final) cutoff.
+    pub saturated_fraction: f64,
+    /// Number of motion hypotheses tried.
+    pub hypotheses_tried: usize,
+    /// How the call ended.
+    pub quality: TrackingQuality,
+}
+
+impl TrackingResult {
+    /// Whether tracking succeeded.
+    #[must_use]
+    pub fn is_good(&self) -> bool {
+        self.quality == TrackingQuality::Good
+    }
+}
+
+/// Known context of a tracking call.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackingPrior {
+    /// Initial brightness parameters (the last frame's).
+    pub affine: AffineBrightness,
+    /// `exposure_target / exposure_reference` (1 when unknown).
+    pub exposure_ratio: f64,
+    /// The previous frame's finest RMSE, which ends the hypothesis search early.
+    pub last_rmse: Option<f64>,
+}
+
+impl Default for TrackingPrior {
+    fn default() -> Self {
+        Self { affine: AffineBrightness::default(), exposure_ratio: 1.0, last_rmse: None }
+    }
+}
+
+/// The reference (keyframe) side: its points per pyramid level.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackingReference {
+    cameras: Vec<Pinhole>,
+    levels: Vec<ReferencePoints>,
+    mean_inverse_depth: f64,
+    num_given: usize,
+}
+
+impl TrackingReference {
+    /// Reference points at level-0 pixels `points` (x, y) of `reference` with
+    /// `inverse_depths` (1 / z, z along the optical axis).
+    ///
+    /// Points whose pattern leaves the image are dropped.
+    ///
+    /// # Errors
+    /// [`VoError::InvalidArgument`] for mismatched lengths or points outside the image,
+    /// [`VoError::NonFinite`] for NaN/inf coordinates or a non-finite or non-positive inverse
+    /// depth, [`VoError::TooFewPoints`] when fewer than [`MIN_TRACK_POINTS`] remain.
+    pub fn new(reference: &Pyramid, points: &[[f64; 2]], inverse_depths: &[f64]) -> Result<Self> {
+        if points.len() != inverse_depths.len() {
+            return Err(VoError::InvalidArgument(format!(
+                "{} points but {} inverse depths",
+                points.len(),
+                inverse_depths.len()
+            )));
+        }
+        if let Some(index) = inverse_depths.iter().position(|d| !(d.is_finite() && *d > 0.0)) {
+            return Err(VoError::NonFinite { what: "inverse_depths", index, value: inverse_depths[index] });
+        }
+        if let Some(index) = points.iter().position(|p| !(p[0].is_finite() && p[1].is_finite())) {
+            let p = points[index];
+            return Err(VoError::NonFinite { what: "points", index, value: if p[0].is_finite() { p[1] } else { p[0] } });
+        }
+        let camera = *reference.camera();
+        if let Some(index) = points.iter().position(|p| !camera.contains(nalgebra::Point2::new(p[0], p[1]))) {
+            return Err(VoError::InvalidArgument(format!(
+                "point {index} at ({}, {}) lies outside the {}x{} image",
+                points[index][0], points[index][1], camera.width, camera.height
+            )));
+        }
+        let mut levels = Vec::with_capacity(reference.num_levels());
+        let mut cameras = Vec::with_capacity(reference.num_levels());
+        for (l, level) in reference.levels().iter().enumerate() {
+            let mut set = ReferencePoints::with_capacity(points.len());
+            #[allow(clippy::cast_possible_truncation)]
+            if l == 0 {
+                for (p, &d) in points.iter().zip(inverse_depths) {
+                    set.push_from(level, p[0] as f32, p[1] as f32, d as f32);
+                }
+            } else {
+                let (w, h) = (level.width(), level.height());
+                let mut cells = vec![(0.0f64, 0u32); w * h];
+                let s = 0.5f64.powi(i32::try_from(l).unwrap_or(i32::MAX));
+                for (p, &d) in points.iter().zip(inverse_depths) {
+                    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss, clippy::cast_precision_loss)]
+                    let (x, y) = (
+                        (((p[0] + 0.5) * s - 0.5).round().max(0.0) as usize).min(w - 1),
+                        (((p[1] + 0.5) * s - 0.5).round().max(0.0) as usize).min(h - 1),
+                    );
+                    let cell = &mut cells[y * w + x];
+                    cell.0 += d;
+                    cell.1 += 1;
+                }
+                for (i, &(sum, n)) in cells.iter().enumerate() {
+                    if n > 0 {
+                        #[allow(clippy::cast_precision_loss, clippy::cast_possible_truncation)]
+                        set.push_from(level, (i % w) as f32, (i / w) as f32, (sum / f64::from(n)) as f32);
+                    }
+                }
+            }
+            levels.push(set);
+            cameras.push(*level.camera());
+        }
+        let usable = levels.first().map_or(0, ReferencePoints::len);
+        if usable < MIN_TRACK_POINTS {
+            return Err(VoError::TooFewPoints { valid: usable, total: points.len(), needed: MIN_TRACK_POINTS });
+        }
+        let mean_inverse_depth = levels.first().map_or(1.0, ReferencePoints::mean_inverse_depth);
+        Ok(Self { cameras, levels, mean_inverse_depth, num_given: points.len() })
+    }
+
+    /// Number of points used at level 0.
+    #[must_use]
+    pub fn num_points(&self) -> usize {
+        self.levels.first().map_or(0, ReferencePoints::len)
+    }
+
+    /// Number of points given (some may have been dropped at the border).
+    #[must_use]
+    pub fn num_given(&self) -> usize {
+        self.num_given
+    }
+
+    /// Points per level, finest first.
+    #[must_use]
+    pub fn levels(&self) -> &[ReferencePoints] {
+        &self.levels
+    }
+
+    /// Mean inverse depth of the level-0 points.
+    #[must_use]
+    pub fn mean_inverse_depth(&self) -> f64 {
+        self.mean_inverse_depth
+    }
+}
+
+/// DSO's motion hypotheses for a new frame, in the order they are tried.
+///
+/// `last_from_reference` is the previous frame's pose relative to the reference keyframe and
+/// `last_from_previous` the motion between the two previous frames. Returned poses are
+/// `target_from_reference`: constant velocity, double motion, half motion, zero motion
+/// (target = last frame), zero motion relative to the keyframe, then the 26 rotations by
+/// ±[`ROTATION_PERTURBATION`] around each axis combination applied to constant velocity.
+#[must_use]
+pub fn motion_hypotheses(last_from_reference: &Isometry3<f64>, last_from_previous: &Isometry3<f64>) -> Vec<Isometry3<f64>> {
+    let constant = last_from_previous * last_from_reference;
+    let mut out = vec![
+        constant,
+        last_from_previous * last_from_previous * last_from_reference,
+        scale_pose(last_from_previous, 0.5) * last_from_reference,
+        *last_from_reference,
+        Isometry3::identity(),
+    ];
+    for i in -1i32..=1 {
+        for j in -1i32..=1 {
+            for k in -1i32..=1 {
+                if i == 0 && j == 0 && k == 0 {
+                    continue;
+                }
+                let omega = Vector3::new(f64::from(i), f64::from(j), f64::from(k)) * ROTATION_PERTURBATION;
+                let rotation = Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_scaled_axis(omega));
+                out.push(rotation * constant);
+            }
+        }
+    }
+    out
+}
+
+/// One tracking attempt.
+struct Attempt {
+    result: TrackingResult,
+    aborted: bool,
+}
+
+/// The LM state.
+#[derive(Clone, Copy)]
+struct State {
+    pose: Isometry3<f64>,
+    a: f64,
+    b: f64,
+}
+
+/// The coarse tracker. Holds only its configuration; a call allocates nothing per iteration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tracker {
+    config: TrackerConfig,
+}
+
+impl Tracker {
+    /// A tracker with `config`.
+    ///
+    /// # Errors
+    /// [`VoError::InvalidArgument`] for an invalid configuration.
+    pub fn new(config: TrackerConfig) -> Result<Self> {
+        config.validate()?;
+        Ok(Self { config })
+    }
+
+    /// The configuration.
+    #[must_use]
+    pub fn config(&self) -> &TrackerConfig {
+        &self.config
+    }
+
+    /// Aligns `target` to `reference`, trying `hypotheses` (initial `target_from_reference`
+    /// poses, e.g. from [`motion_hypotheses`]) in order.
+    ///
+    /// Invalid inputs are errors; a tracking failure is a result whose
+    /// [`TrackingResult::quality`] is not [`TrackingQuality::Good`].
+    ///
+    /// # Errors
+    /// [`VoError::InvalidArgument`] for no hypotheses, a non-finite hypothesis or prior, or a
+    /// target whose pyramid does not match the reference camera;
+    /// [`VoError::NotEnoughTexture`] for a blank target image.
+    pub fn track(
+        &self,
+        reference: &TrackingReference,
+        target: &Pyramid,
+        hypotheses: &[Isometry3<f64>],
+        prior: &TrackingPrior,
+    ) -> Result<TrackingResult> {
+        self.check_inputs(reference, target, hypotheses, prior)?;
+        let levels = reference.levels.len().min(MAX_PYRAMID_LEVELS);
+        let mut best_rmse = vec![f64::INFINITY; levels];
+        let mut best: Option<TrackingResult> = None;
+        let mut fallback: Option<TrackingResult> = None;
+        for (tried, hypothesis) in hypotheses.iter().enumerate() {
+            let abort = best.is_some().then_some(best_rmse.as_slice());
+            let attempt = self.track_one(reference, target, hypothesis, prior, abort);
+            let mut result = attempt.result;
+            result.hypotheses_tried = tried + 1;
+            if attempt.aborted {
+                continue;
+            }
+            if result.is_good() {
+                for (b, r) in best_rmse.iter_mut().zip(&result.rmse_per_level) {
+                    *b = b.min(*r);
+                }
+                let finest = result.rmse_per_level.first().copied().unwrap_or(f64::INFINITY);
+                let better = best.as_ref().is_none_or(|b| finest < b.rmse_per_level.first().copied().unwrap_or(f64::INFINITY));
+                if better {
+                    best = Some(result);
+                }
+                let limit = prior.last_rmse.map_or(f64::INFINITY, |r| r * self.config.retrack_threshold);
+                if prior.last_rmse.is_none() || best_rmse.first().is_some_and(|&r| r < limit) {
+                    break;
+                }
+            } else if fallback.is_none() {
+                fallback = Some(result);
+            }
+        }
+        let total = hypotheses.len();
+        let mut out = best.or(fallback).ok_or_else(|| {
+            VoError::NoConvergence(format!("all {total} motion hypotheses aborted"))
+        })?;
+        out.hypotheses_tried = out.hypotheses_tried.max(1);
+        Ok(out)
+    }
+
+    fn check_inputs(
+        &self,
+        reference: &TrackingReference,
+        target: &Pyramid,
+        hypotheses: &[Isometry3<f64>],
+        prior: &TrackingPrior,
+    ) -> Result<()> {
+        if hypotheses.is_empty() {
+            return Err(VoError::InvalidArgument("no motion hypotheses given".into()));
+        }
+        if let Some(i) = hypotheses.iter().position(|h| !h.to_homogeneous().iter().all(|v| v.is_finite())) {
+            return Err(VoError::InvalidArgument(format!("motion hypothesis {i} is not finite")));
+        }
+        if !(prior.exposure_ratio.is_finite() && prior.exposure_ratio > 0.0)
+            || !prior.affine.a.is_finite()
+            || !prior.affine.b.is_finite()
+            || prior.last_rmse.is_some_and(|r| !r.is_finite())
+        {
+            return Err(VoError::InvalidArgument(format!("invalid tracking prior {prior:?}")));
+        }
+        let (rc, tc) = (reference.cameras.first(), target.camera());
+        match rc {
+            Some(rc) if rc.width == tc.width && rc.height == tc.height => {}
+            Some(rc) => {
+                return Err(VoError::SizeMismatch {
+                    expected_width: rc.width,
+                    expected_height: rc.height,
+                    width: tc.width,
+                    height: tc.height,
+                })
+            }
+            None => return Err(VoError::InvalidArgument("empty tracking reference".into())),
+        }
+        if rc != Some(tc) {
+            return Err(VoError::InvalidArgument(format!(
+                "the target camera {tc:?} differs from the reference camera {rc:?}"
+            )));
+        }
+        if target.num_levels() < reference.levels.len() {
+            return Err(VoError::InvalidArgument(format!(
+                "target pyramid has {} levels, the reference {}",
+                target.num_levels(),
+                reference.levels.len()
+            )));
+        }
+        // A blank target has no gradient anywhere: nothing to align to.
+        let textured = target.level(0).map_or(0, |l| l.pixels().iter().filter(|p| p[3] > BLANK_GRADIENT_SQUARED).count());
+        if textured < MIN_TRACK_POINTS {
+            return Err(VoError::NotEnoughTexture { found: textured, needed: MIN_TRACK_POINTS });
+        }
+        Ok(())
+    }
+
+    #[allow(clippy::too_many_lines)]
+    fn track_one(
+        &self,
+        reference: &TrackingReference,
+        target: &Pyramid,
+        initial: &Isometry3<f64>,
+        prior: &TrackingPrior,
+        abort: Option<&[f64]>,
+    ) -> Attempt {
+        let c = &self.config;
+        let levels = reference.levels.len();
+        let mut state = State { pose: *initial, a: prior.affine.a, b: prior.affine.b };
+        let mut rmse_per_level = vec![f64::NAN; levels];
+        let mut iterations_per_level = vec![0; levels];
+        let mut quality = TrackingQuality::Good;
+        let mut last_eq: Option<NormalEquations> = None;
+        let log_ratio = prior.exposure_ratio.ln();
+        let mean_depth_scale = reference.mean_inverse_depth;
+        let mut aborted = false;
+        for l in (0..levels).rev() {
+            let (Some(points), Some(level), Some(camera)) = (reference.levels.get(l), target.level(l), reference.cameras.get(l)) else {
+                continue;
+            };
+            if points.is_empty() {
+                continue;
+            }
+            let evaluate = |s: &State, cutoff: f32| {
+                let model = WarpModel::new(camera, &s.pose, (s.a + log_ratio).exp(), s.b);
+                let params = ResidualParams { huber: c.huber, cutoff, gradient_weight_c2: c.gradient_weight_c2 };
+                accumulate(level, points, &model, &params)
+            };
+            let mut cutoff = c.cutoff;
+            let mut eq = evaluate(&state, cutoff);
+            while eq.num_terms > 0
+                && eq.saturated_fraction() > f64::from(c.saturated_fraction_raise)
+                && cutoff * 2.0 <= c.cutoff * c.max_cutoff_factor
+            {
+                cutoff *= 2.0;
+                eq = evaluate(&state, cutoff);
+            }
+            if eq.num_points < MIN_TRACK_POINTS {
+                quality = TrackingQuality::TooFewPoints;
+                last_eq = Some(eq);
+                break;
+            }
+            let mut lambda = c.lambda_initial;
+            let threshold = c.convergence_step * f64::from(1u32 << l.min(31));
+            let mut iterations = 0;
+            for _ in 0..c.max_iterations.get(l).copied().unwrap_or(0) {
+                iterations += 1;
+                let Some(mut step) = self.solve(&eq, lambda) else {
+                    lambda *= c.lambda_reject;
+                    continue;
+                };
+                if lambda < c.lambda_extrapolation_limit {
+                    step *= (c.lambda_extrapolation_limit / lambda).sqrt().sqrt();
+                }
+                let xi = Vector6::from_fn(|r, _| step[r]);
+                let candidate = State { pose: exp_se3(&xi) * state.pose, a: state.a + step[6], b: state.b + step[7] };
+                let new_eq = evaluate(&candidate, cutoff);
+                if new_eq.num_points >= MIN_TRACK_POINTS && new_eq.mean_energy() < eq.mean_energy() {
+                    state = candidate;
+                    eq = new_eq;
+                    lambda *= c.lambda_accept;
+                } else {
+                    lambda *= c.lambda_reject;
+                }
+                let scaled = Vector8::from_fn(|r, _| match r {
+                    0..=2 => step[r] * mean_depth_scale,
+                    7 => step[r] / INTENSITY_SCALE,
+                    _ => step[r],
+                });
+                if scaled.norm() < threshold {
+                    break;
+                }
+            }
+            rmse_per_level[l] = eq.rmse();
+            iterations_per_level[l] = iterations;
+            last_eq = Some(eq);
+            if !state.pose.to_homogeneous().iter().all(|v| v.is_finite()) || !(state.a.is_finite() && state.b.is_finite()) {
+                quality = TrackingQuality::Diverged;
+                break;
+            }
+            if let Some(best) = abort.and_then(|b| b.get(l)) {
+                if !(eq.rmse() <= c.abort_factor * best) {
+                    aborted = true;
+                    break;
+                }
+            }
+        }
+        let log_affine = state.a + log_ratio;
+        if quality == TrackingQuality::Good && (log_affine.abs() > c.max_log_affine || state.b.abs() > c.max_abs_b) {
+            quality = TrackingQuality::AffineOutOfRange;
+        }
+        let total0 = reference.levels.first().map_or(0, ReferencePoints::len);
+        let (valid_fraction, saturated_fraction) = match last_eq {
+            #[allow(clippy::cast_precision_loss)]
+            Some(eq) if total0 > 0 => (eq.num_points as f64 / total0 as f64, eq.saturated_fraction()),
+            _ => (0.0, 1.0),
+        };
+        if quality == TrackingQuality::Good && valid_fraction < c.min_valid_fraction {
+            quality = TrackingQuality::TooFewPoints;
+        }
+        let flow = reference
+            .levels
+            .first()
+            .zip(reference.cameras.first())
+            .map_or_else(FlowIndicators::default, |(p, cam)| flow_indicators(p, cam, &state.pose));
+        Attempt {
+            result: TrackingResult {
+                target_from_reference: state.pose,
+                affine: AffineBrightness { a: state.a, b: state.b },
+                log_affine,
+                rmse_per_level,
+                iterations_per_level,
+                flow,
+                valid_fraction,
+                saturated_fraction,
+                hypotheses_tried: 1,
+                quality,
+            },
+            aborted,
+        }
+    }
+
+    /// The damped LM step, or `None` when the damped system is not positive definite.
+    fn solve(&self, eq: &NormalEquations, lambda: f64) -> Option<Vector8> {
+        let mut h = eq.hessian;
+        let mut rhs = -eq.gradient;
+        for i in 0..8 {
+            h[(i, i)] *= 1.0 + lambda;
+        }
+        if !self.config.optimize_affine {
+            for i in 6..8 {
+                for j in 0..8 {
+                    h[(i, j)] = 0.0;
+                    h[(j, i)] = 0.0;
+                }
+                h[(i, i)] = 1.0;
+                rhs[i] = 0.0;
+            }
+        }
+        let step = h.cholesky()?.solve(&rhs);
+        step.iter().all(|v| v.is_finite()).then_some(step)
+    }
+}
+
+/// Squared gradient (intensity units² per pixel²) below which a pixel counts as blank.
+const BLANK_GRADIENT_SQUARED: f32 = 1.0;
+
+/// RMS flow of the translation alone and of the full motion over the level-0 points.
+fn flow_indicators(points: &ReferencePoints, camera: &Pinhole, target_from_reference: &Isometry3<f64>) -> FlowIndicators {
+    let full = WarpModel::new(camera, target_from_reference, 1.0, 0.0);
+    let translation_only = WarpModel::new(
+        camera,
+        &Isometry3::from_parts(target_from_reference.translation, UnitQuaternion::identity()),
+        1.0,
+        0.0,
+    );
+    let (mut st, mut srt, mut n) = (0.0f64, 0.0f64, 0usize);
+    for i in 0..points.len() {
+        let Some((u, v, d)) = points.point(i) else { continue };
+        let (tu, tv, tz) = translation_only.warp(u, v, d);
+        let (fu, fv, fz) = full.warp(u, v, d);
+        if tz > 0.0 && fz > 0.0 {
+            st += f64::from((tu - u).powi(2) + (tv - v).powi(2));
+            srt += f64::from((fu - u).powi(2) + (fv - v).powi(2));
+            n += 1;
+        }
+    }
+    if n == 0 {
+        return FlowIndicators::default();
+    }
+    #[allow(clippy::cast_precision_loss)]
+    let n = n as f64;
+    FlowIndicators { translation_px: (st / n).sqrt(), rotation_translation_px: (srt / n).sqrt() }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{log_se3, pose_difference};
+
+    fn camera() -> Pinhole {
+        Pinhole::new(500.0, 500.0, 319.5, 239.5, 640, 480).unwrap()
+    }
+
+    /// A fronto-parallel textured plane at depth 1: the reference image, and the target image
+    /// rendered analytically for `target_from_reference`.
+    fn plane_image(target_from_reference: &Isometry3<f64>) -> Vec<f32> {
+        let cam = camera();
+        let reference_from_target = target_from_reference.inverse();
+        let texture = |x: f64, y: f64| {
+            128.0 + 50.0 * (x * 23.0).sin() * (y * 19.0).cos() + 30.0 * (x * 7.0 + y * 11.0).sin() + 20.0 * (x * 61.0 - y * 47.0).cos()
+        };
+        (0..640 * 480)
+            .map(|i| {
+                let ray = cam.unproject(nalgebra::Point2::new((i % 640) as f64, (i / 640) as f64), 1.0);
+                // Intersect the target ray with the plane z = 1 of the reference frame.
+                let o = reference_from_target.translation.vector;
+                let d = reference_from_target.rotation * ray;
+                let t = (1.0 - o.z) / d.z;
+                let p = o + d * t;
+                texture(p.x, p.y) as f32
+            })
+            .collect()
+    }
+
+    fn setup(truth: &Isometry3<f64>) -> (TrackingReference, Pyramid) {
+        let reference = Pyramid::from_f32(&camera(), &plane_image(&Isometry3::identity())).unwrap();
+        let target = Pyramid::from_f32(&camera(), &plane_image(truth)).unwrap();
+        let sel = crate::select::select_pixels(&reference, &crate::config::SelectionConfig::default()).unwrap();
+        let pts: Vec<[f64; 2]> = sel.iter().map(|s| [f64::from(s.x), f64::from(s.y)]).collect();
+        let depths = vec![1.0; pts.len()];
+        (TrackingReference::new(&reference, &pts, &depths).unwrap(), target)
+    }
+
+    #[test]
+    fn recovers_a_plane_motion() {
+        let truth = exp_se3(&Vector6::new(0.02, -0.01, 0.015, 0.01, -0.008, 0.005));
+        let (reference, target) = setup(&truth);
+        let tracker = Tracker::new(TrackerConfig::default()).unwrap();
+        let r = tracker.track(&reference, &target, &[Isometry3::identity()], &TrackingPrior::default()).unwrap();
+        let (dt, dr) = pose_difference(&r.target_from_reference, &truth);
+        assert!(r.is_good(), "{r:?}");
+        assert!(dt < 1e-3 && dr < 1e-3_f64.to_radians() * 50.0, "dt {dt} dr {dr} {r:?}");
+        assert!(r.flow.rotation_translation_px > 1.0);
+        assert_eq!(r.rmse_per_level.len(), 4);
+    }
+
+    #[test]
+    fn hypotheses_are_ordered_and_complete() {
+        let last = exp_se3(&Vector6::new(0.1, 0.0, 0.0, 0.0, 0.0, 0.0));
+        let motion = exp_se3(&Vector6::new(0.02, 0.0, 0.0, 0.0, 0.01, 0.0));
+        let h = motion_hypotheses(&last, &motion);
+        assert_eq!(h.len(), 5 + 26);
+        let (dt, dr) = pose_difference(&h[0], &(motion * last));
+        assert!(dt < 1e-12 && dr < 1e-12);
+        assert!((log_se3(&(h[2] * last.inverse())) - log_se3(&motion) * 0.5).norm() < 1e-12);
+        assert_eq!(h[4], Isometry3::identity());
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let reference = Pyramid::from_f32(&camera(), &plane_image(&Isometry3::identity())).unwrap();
+        let pts = vec![[100.0, 100.0]; 20];
+        assert!(matches!(
+            TrackingReference::new(&reference, &pts, &[f64::NAN; 20]),
+            Err(VoError::NonFinite { what: "inverse_depths", index: 0, .. })
+        ));
+        assert!(TrackingReference::new(&reference, &pts, &[1.0; 19]).is_err());
+        assert!(TrackingReference::new(&reference, &[[700.0, 1.0]; 20], &[1.0; 20]).is_err());
+        let r = TrackingReference::new(&reference, &pts, &[1.0; 20]).unwrap();
+        let blank = Pyramid::from_f32(&camera(), &vec![50.0; 640 * 480]).unwrap();
+        let tracker = Tracker::new(TrackerConfig::default()).unwrap();
+        assert!(matches!(
+            tracker.track(&r, &blank, &[Isometry3::identity()], &TrackingPrior::default()),
+            Err(VoError::NotEnoughTexture { .. })
+        ));
+        assert!(tracker.track(&r, &reference, &[], &TrackingPrior::default()).is_err());
+        let other = Pinhole::new(500.0, 500.0, 319.5, 239.5, 320, 240).unwrap();
+        let small = Pyramid::from_f32(&other, &vec![50.0; 320 * 240]).unwrap();
+        assert!(matches!(
+            tracker.track(&r, &small, &[Isometry3::identity()], &TrackingPrior::default()),
+            Err(VoError::SizeMismatch { .. })
+        ));
+    }
+
+    #[test]
+    fn keyframe_score_follows_dso() {
+        let f = FlowIndicators { translation_px: 25.0, rotation_translation_px: 0.0 };
+        assert!((f.keyframe_score(640, 480, 0.0) - 1.0).abs() < 1e-12);
+        let g = FlowIndicators { translation_px: 0.0, rotation_translation_px: 50.0 };
+        assert!((g.keyframe_score(640, 480, 0.0) - 1.0).abs() < 1e-12);
+        assert!((FlowIndicators::default().keyframe_score(640, 480, 0.5) - 1.0).abs() < 1e-12);
+    }
+}
