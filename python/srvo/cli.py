@@ -83,16 +83,23 @@ def _run_synth(args: argparse.Namespace) -> int:
 
 
 def _add_degrade(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    from srvo.data.camera_model import PRESETS
     from srvo.data.degrade import ASPECT_RULES
 
     p = sub.add_parser(
-        "degrade", help="downsample and add salt-and-pepper noise (the paper's degradation)"
+        "degrade", help="record a sequence through a low-cost camera model (default: the paper's)"
     )
     p.add_argument("sequence", type=Path, help="source sequence folder")
     p.add_argument("out", type=Path, help="sequence folder to write")
     p.add_argument("--size", type=parse_size, default=(320, 240), help="WxH (default 320x240)")
     p.add_argument(
-        "--noise", type=float, default=0.004, help="salt-and-pepper fraction (default 0.004)"
+        "--camera",
+        choices=tuple(PRESETS),
+        default="paper",
+        help="camera-model preset (default paper)",
+    )
+    p.add_argument(
+        "--noise", type=float, default=None, help="salt-and-pepper fraction (default: the preset's)"
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--aspect", choices=ASPECT_RULES, default="crop")
@@ -107,8 +114,35 @@ def _run_degrade(args: argparse.Namespace) -> int:
     from srvo.data.degrade import DegradeConfig, degrade_sequence
 
     w, h = args.size
-    config = DegradeConfig(w, h, args.noise, args.seed, args.aspect, not args.no_antialias)
+    config = DegradeConfig(
+        w, h, args.noise, args.seed, args.aspect, not args.no_antialias, camera=args.camera
+    )
     print(degrade_sequence(args.sequence, args.out, config, overwrite=args.overwrite))
+    return 0
+
+
+def _add_suite(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    from srvo.data.suites import SUITES
+
+    p = sub.add_parser("suite", help="render and record a named benchmark suite")
+    p.add_argument("name", choices=tuple(SUITES))
+    p.add_argument("out", type=Path, help="folder for the suite")
+    p.add_argument("--frames", type=int, default=None, help="override every sequence's length")
+    p.add_argument("--overwrite", action="store_true")
+    p.set_defaults(func=_run_suite)
+
+
+def _run_suite(args: argparse.Namespace) -> int:
+    from srvo.data.suites import build_suite
+
+    manifest = build_suite(args.name, args.out, frames=args.frames, overwrite=args.overwrite)
+    sequences = manifest["sequences"]
+    assert isinstance(sequences, list)
+    inputs = sum(len(s["inputs"]) for s in sequences)
+    print(
+        f"{args.out}: suite '{args.name}' v{manifest['version']}: {len(sequences)} renders, "
+        f"{inputs} recorded inputs in {manifest['seconds']} s (manifest.json)"
+    )
     return 0
 
 
@@ -182,6 +216,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_demo(sub)
     _add_synth(sub)
     _add_degrade(sub)
+    _add_suite(sub)
     _add_info(sub)
     add_eval_subcommands(sub)
     return parser

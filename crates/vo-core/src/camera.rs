@@ -123,6 +123,18 @@ impl Pinhole {
         self.scaled(s, s, width, height)
     }
 
+    /// The camera of pyramid level `level` (each level halves the image): focal lengths
+    /// scaled by `0.5^level` with the pixel-centre rule `cx_l = (cx + 0.5) / 2^l − 0.5`, size
+    /// `(width >> level, height >> level)`.
+    ///
+    /// # Errors
+    /// [`VoError::InvalidCamera`] when the level would be empty.
+    pub fn level(&self, level: usize) -> Result<Self> {
+        let shift = level.min(63);
+        let s = 0.5_f64.powi(i32::try_from(shift).unwrap_or(i32::MAX));
+        self.scaled(s, s, self.width >> shift, self.height >> shift)
+    }
+
     /// The 3×3 calibration matrix `K`.
     #[must_use]
     pub fn k_matrix(&self) -> Matrix3<f64> {

@@ -59,7 +59,11 @@ impl SelectionConfig {
     /// # Errors
     /// [`VoError::InvalidArgument`] naming the offending field.
     pub fn validate(&self) -> Result<()> {
-        let bad = |what: &str| Err(VoError::InvalidArgument(format!("selection config: {what}, got {self:?}")));
+        let bad = |what: &str| {
+            Err(VoError::InvalidArgument(format!(
+                "selection config: {what}, got {self:?}"
+            )))
+        };
         if self.target_points == 0 {
             return bad("target_points must be positive");
         }
@@ -156,24 +160,38 @@ impl TrackerConfig {
     /// # Errors
     /// [`VoError::InvalidArgument`] naming the offending field.
     pub fn validate(&self) -> Result<()> {
-        let bad = |what: &str| Err(VoError::InvalidArgument(format!("tracker config: {what}, got {self:?}")));
+        let bad = |what: &str| {
+            Err(VoError::InvalidArgument(format!(
+                "tracker config: {what}, got {self:?}"
+            )))
+        };
         let positive = |v: f64| v.is_finite() && v > 0.0;
         if !(positive(f64::from(self.huber)) && positive(f64::from(self.cutoff))) {
             return bad("huber and cutoff must be positive");
         }
-        if !(positive(f64::from(self.max_cutoff_factor)) && positive(f64::from(self.gradient_weight_c2))) {
+        if !(positive(f64::from(self.max_cutoff_factor))
+            && positive(f64::from(self.gradient_weight_c2)))
+        {
             return bad("max_cutoff_factor and gradient_weight_c2 must be positive");
         }
-        if !(positive(self.lambda_initial) && positive(self.lambda_accept) && self.lambda_reject > 1.0) {
+        if !(positive(self.lambda_initial)
+            && positive(self.lambda_accept)
+            && self.lambda_reject > 1.0)
+        {
             return bad("lambda_initial and lambda_accept must be positive, lambda_reject above 1");
         }
         if !(self.convergence_step.is_finite() && self.convergence_step >= 0.0) {
             return bad("convergence_step must be finite and non-negative");
         }
-        if !(positive(self.abort_factor) && positive(self.retrack_threshold) && positive(self.max_log_affine)) {
+        if !(positive(self.abort_factor)
+            && positive(self.retrack_threshold)
+            && positive(self.max_log_affine))
+        {
             return bad("abort_factor, retrack_threshold and max_log_affine must be positive");
         }
-        if !(0.0..=1.0).contains(&self.min_valid_fraction) || !(0.0..=1.0).contains(&self.saturated_fraction_raise) {
+        if !(0.0..=1.0).contains(&self.min_valid_fraction)
+            || !(0.0..=1.0).contains(&self.saturated_fraction_raise)
+        {
             return bad("fractions must be in [0, 1]");
         }
         Ok(())

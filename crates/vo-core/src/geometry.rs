@@ -29,7 +29,9 @@ pub fn so3_left_jacobian(omega: &Vector3<f64>) -> Matrix3<f64> {
         return Matrix3::identity() + w * 0.5 + w * w / 6.0;
     }
     let t2 = theta * theta;
-    Matrix3::identity() + w * ((1.0 - theta.cos()) / t2) + w * w * ((theta - theta.sin()) / (t2 * theta))
+    Matrix3::identity()
+        + w * ((1.0 - theta.cos()) / t2)
+        + w * w * ((theta - theta.sin()) / (t2 * theta))
 }
 
 /// The inverse of [`so3_left_jacobian`].
@@ -78,7 +80,13 @@ pub fn scale_pose(pose: &Isometry3<f64>, s: f64) -> Isometry3<f64> {
 /// in the target camera and the focal lengths of the level; rows are `u` and `v`.
 #[must_use]
 #[inline]
-pub fn projection_jacobian(x: f64, y: f64, inverse_depth: f64, fx: f64, fy: f64) -> SMatrix<f64, 2, 6> {
+pub fn projection_jacobian(
+    x: f64,
+    y: f64,
+    inverse_depth: f64,
+    fx: f64,
+    fy: f64,
+) -> SMatrix<f64, 2, 6> {
     SMatrix::<f64, 2, 6>::new(
         fx * inverse_depth,
         0.0,
@@ -117,7 +125,11 @@ mod tests {
         )
             .prop_map(|(rho, axis, angle)| {
                 let a = Vector3::from(axis);
-                let omega = if a.norm() > 1e-3 { a.normalize() * angle } else { Vector3::zeros() };
+                let omega = if a.norm() > 1e-3 {
+                    a.normalize() * angle
+                } else {
+                    Vector3::zeros()
+                };
                 Vector6::new(rho[0], rho[1], rho[2], omega.x, omega.y, omega.z)
             })
     }
@@ -178,11 +190,26 @@ mod tests {
     #[test]
     fn exp_of_pure_translation_and_rotation() {
         let t = exp_se3(&Vector6::new(1.0, 2.0, 3.0, 0.0, 0.0, 0.0));
-        assert_relative_eq!(t.translation.vector, Vector3::new(1.0, 2.0, 3.0), epsilon = 1e-12);
-        let r = exp_se3(&Vector6::new(0.0, 0.0, 0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2));
+        assert_relative_eq!(
+            t.translation.vector,
+            Vector3::new(1.0, 2.0, 3.0),
+            epsilon = 1e-12
+        );
+        let r = exp_se3(&Vector6::new(
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            std::f64::consts::FRAC_PI_2,
+        ));
         let x = r * nalgebra::Point3::new(1.0, 0.0, 0.0);
         assert_relative_eq!(x.coords, Vector3::new(0.0, 1.0, 0.0), epsilon = 1e-12);
         let half = scale_pose(&exp_se3(&Vector6::new(0.2, 0.0, 0.0, 0.0, 0.1, 0.0)), 2.0);
-        assert_relative_eq!(log_se3(&half), Vector6::new(0.4, 0.0, 0.0, 0.0, 0.2, 0.0), epsilon = 1e-12);
+        assert_relative_eq!(
+            log_se3(&half),
+            Vector6::new(0.4, 0.0, 0.0, 0.0, 0.2, 0.0),
+            epsilon = 1e-12
+        );
     }
 }

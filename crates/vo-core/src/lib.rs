@@ -3,7 +3,9 @@
 //! This crate knows nothing of Python, files or the command line. It holds the camera models
 //! shared by rectification and odometry ([`camera`]), geometric rectification to a pinhole
 //! output ([`rectify`]), a plain row-major image type ([`image`]) and the typed error enum
-//! ([`error`]).
+//! ([`error`]), and the tracking front end: SE(3) helpers ([`geometry`]), image pyramids
+//! ([`pyramid`]), pixel selection ([`select`]), the photometric residual ([`residual`]), the
+//! coarse tracker ([`track`]) and their configuration ([`config`]).
 //!
 //! Pixel convention (DSO's): the centre of pixel `(0, 0)` is at `(0.0, 0.0)`; the image covers
 //! `[-0.5, w - 0.5] × [-0.5, h - 0.5]`.
@@ -28,4 +30,7 @@ pub use config::{SelectionConfig, TrackerConfig};
 pub use pyramid::{Pyramid, PyramidLevel};
 pub use residual::AffineBrightness;
 pub use select::{select_pixels, SelectedPixel};
-pub use track::{motion_hypotheses, FlowIndicators, Tracker, TrackingPrior, TrackingQuality, TrackingReference, TrackingResult};
+pub use track::{
+    motion_hypotheses, FlowIndicators, Tracker, TrackingPrior, TrackingQuality, TrackingReference,
+    TrackingResult,
+};

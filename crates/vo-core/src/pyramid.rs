@@ -86,8 +86,18 @@ impl PyramidLevel {
         let (fx, fy) = (x - ix as f32, y - iy as f32);
         let w = self.camera.width;
         let i = iy * w + ix;
-        let (p00, p10, p01, p11) = (self.data[i], self.data[i + 1], self.data[i + w], self.data[i + w + 1]);
-        let (w00, w10, w01, w11) = ((1.0 - fx) * (1.0 - fy), fx * (1.0 - fy), (1.0 - fx) * fy, fx * fy);
+        let (p00, p10, p01, p11) = (
+            self.data[i],
+            self.data[i + 1],
+            self.data[i + w],
+            self.data[i + w + 1],
+        );
+        let (w00, w10, w01, w11) = (
+            (1.0 - fx) * (1.0 - fy),
+            fx * (1.0 - fy),
+            (1.0 - fx) * fy,
+            fx * fy,
+        );
         let mut out = [0.0; 3];
         for (c, o) in out.iter_mut().enumerate() {
             *o = w00 * p00[c] + w10 * p10[c] + w01 * p01[c] + w11 * p11[c];
@@ -127,7 +137,11 @@ impl Pyramid {
     pub fn from_f32(camera: &Pinhole, image: &[f32]) -> Result<Self> {
         check_size(camera, image.len())?;
         if let Some(index) = image.iter().position(|v| !v.is_finite()) {
-            return Err(VoError::NonFinite { what: "image", index, value: f64::from(image[index]) });
+            return Err(VoError::NonFinite {
+                what: "image",
+                index,
+                value: f64::from(image[index]),
+            });
         }
         Self::build(camera, image.to_vec())
     }
@@ -200,7 +214,11 @@ fn check_size(camera: &Pinhole, len: usize) -> Result<()> {
     if len == camera.width * camera.height {
         Ok(())
     } else {
-        Err(VoError::BadBuffer { len, width: camera.width, height: camera.height })
+        Err(VoError::BadBuffer {
+            len,
+            width: camera.width,
+            height: camera.height,
+        })
     }
 }
 
@@ -241,7 +259,15 @@ mod tests {
     use super::*;
 
     fn camera(w: usize, h: usize) -> Pinhole {
-        Pinhole::new(500.0, 500.0, w as f64 / 2.0 - 0.5, h as f64 / 2.0 - 0.5, w, h).unwrap()
+        Pinhole::new(
+            500.0,
+            500.0,
+            w as f64 / 2.0 - 0.5,
+            h as f64 / 2.0 - 0.5,
+            w,
+            h,
+        )
+        .unwrap()
     }
 
     #[test]
@@ -256,7 +282,9 @@ mod tests {
     #[test]
     fn pyramid_of_a_ramp() {
         let (w, h) = (640, 480);
-        let img: Vec<f32> = (0..w * h).map(|i| (i % w) as f32 * 0.25 + (i / w) as f32 * 0.1).collect();
+        let img: Vec<f32> = (0..w * h)
+            .map(|i| (i % w) as f32 * 0.25 + (i / w) as f32 * 0.1)
+            .collect();
         let p = Pyramid::from_f32(&camera(w, h), &img).unwrap();
         assert_eq!(p.num_levels(), 4);
         let l2 = p.level(2).unwrap();
@@ -281,7 +309,10 @@ mod tests {
             Pyramid::from_u8(&small, &vec![0; 5000]),
             Err(VoError::TooFewPyramidLevels { levels: 1, .. })
         ));
-        assert!(matches!(Pyramid::from_u8(&camera(640, 480), &[0; 10]), Err(VoError::BadBuffer { .. })));
+        assert!(matches!(
+            Pyramid::from_u8(&camera(640, 480), &[0; 10]),
+            Err(VoError::BadBuffer { .. })
+        ));
         let mut img = vec![1.0f32; 640 * 480];
         img[77] = f32::NAN;
         assert!(matches!(

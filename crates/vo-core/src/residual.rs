@@ -32,8 +32,16 @@ use crate::pyramid::PyramidLevel;
 /// Number of pixels in the residual pattern.
 pub const PATTERN_SIZE: usize = 8;
 /// DSO's 8-pixel pattern (`setting_pattern = 8`), offsets `(dx, dy)` in pixels.
-pub const PATTERN: [[f32; 2]; PATTERN_SIZE] =
-    [[0.0, -2.0], [-1.0, -1.0], [1.0, -1.0], [-2.0, 0.0], [0.0, 0.0], [2.0, 0.0], [-1.0, 1.0], [0.0, 2.0]];
+pub const PATTERN: [[f32; 2]; PATTERN_SIZE] = [
+    [0.0, -2.0],
+    [-1.0, -1.0],
+    [1.0, -1.0],
+    [-2.0, 0.0],
+    [0.0, 0.0],
+    [2.0, 0.0],
+    [-1.0, 1.0],
+    [0.0, 2.0],
+];
 /// Index of the `(0, 0)` offset in [`PATTERN`].
 pub const PATTERN_CENTRE: usize = 4;
 /// Largest offset of the pattern, pixels.
@@ -63,7 +71,12 @@ impl AffineBrightness {
     /// `a_ji = e^{a_j − a_i} t_j / t_i`, `b_ji = b_j − a_ji b_i`, so that
     /// `I_j ≈ a_ji I_i + b_ji`.
     #[must_use]
-    pub fn transfer(host: Self, target: Self, exposure_host_secs: f64, exposure_target_secs: f64) -> (f64, f64) {
+    pub fn transfer(
+        host: Self,
+        target: Self,
+        exposure_host_secs: f64,
+        exposure_target_secs: f64,
+    ) -> (f64, f64) {
         let a = (target.a - host.a).exp() * exposure_target_secs / exposure_host_secs;
         (a, target.b - a * host.b)
     }
@@ -122,7 +135,13 @@ impl ReferencePoints {
 
     /// Adds the point at pixel `(u, v)` of `reference` with `inverse_depth`, reading its pattern
     /// intensities; returns `false` (and adds nothing) when the pattern leaves the image.
-    pub fn push_from(&mut self, reference: &PyramidLevel, u: f32, v: f32, inverse_depth: f32) -> bool {
+    pub fn push_from(
+        &mut self,
+        reference: &PyramidLevel,
+        u: f32,
+        v: f32,
+        inverse_depth: f32,
+    ) -> bool {
         let mut colors = [0.0; PATTERN_SIZE];
         for (c, o) in colors.iter_mut().zip(PATTERN) {
             match reference.sample(u + o[0], v + o[1], 0.0) {
@@ -152,7 +171,11 @@ impl ReferencePoints {
     /// Pixel `(u, v)` and inverse depth of point `i`.
     #[must_use]
     pub fn point(&self, i: usize) -> Option<(f32, f32, f32)> {
-        Some((*self.u.get(i)?, *self.v.get(i)?, *self.inverse_depth.get(i)?))
+        Some((
+            *self.u.get(i)?,
+            *self.v.get(i)?,
+            *self.inverse_depth.get(i)?,
+        ))
     }
 
     /// Mean inverse depth (0 for an empty set).
@@ -163,7 +186,11 @@ impl ReferencePoints {
         }
         #[allow(clippy::cast_precision_loss)]
         let n = self.len() as f64;
-        self.inverse_depth.iter().map(|&d| f64::from(d)).sum::<f64>() / n
+        self.inverse_depth
+            .iter()
+            .map(|&d| f64::from(d))
+            .sum::<f64>()
+            / n
     }
 }
 
@@ -185,7 +212,12 @@ impl WarpModel {
     /// transfer `I_t ≈ a_rel I_r + b`.
     #[must_use]
     #[allow(clippy::cast_possible_truncation)]
-    pub fn new(camera: &Pinhole, target_from_reference: &Isometry3<f64>, a_rel: f64, b: f64) -> Self {
+    pub fn new(
+        camera: &Pinhole,
+        target_from_reference: &Isometry3<f64>,
+        a_rel: f64,
+        b: f64,
+    ) -> Self {
         let k = camera.k_matrix();
         let k_inv = nalgebra::Matrix3::new(
             1.0 / camera.fx,
@@ -228,10 +260,22 @@ impl WarpModel {
     /// depth `ρ` and depth ratio `z` (from [`WarpModel::warp`]).
     #[must_use]
     #[inline]
-    pub fn geometric_jacobian(&self, target_u: f32, target_v: f32, inverse_depth: f32, z: f32) -> SMatrix<f64, 2, 6> {
+    pub fn geometric_jacobian(
+        &self,
+        target_u: f32,
+        target_v: f32,
+        inverse_depth: f32,
+        z: f32,
+    ) -> SMatrix<f64, 2, 6> {
         let x = f64::from((target_u - self.cx) / self.fx);
         let y = f64::from((target_v - self.cy) / self.fy);
-        projection_jacobian(x, y, f64::from(inverse_depth / z), f64::from(self.fx), f64::from(self.fy))
+        projection_jacobian(
+            x,
+            y,
+            f64::from(inverse_depth / z),
+            f64::from(self.fx),
+            f64::from(self.fy),
+        )
     }
 }
 
@@ -293,14 +337,19 @@ fn warp_pattern(
     inverse_depth: f32,
     colors: &[f32; PATTERN_SIZE],
     model: &WarpModel,
-) -> Option<([f32; PATTERN_SIZE], [f32; PATTERN_SIZE], [f32; PATTERN_SIZE], (f32, f32, f32))> {
+) -> Option<(
+    [f32; PATTERN_SIZE],
+    [f32; PATTERN_SIZE],
+    [f32; PATTERN_SIZE],
+    (f32, f32, f32),
+)> {
     let mut r = [0.0; PATTERN_SIZE];
     let mut gx = [0.0; PATTERN_SIZE];
     let mut gy = [0.0; PATTERN_SIZE];
     let mut centre = (0.0, 0.0, 0.0);
     for k in 0..PATTERN_SIZE {
         let (tu, tv, z) = model.warp(u + PATTERN[k][0], v + PATTERN[k][1], inverse_depth);
-        if !(z > 0.0) {
+        if z.is_nan() || z <= 0.0 {
             return None;
         }
         let s = target.sample(tu, tv, SAMPLE_MARGIN)?;
@@ -328,9 +377,15 @@ pub fn accumulate(
     let saturated_energy = f64::from(2.0 * k * cutoff - k * k);
     let mut h = [[0.0f64; 8]; 8];
     let mut g = [0.0f64; 8];
-    let (mut energy, mut num_terms, mut num_saturated, mut num_points) = (0.0f64, 0usize, 0usize, 0usize);
+    let (mut energy, mut num_terms, mut num_saturated, mut num_points) =
+        (0.0f64, 0usize, 0usize, 0usize);
     for i in 0..points.len() {
-        let (u, v, rho, colors) = (points.u[i], points.v[i], points.inverse_depth[i], &points.colors[i]);
+        let (u, v, rho, colors) = (
+            points.u[i],
+            points.v[i],
+            points.inverse_depth[i],
+            &points.colors[i],
+        );
         let Some((r, gx, gy, (cu, cv, cz))) = warp_pattern(target, u, v, rho, colors, model) else {
             continue;
         };
@@ -374,7 +429,12 @@ pub fn accumulate(
         let ju: [f64; 6] = std::array::from_fn(|c| jg[(0, c)]);
         let jv: [f64; 6] = std::array::from_fn(|c| jg[(1, c)]);
         let (sxx, sxy, syy) = (f64::from(sxx), f64::from(sxy), f64::from(syy));
-        let (sxa, sya, sxb, syb) = (f64::from(sxa), f64::from(sya), f64::from(sxb), f64::from(syb));
+        let (sxa, sya, sxb, syb) = (
+            f64::from(sxa),
+            f64::from(sya),
+            f64::from(sxb),
+            f64::from(syb),
+        );
         let (sxr, syr) = (f64::from(sxr), f64::from(syr));
         for a in 0..6 {
             // Row a of Jᵀ W ∇I, i.e. Σ w (∇I·J_geo)_a ∇I, in the 2-D gradient basis.
@@ -413,7 +473,11 @@ pub fn linearize_point(
     points: &ReferencePoints,
     i: usize,
     model: &WarpModel,
-) -> Option<([f64; PATTERN_SIZE], [Vector8; PATTERN_SIZE], [f32; PATTERN_SIZE])> {
+) -> Option<(
+    [f64; PATTERN_SIZE],
+    [Vector8; PATTERN_SIZE],
+    [f32; PATTERN_SIZE],
+)> {
     let (u, v, rho) = points.point(i)?;
     let colors = points.colors.get(i)?;
     let (r, gx, gy, (cu, cv, cz)) = warp_pattern(target, u, v, rho, colors, model)?;
@@ -453,17 +517,25 @@ mod tests {
                 20.0 + 0.3 * x + 0.2 * y + 0.0005 * x * y
             })
             .collect();
-        Pyramid::from_f32(&camera(), &img).unwrap().into_levels().swap_remove(0)
+        Pyramid::from_f32(&camera(), &img)
+            .unwrap()
+            .into_levels()
+            .swap_remove(0)
     }
 
     fn textured_image() -> PyramidLevel {
         let img: Vec<f32> = (0..640 * 480)
             .map(|i| {
                 let (x, y) = ((i % 640) as f32, (i / 640) as f32);
-                128.0 + 60.0 * (x * 0.11).sin() * (y * 0.07).cos() + 25.0 * (x * 0.031 - y * 0.043).sin()
+                128.0
+                    + 60.0 * (x * 0.11).sin() * (y * 0.07).cos()
+                    + 25.0 * (x * 0.031 - y * 0.043).sin()
             })
             .collect();
-        Pyramid::from_f32(&camera(), &img).unwrap().into_levels().swap_remove(0)
+        Pyramid::from_f32(&camera(), &img)
+            .unwrap()
+            .into_levels()
+            .swap_remove(0)
     }
 
     fn points(level: &PyramidLevel, n: usize) -> ReferencePoints {
@@ -476,8 +548,17 @@ mod tests {
         p
     }
 
-    fn residuals(target: &PyramidLevel, pts: &ReferencePoints, i: usize, pose: &Isometry3<f64>, a: f64, b: f64) -> [f64; 8] {
-        linearize_point(target, pts, i, &WarpModel::new(&camera(), pose, a.exp(), b)).unwrap().0
+    fn residuals(
+        target: &PyramidLevel,
+        pts: &ReferencePoints,
+        i: usize,
+        pose: &Isometry3<f64>,
+        a: f64,
+        b: f64,
+    ) -> [f64; 8] {
+        linearize_point(target, pts, i, &WarpModel::new(&camera(), pose, a.exp(), b))
+            .unwrap()
+            .0
     }
 
     #[test]
@@ -488,7 +569,13 @@ mod tests {
         let (a, b) = (0.1f64, 3.0f64);
         let h = 1e-3;
         for i in 0..pts.len() {
-            let (r0, jac, g2) = linearize_point(&target, &pts, i, &WarpModel::new(&camera(), &pose, a.exp(), b)).unwrap();
+            let (r0, jac, g2) = linearize_point(
+                &target,
+                &pts,
+                i,
+                &WarpModel::new(&camera(), &pose, a.exp(), b),
+            )
+            .unwrap();
             assert!(r0.iter().all(|r| r.is_finite()));
             for c in 0..8 {
                 let mut d = Vector6::zeros();
@@ -509,9 +596,15 @@ mod tests {
                     let tol = if q == PATTERN_CENTRE || c >= 6 {
                         0.02 + 2e-3 * an.abs()
                     } else {
-                        0.02 + 2e-3 * an.abs() + f64::from(g2[q]).sqrt() * 2.5 * (1.0 + f64::from(pts.point(i).unwrap().2))
+                        0.02 + 2e-3 * an.abs()
+                            + f64::from(g2[q]).sqrt()
+                                * 2.5
+                                * (1.0 + f64::from(pts.point(i).unwrap().2))
                     };
-                    assert!((fd - an).abs() <= tol, "point {i} pixel {q} column {c}: fd {fd} vs {an}");
+                    assert!(
+                        (fd - an).abs() <= tol,
+                        "point {i} pixel {q} column {c}: fd {fd} vs {an}"
+                    );
                 }
             }
         }
@@ -574,7 +667,11 @@ mod tests {
         let target = textured_image();
         let pts = points(&target, 100);
         let model = WarpModel::new(&camera(), &Isometry3::identity(), 1.0, 0.0);
-        let params = ResidualParams { huber: 9.0, cutoff: 20.0, gradient_weight_c2: 2500.0 };
+        let params = ResidualParams {
+            huber: 9.0,
+            cutoff: 20.0,
+            gradient_weight_c2: 2500.0,
+        };
         let eq = accumulate(&target, &pts, &model, &params);
         assert_eq!(eq.num_points, 100);
         assert!(eq.rmse() < 1e-3, "{}", eq.rmse());

@@ -12,7 +12,7 @@
 //!    a `4p` block without any winner to level 2 (× 0.75²); points carry their block factor
 //!    1, 2 or 4.
 //! 3. **Target count.** `p` adapts as `p' = sqrt(n (p + 1)² / n_target) − 1` (stepping at
-//!    least one) while the count is off by more than ×1.25 (too few) or ×4 (too many); a final
+//!    least one) while there are too few points or more than ×4 too many; a final
 //!    seeded subsample keeps exactly `n_target` points when there are more.
 //!
 //! Everything is deterministic: the directions and the subsample come from a seeded xorshift.
@@ -28,8 +28,9 @@ pub const SELECTION_BORDER: usize = 4;
 pub const MIN_SELECTED_POINTS: usize = 10;
 /// Number of random gradient directions.
 const DIRECTIONS: usize = 16;
-/// Adapt the block size when fewer than `target / TOO_FEW_FACTOR` points were found.
-const TOO_FEW_FACTOR: f64 = 1.25;
+/// Adapt the block size when fewer than `target / TOO_FEW_FACTOR` points were found (DSO
+/// tolerates 1.25; 1 makes the count exact whenever the image has the texture for it).
+const TOO_FEW_FACTOR: f64 = 1.0;
 /// Adapt the block size when more than `target · TOO_MANY_FACTOR` points were found.
 const TOO_MANY_FACTOR: f64 = 4.0;
 
@@ -102,7 +103,8 @@ impl ThresholdMap {
                         hist[bin] += 1;
                     }
                 }
-                raw[j * bx + i] = quantile_bin(&hist, config.histogram_quantile) + config.threshold_offset;
+                raw[j * bx + i] =
+                    quantile_bin(&hist, config.histogram_quantile) + config.threshold_offset;
             }
         }
         let mut squared = vec![0.0f32; bx * by];
@@ -123,12 +125,18 @@ impl ThresholdMap {
         let block_of_column = (0..w).map(|x| (x / b) as u32).collect();
         #[allow(clippy::cast_possible_truncation)]
         let block_of_row = (0..h).map(|y| (y / b) as u32).collect();
-        Self { blocks_x: bx, squared, block_of_column, block_of_row }
+        Self {
+            blocks_x: bx,
+            squared,
+            block_of_column,
+            block_of_row,
+        }
     }
 
     #[inline]
     fn at(&self, x: usize, y: usize) -> f32 {
-        self.squared[self.block_of_row[y] as usize * self.blocks_x + self.block_of_column[x] as usize]
+        self.squared
+            [self.block_of_row[y] as usize * self.blocks_x + self.block_of_column[x] as usize]
     }
 }
 
@@ -167,10 +175,17 @@ pub fn select_pixels(pyramid: &Pyramid, config: &SelectionConfig) -> Result<Vec<
     let thresholds = ThresholdMap::new(l0, config);
     #[allow(clippy::cast_precision_loss)]
     let want = config.target_points as f64;
-    #[allow(clippy::cast_precision_loss, clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-    let mut pot = config
-        .initial_block
-        .unwrap_or_else(|| ((l0.width() * l0.height()) as f64 / want).sqrt().floor().max(1.0) as usize);
+    #[allow(
+        clippy::cast_precision_loss,
+        clippy::cast_possible_truncation,
+        clippy::cast_sign_loss
+    )]
+    let mut pot = config.initial_block.unwrap_or_else(|| {
+        ((l0.width() * l0.height()) as f64 / want)
+            .sqrt()
+            .floor()
+            .max(1.0) as usize
+    });
     let mut selected;
     let mut rounds = 0;
     loop {
@@ -193,7 +208,10 @@ pub fn select_pixels(pyramid: &Pyramid, config: &SelectionConfig) -> Result<Vec<
         rounds += 1;
     }
     if selected.len() < MIN_SELECTED_POINTS {
-        return Err(VoError::NotEnoughTexture { found: selected.len(), needed: MIN_SELECTED_POINTS });
+        return Err(VoError::NotEnoughTexture {
+            found: selected.len(),
+            needed: MIN_SELECTED_POINTS,
+        });
     }
     if selected.len() > config.target_points {
         let mut rng = XorShift::new(config.seed ^ 0x5EED);
@@ -276,7 +294,11 @@ fn select_with_block(
                             let dir1 = directions[rng.below(DIRECTIONS)];
                             let rect = (x1, (x1 + p1).min(x2e), y1, (y1 + p1).min(y2e));
                             if let Some((_, x, y)) = best_in(l0, thresholds, 0, 1.0, rect, dir1) {
-                                out.push(SelectedPixel { x: to_u32(x), y: to_u32(y), block_factor: 1 });
+                                out.push(SelectedPixel {
+                                    x: to_u32(x),
+                                    y: to_u32(y),
+                                    block_factor: 1,
+                                });
                                 found2 = true;
                             }
                         }
@@ -284,7 +306,11 @@ fn select_with_block(
                     if !found2 {
                         let rect = (x2.div_ceil(2), x2e / 2, y2.div_ceil(2), y2e / 2);
                         if let Some((_, x, y)) = best_in(l1, thresholds, 1, dw1, rect, dir2) {
-                            out.push(SelectedPixel { x: to_u32(x), y: to_u32(y), block_factor: 2 });
+                            out.push(SelectedPixel {
+                                x: to_u32(x),
+                                y: to_u32(y),
+                                block_factor: 2,
+                            });
                             found2 = true;
                         }
                     }
@@ -294,7 +320,11 @@ fn select_with_block(
             if !found4 {
                 let rect = (x4.div_ceil(4), x4e / 4, y4.div_ceil(4), y4e / 4);
                 if let Some((_, x, y)) = best_in(l2, thresholds, 2, dw2, rect, dir4) {
-                    out.push(SelectedPixel { x: to_u32(x), y: to_u32(y), block_factor: 4 });
+                    out.push(SelectedPixel {
+                        x: to_u32(x),
+                        y: to_u32(y),
+                        block_factor: 4,
+                    });
                 }
             }
         }
@@ -319,7 +349,10 @@ mod tests {
             .map(|i| {
                 let (x, y) = ((i % 640) as f32, (i / 640) as f32);
                 let n = (rng.next() >> 56) as f32 / 8.0;
-                128.0 + 50.0 * (x * 0.21).sin() * (y * 0.17).cos() + 30.0 * (x * 0.05 + y * 0.09).sin() + n
+                128.0
+                    + 50.0 * (x * 0.21).sin() * (y * 0.17).cos()
+                    + 30.0 * (x * 0.05 + y * 0.09).sin()
+                    + n
             })
             .collect()
     }
@@ -333,8 +366,19 @@ mod tests {
         assert_eq!(a.len(), 2000);
         assert_eq!(a, b);
         assert!(a.windows(2).all(|w| (w[0].y, w[0].x) < (w[1].y, w[1].x)));
-        assert!(a.iter().all(|s| (s.x as usize) >= SELECTION_BORDER && (s.x as usize) < 640 - SELECTION_BORDER));
-        let small = select_pixels(&p, &SelectionConfig { target_points: 300, ..config }).unwrap();
+        assert!(
+            a.iter()
+                .all(|s| (s.x as usize) >= SELECTION_BORDER
+                    && (s.x as usize) < 640 - SELECTION_BORDER)
+        );
+        let small = select_pixels(
+            &p,
+            &SelectionConfig {
+                target_points: 300,
+                ..config
+            },
+        )
+        .unwrap();
         assert_eq!(small.len(), 300);
     }
 
@@ -343,7 +387,8 @@ mod tests {
         let p = Pyramid::from_f32(&camera(), &noise_image(2)).unwrap();
         let sel = select_pixels(&p, &SelectionConfig::default()).unwrap();
         let l0 = p.level(0).unwrap();
-        let mean_all: f32 = l0.pixels().iter().map(|q| q[GRAD_SQUARED]).sum::<f32>() / (640.0 * 480.0);
+        let mean_all: f32 =
+            l0.pixels().iter().map(|q| q[GRAD_SQUARED]).sum::<f32>() / (640.0 * 480.0);
         let level1: Vec<_> = sel.iter().filter(|s| s.block_factor == 1).collect();
         let mean_sel: f32 = level1
             .iter()
@@ -360,7 +405,11 @@ mod tests {
         let img: Vec<f32> = (0..640 * 480)
             .map(|i| {
                 let (x, y) = ((i % 640) as f32, (i / 640) as f32);
-                if x < 320.0 { 128.0 + 60.0 * (x * 0.7).sin() * (y * 0.6).cos() } else { 100.0 + 0.02 * x }
+                if x < 320.0 {
+                    128.0 + 60.0 * (x * 0.7).sin() * (y * 0.6).cos()
+                } else {
+                    100.0 + 0.02 * x
+                }
             })
             .collect();
         let p = Pyramid::from_f32(&camera(), &img).unwrap();
@@ -375,7 +424,10 @@ mod tests {
             select_pixels(&p, &SelectionConfig::default()),
             Err(VoError::NotEnoughTexture { found: 0, .. })
         ));
-        let bad = SelectionConfig { target_points: 0, ..SelectionConfig::default() };
+        let bad = SelectionConfig {
+            target_points: 0,
+            ..SelectionConfig::default()
+        };
         assert!(select_pixels(&p, &bad).is_err());
     }
 }

@@ -15,6 +15,10 @@
 //!   `convergence_step · 2^level`.
 //! - If more than 60 % of the residuals exceed the cutoff at the start of a level, the cutoff
 //!   doubles (up to 50×) and the level restarts.
+//! - Deviation from DSO: on the coarsest level the pose is first aligned with `(a, b)` held at
+//!   their initial values, then jointly with them. From a few degrees off, free brightness
+//!   parameters otherwise collapse the contrast (`a → −∞` fits a misaligned image by its mean)
+//!   and the pose loses its signal; the rendered 3 cm / 2° basin tests fail without this.
 //! - Points per level: level 0 uses the given points; a coarser level averages the inverse
 //!   depths of the points falling into each of its pixels (DSO's pooled depth map, without
 //!   dilation).
@@ -30,7 +34,8 @@ use crate::error::{Result, VoError};
 use crate::geometry::{exp_se3, scale_pose};
 use crate::pyramid::Pyramid;
 use crate::residual::{
-    accumulate, AffineBrightness, NormalEquations, ReferencePoints, ResidualParams, Vector8, WarpModel,
+    accumulate, AffineBrightness, NormalEquations, ReferencePoints, ResidualParams, Vector8,
+    WarpModel,
 };
 
 /// Fewest reference points a tracking call accepts.
@@ -90,7 +95,9 @@ impl FlowIndicators {
     #[allow(clippy::cast_precision_loss)]
     pub fn keyframe_score(&self, width: usize, height: usize, log_affine: f64) -> f64 {
         let size = (width + height) as f64;
-        (KF_SHIFT_WEIGHT_T * self.translation_px + KF_SHIFT_WEIGHT_RT * self.rotation_translation_px) / size
+        (KF_SHIFT_WEIGHT_T * self.translation_px
+            + KF_SHIFT_WEIGHT_RT * self.rotation_translation_px)
+            / size
             + KF_AFFINE_WEIGHT * log_affine.abs()
     }
 }
@@ -141,7 +148,11 @@ pub struct TrackingPrior {
 
 impl Default for TrackingPrior {
     fn default() -> Self {
-        Self { affine: AffineBrightness::default(), exposure_ratio: 1.0, last_rmse: None }
+        Self {
+            affine: AffineBrightness::default(),
+            exposure_ratio: 1.0,
+            last_rmse: None,
+        }
     }
 }
 
@@ -172,15 +183,32 @@ impl TrackingReference {
                 inverse_depths.len()
             )));
         }
-        if let Some(index) = inverse_depths.iter().position(|d| !(d.is_finite() && *d > 0.0)) {
-            return Err(VoError::NonFinite { what: "inverse_depths", index, value: inverse_depths[index] });
+        if let Some(index) = inverse_depths
+            .iter()
+            .position(|d| !(d.is_finite() && *d > 0.0))
+        {
+            return Err(VoError::NonFinite {
+                what: "inverse_depths",
+                index,
+                value: inverse_depths[index],
+            });
         }
-        if let Some(index) = points.iter().position(|p| !(p[0].is_finite() && p[1].is_finite())) {
+        if let Some(index) = points
+            .iter()
+            .position(|p| !(p[0].is_finite() && p[1].is_finite()))
+        {
             let p = points[index];
-            return Err(VoError::NonFinite { what: "points", index, value: if p[0].is_finite() { p[1] } else { p[0] } });
+            return Err(VoError::NonFinite {
+                what: "points",
+                index,
+                value: if p[0].is_finite() { p[1] } else { p[0] },
+            });
         }
         let camera = *reference.camera();
-        if let Some(index) = points.iter().position(|p| !camera.contains(nalgebra::Point2::new(p[0], p[1]))) {
+        if let Some(index) = points
+            .iter()
+            .position(|p| !camera.contains(nalgebra::Point2::new(p[0], p[1])))
+        {
             return Err(VoError::InvalidArgument(format!(
                 "point {index} at ({}, {}) lies outside the {}x{} image",
                 points[index][0], points[index][1], camera.width, camera.height
@@ -200,7 +228,11 @@ impl TrackingReference {
                 let mut cells = vec![(0.0f64, 0u32); w * h];
                 let s = 0.5f64.powi(i32::try_from(l).unwrap_or(i32::MAX));
                 for (p, &d) in points.iter().zip(inverse_depths) {
-                    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss, clippy::cast_precision_loss)]
+                    #[allow(
+                        clippy::cast_possible_truncation,
+                        clippy::cast_sign_loss,
+                        clippy::cast_precision_loss
+                    )]
                     let (x, y) = (
                         (((p[0] + 0.5) * s - 0.5).round().max(0.0) as usize).min(w - 1),
                         (((p[1] + 0.5) * s - 0.5).round().max(0.0) as usize).min(h - 1),
@@ -212,7 +244,12 @@ impl TrackingReference {
                 for (i, &(sum, n)) in cells.iter().enumerate() {
                     if n > 0 {
                         #[allow(clippy::cast_precision_loss, clippy::cast_possible_truncation)]
-                        set.push_from(level, (i % w) as f32, (i / w) as f32, (sum / f64::from(n)) as f32);
+                        set.push_from(
+                            level,
+                            (i % w) as f32,
+                            (i / w) as f32,
+                            (sum / f64::from(n)) as f32,
+                        );
                     }
                 }
             }
@@ -221,10 +258,21 @@ impl TrackingReference {
         }
         let usable = levels.first().map_or(0, ReferencePoints::len);
         if usable < MIN_TRACK_POINTS {
-            return Err(VoError::TooFewPoints { valid: usable, total: points.len(), needed: MIN_TRACK_POINTS });
+            return Err(VoError::TooFewPoints {
+                valid: usable,
+                total: points.len(),
+                needed: MIN_TRACK_POINTS,
+            });
         }
-        let mean_inverse_depth = levels.first().map_or(1.0, ReferencePoints::mean_inverse_depth);
-        Ok(Self { cameras, levels, mean_inverse_depth, num_given: points.len() })
+        let mean_inverse_depth = levels
+            .first()
+            .map_or(1.0, ReferencePoints::mean_inverse_depth);
+        Ok(Self {
+            cameras,
+            levels,
+            mean_inverse_depth,
+            num_given: points.len(),
+        })
     }
 
     /// Number of points used at level 0.
@@ -260,7 +308,10 @@ impl TrackingReference {
 /// (target = last frame), zero motion relative to the keyframe, then the 26 rotations by
 /// ±[`ROTATION_PERTURBATION`] around each axis combination applied to constant velocity.
 #[must_use]
-pub fn motion_hypotheses(last_from_reference: &Isometry3<f64>, last_from_previous: &Isometry3<f64>) -> Vec<Isometry3<f64>> {
+pub fn motion_hypotheses(
+    last_from_reference: &Isometry3<f64>,
+    last_from_previous: &Isometry3<f64>,
+) -> Vec<Isometry3<f64>> {
     let constant = last_from_previous * last_from_reference;
     let mut out = vec![
         constant,
@@ -275,8 +326,12 @@ pub fn motion_hypotheses(last_from_reference: &Isometry3<f64>, last_from_previou
                 if i == 0 && j == 0 && k == 0 {
                     continue;
                 }
-                let omega = Vector3::new(f64::from(i), f64::from(j), f64::from(k)) * ROTATION_PERTURBATION;
-                let rotation = Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_scaled_axis(omega));
+                let omega =
+                    Vector3::new(f64::from(i), f64::from(j), f64::from(k)) * ROTATION_PERTURBATION;
+                let rotation = Isometry3::from_parts(
+                    Translation3::identity(),
+                    UnitQuaternion::from_scaled_axis(omega),
+                );
                 out.push(rotation * constant);
             }
         }
@@ -354,12 +409,20 @@ impl Tracker {
                 for (b, r) in best_rmse.iter_mut().zip(&result.rmse_per_level) {
                     *b = b.min(*r);
                 }
-                let finest = result.rmse_per_level.first().copied().unwrap_or(f64::INFINITY);
-                let better = best.as_ref().is_none_or(|b| finest < b.rmse_per_level.first().copied().unwrap_or(f64::INFINITY));
+                let finest = result
+                    .rmse_per_level
+                    .first()
+                    .copied()
+                    .unwrap_or(f64::INFINITY);
+                let better = best.as_ref().is_none_or(|b| {
+                    finest < b.rmse_per_level.first().copied().unwrap_or(f64::INFINITY)
+                });
                 if better {
                     best = Some(result);
                 }
-                let limit = prior.last_rmse.map_or(f64::INFINITY, |r| r * self.config.retrack_threshold);
+                let limit = prior
+                    .last_rmse
+                    .map_or(f64::INFINITY, |r| r * self.config.retrack_threshold);
                 if prior.last_rmse.is_none() || best_rmse.first().is_some_and(|&r| r < limit) {
                     break;
                 }
@@ -383,17 +446,26 @@ impl Tracker {
         prior: &TrackingPrior,
     ) -> Result<()> {
         if hypotheses.is_empty() {
-            return Err(VoError::InvalidArgument("no motion hypotheses given".into()));
+            return Err(VoError::InvalidArgument(
+                "no motion hypotheses given".into(),
+            ));
         }
-        if let Some(i) = hypotheses.iter().position(|h| !h.to_homogeneous().iter().all(|v| v.is_finite())) {
-            return Err(VoError::InvalidArgument(format!("motion hypothesis {i} is not finite")));
+        if let Some(i) = hypotheses
+            .iter()
+            .position(|h| !h.to_homogeneous().iter().all(|v| v.is_finite()))
+        {
+            return Err(VoError::InvalidArgument(format!(
+                "motion hypothesis {i} is not finite"
+            )));
         }
         if !(prior.exposure_ratio.is_finite() && prior.exposure_ratio > 0.0)
             || !prior.affine.a.is_finite()
             || !prior.affine.b.is_finite()
             || prior.last_rmse.is_some_and(|r| !r.is_finite())
         {
-            return Err(VoError::InvalidArgument(format!("invalid tracking prior {prior:?}")));
+            return Err(VoError::InvalidArgument(format!(
+                "invalid tracking prior {prior:?}"
+            )));
         }
         let (rc, tc) = (reference.cameras.first(), target.camera());
         match rc {
@@ -421,9 +493,17 @@ impl Tracker {
             )));
         }
         // A blank target has no gradient anywhere: nothing to align to.
-        let textured = target.level(0).map_or(0, |l| l.pixels().iter().filter(|p| p[3] > BLANK_GRADIENT_SQUARED).count());
+        let textured = target.level(0).map_or(0, |l| {
+            l.pixels()
+                .iter()
+                .filter(|p| p[3] > BLANK_GRADIENT_SQUARED)
+                .count()
+        });
         if textured < MIN_TRACK_POINTS {
-            return Err(VoError::NotEnoughTexture { found: textured, needed: MIN_TRACK_POINTS });
+            return Err(VoError::NotEnoughTexture {
+                found: textured,
+                needed: MIN_TRACK_POINTS,
+            });
         }
         Ok(())
     }
@@ -439,7 +519,11 @@ impl Tracker {
     ) -> Attempt {
         let c = &self.config;
         let levels = reference.levels.len();
-        let mut state = State { pose: *initial, a: prior.affine.a, b: prior.affine.b };
+        let mut state = State {
+            pose: *initial,
+            a: prior.affine.a,
+            b: prior.affine.b,
+        };
         let mut rmse_per_level = vec![f64::NAN; levels];
         let mut iterations_per_level = vec![0; levels];
         let mut quality = TrackingQuality::Good;
@@ -448,7 +532,11 @@ impl Tracker {
         let mean_depth_scale = reference.mean_inverse_depth;
         let mut aborted = false;
         for l in (0..levels).rev() {
-            let (Some(points), Some(level), Some(camera)) = (reference.levels.get(l), target.level(l), reference.cameras.get(l)) else {
+            let (Some(points), Some(level), Some(camera)) = (
+                reference.levels.get(l),
+                target.level(l),
+                reference.cameras.get(l),
+            ) else {
                 continue;
             };
             if points.is_empty() {
@@ -456,7 +544,11 @@ impl Tracker {
             }
             let evaluate = |s: &State, cutoff: f32| {
                 let model = WarpModel::new(camera, &s.pose, (s.a + log_ratio).exp(), s.b);
-                let params = ResidualParams { huber: c.huber, cutoff, gradient_weight_c2: c.gradient_weight_c2 };
+                let params = ResidualParams {
+                    huber: c.huber,
+                    cutoff,
+                    gradient_weight_c2: c.gradient_weight_c2,
+                };
                 accumulate(level, points, &model, &params)
             };
             let mut cutoff = c.cutoff;
@@ -473,41 +565,60 @@ impl Tracker {
                 last_eq = Some(eq);
                 break;
             }
-            let mut lambda = c.lambda_initial;
             let threshold = c.convergence_step * f64::from(1u32 << l.min(31));
+            let budget = c.max_iterations.get(l).copied().unwrap_or(0);
             let mut iterations = 0;
-            for _ in 0..c.max_iterations.get(l).copied().unwrap_or(0) {
-                iterations += 1;
-                let Some(mut step) = self.solve(&eq, lambda) else {
-                    lambda *= c.lambda_reject;
-                    continue;
-                };
-                if lambda < c.lambda_extrapolation_limit {
-                    step *= (c.lambda_extrapolation_limit / lambda).sqrt().sqrt();
-                }
-                let xi = Vector6::from_fn(|r, _| step[r]);
-                let candidate = State { pose: exp_se3(&xi) * state.pose, a: state.a + step[6], b: state.b + step[7] };
-                let new_eq = evaluate(&candidate, cutoff);
-                if new_eq.num_points >= MIN_TRACK_POINTS && new_eq.mean_energy() < eq.mean_energy() {
-                    state = candidate;
-                    eq = new_eq;
-                    lambda *= c.lambda_accept;
-                } else {
-                    lambda *= c.lambda_reject;
-                }
-                let scaled = Vector8::from_fn(|r, _| match r {
-                    0..=2 => step[r] * mean_depth_scale,
-                    7 => step[r] / INTENSITY_SCALE,
-                    _ => step[r],
-                });
-                if scaled.norm() < threshold {
-                    break;
+            // On the coarsest level the pose is first aligned with (a, b) held, then jointly:
+            // far from the optimum, free brightness parameters collapse the contrast
+            // (a → −∞ explains a misaligned image by its mean) and the pose loses its signal.
+            let phases: &[bool] = match (l + 1 == levels, c.optimize_affine) {
+                (true, true) => &[true, false],
+                (false, true) => &[false],
+                (_, false) => &[true],
+            };
+            for &fix_affine in phases {
+                let mut lambda = c.lambda_initial;
+                for _ in 0..budget {
+                    iterations += 1;
+                    let Some(mut step) = solve(&eq, lambda, fix_affine) else {
+                        lambda *= c.lambda_reject;
+                        continue;
+                    };
+                    if lambda < c.lambda_extrapolation_limit {
+                        step *= (c.lambda_extrapolation_limit / lambda).sqrt().sqrt();
+                    }
+                    let xi = Vector6::from_fn(|r, _| step[r]);
+                    let candidate = State {
+                        pose: exp_se3(&xi) * state.pose,
+                        a: state.a + step[6],
+                        b: state.b + step[7],
+                    };
+                    let new_eq = evaluate(&candidate, cutoff);
+                    if new_eq.num_points >= MIN_TRACK_POINTS
+                        && new_eq.mean_energy() < eq.mean_energy()
+                    {
+                        state = candidate;
+                        eq = new_eq;
+                        lambda *= c.lambda_accept;
+                    } else {
+                        lambda *= c.lambda_reject;
+                    }
+                    let scaled = Vector8::from_fn(|r, _| match r {
+                        0..=2 => step[r] * mean_depth_scale,
+                        7 => step[r] / INTENSITY_SCALE,
+                        _ => step[r],
+                    });
+                    if scaled.norm() < threshold {
+                        break;
+                    }
                 }
             }
             rmse_per_level[l] = eq.rmse();
             iterations_per_level[l] = iterations;
             last_eq = Some(eq);
-            if !state.pose.to_homogeneous().iter().all(|v| v.is_finite()) || !(state.a.is_finite() && state.b.is_finite()) {
+            if !state.pose.to_homogeneous().iter().all(|v| v.is_finite())
+                || !(state.a.is_finite() && state.b.is_finite())
+            {
                 quality = TrackingQuality::Diverged;
                 break;
             }
@@ -519,13 +630,18 @@ impl Tracker {
             }
         }
         let log_affine = state.a + log_ratio;
-        if quality == TrackingQuality::Good && (log_affine.abs() > c.max_log_affine || state.b.abs() > c.max_abs_b) {
+        if quality == TrackingQuality::Good
+            && (log_affine.abs() > c.max_log_affine || state.b.abs() > c.max_abs_b)
+        {
             quality = TrackingQuality::AffineOutOfRange;
         }
         let total0 = reference.levels.first().map_or(0, ReferencePoints::len);
         let (valid_fraction, saturated_fraction) = match last_eq {
             #[allow(clippy::cast_precision_loss)]
-            Some(eq) if total0 > 0 => (eq.num_points as f64 / total0 as f64, eq.saturated_fraction()),
+            Some(eq) if total0 > 0 => (
+                eq.num_points as f64 / total0 as f64,
+                eq.saturated_fraction(),
+            ),
             _ => (0.0, 1.0),
         };
         if quality == TrackingQuality::Good && valid_fraction < c.min_valid_fraction {
@@ -535,11 +651,16 @@ impl Tracker {
             .levels
             .first()
             .zip(reference.cameras.first())
-            .map_or_else(FlowIndicators::default, |(p, cam)| flow_indicators(p, cam, &state.pose));
+            .map_or_else(FlowIndicators::default, |(p, cam)| {
+                flow_indicators(p, cam, &state.pose)
+            });
         Attempt {
             result: TrackingResult {
                 target_from_reference: state.pose,
-                affine: AffineBrightness { a: state.a, b: state.b },
+                affine: AffineBrightness {
+                    a: state.a,
+                    b: state.b,
+                },
                 log_affine,
                 rmse_per_level,
                 iterations_per_level,
@@ -552,44 +673,54 @@ impl Tracker {
             aborted,
         }
     }
+}
 
-    /// The damped LM step, or `None` when the damped system is not positive definite.
-    fn solve(&self, eq: &NormalEquations, lambda: f64) -> Option<Vector8> {
-        let mut h = eq.hessian;
-        let mut rhs = -eq.gradient;
-        for i in 0..8 {
-            h[(i, i)] *= 1.0 + lambda;
-        }
-        if !self.config.optimize_affine {
-            for i in 6..8 {
-                for j in 0..8 {
-                    h[(i, j)] = 0.0;
-                    h[(j, i)] = 0.0;
-                }
-                h[(i, i)] = 1.0;
-                rhs[i] = 0.0;
-            }
-        }
-        let step = h.cholesky()?.solve(&rhs);
-        step.iter().all(|v| v.is_finite()).then_some(step)
+/// The damped LM step, or `None` when the damped system is not positive definite. With
+/// `fix_affine` the step leaves `(a, b)` unchanged.
+fn solve(eq: &NormalEquations, lambda: f64, fix_affine: bool) -> Option<Vector8> {
+    let mut h = eq.hessian;
+    let mut rhs = -eq.gradient;
+    for i in 0..8 {
+        h[(i, i)] *= 1.0 + lambda;
     }
+    if fix_affine {
+        for i in 6..8 {
+            for j in 0..8 {
+                h[(i, j)] = 0.0;
+                h[(j, i)] = 0.0;
+            }
+            h[(i, i)] = 1.0;
+            rhs[i] = 0.0;
+        }
+    }
+    let step = h.cholesky()?.solve(&rhs);
+    step.iter().all(|v| v.is_finite()).then_some(step)
 }
 
 /// Squared gradient (intensity units² per pixel²) below which a pixel counts as blank.
 const BLANK_GRADIENT_SQUARED: f32 = 1.0;
 
 /// RMS flow of the translation alone and of the full motion over the level-0 points.
-fn flow_indicators(points: &ReferencePoints, camera: &Pinhole, target_from_reference: &Isometry3<f64>) -> FlowIndicators {
+fn flow_indicators(
+    points: &ReferencePoints,
+    camera: &Pinhole,
+    target_from_reference: &Isometry3<f64>,
+) -> FlowIndicators {
     let full = WarpModel::new(camera, target_from_reference, 1.0, 0.0);
     let translation_only = WarpModel::new(
         camera,
-        &Isometry3::from_parts(target_from_reference.translation, UnitQuaternion::identity()),
+        &Isometry3::from_parts(
+            target_from_reference.translation,
+            UnitQuaternion::identity(),
+        ),
         1.0,
         0.0,
     );
     let (mut st, mut srt, mut n) = (0.0f64, 0.0f64, 0usize);
     for i in 0..points.len() {
-        let Some((u, v, d)) = points.point(i) else { continue };
+        let Some((u, v, d)) = points.point(i) else {
+            continue;
+        };
         let (tu, tv, tz) = translation_only.warp(u, v, d);
         let (fu, fv, fz) = full.warp(u, v, d);
         if tz > 0.0 && fz > 0.0 {
@@ -603,7 +734,10 @@ fn flow_indicators(points: &ReferencePoints, camera: &Pinhole, target_from_refer
     }
     #[allow(clippy::cast_precision_loss)]
     let n = n as f64;
-    FlowIndicators { translation_px: (st / n).sqrt(), rotation_translation_px: (srt / n).sqrt() }
+    FlowIndicators {
+        translation_px: (st / n).sqrt(),
+        rotation_translation_px: (srt / n).sqrt(),
+    }
 }
 
 #[cfg(test)]
@@ -621,11 +755,17 @@ mod tests {
         let cam = camera();
         let reference_from_target = target_from_reference.inverse();
         let texture = |x: f64, y: f64| {
-            128.0 + 50.0 * (x * 23.0).sin() * (y * 19.0).cos() + 30.0 * (x * 7.0 + y * 11.0).sin() + 20.0 * (x * 61.0 - y * 47.0).cos()
+            128.0
+                + 50.0 * (x * 23.0).sin() * (y * 19.0).cos()
+                + 30.0 * (x * 7.0 + y * 11.0).sin()
+                + 20.0 * (x * 61.0 - y * 47.0).cos()
         };
         (0..640 * 480)
             .map(|i| {
-                let ray = cam.unproject(nalgebra::Point2::new((i % 640) as f64, (i / 640) as f64), 1.0);
+                let ray = cam.unproject(
+                    nalgebra::Point2::new((i % 640) as f64, (i / 640) as f64),
+                    1.0,
+                );
                 // Intersect the target ray with the plane z = 1 of the reference frame.
                 let o = reference_from_target.translation.vector;
                 let d = reference_from_target.rotation * ray;
@@ -639,10 +779,18 @@ mod tests {
     fn setup(truth: &Isometry3<f64>) -> (TrackingReference, Pyramid) {
         let reference = Pyramid::from_f32(&camera(), &plane_image(&Isometry3::identity())).unwrap();
         let target = Pyramid::from_f32(&camera(), &plane_image(truth)).unwrap();
-        let sel = crate::select::select_pixels(&reference, &crate::config::SelectionConfig::default()).unwrap();
-        let pts: Vec<[f64; 2]> = sel.iter().map(|s| [f64::from(s.x), f64::from(s.y)]).collect();
+        let sel =
+            crate::select::select_pixels(&reference, &crate::config::SelectionConfig::default())
+                .unwrap();
+        let pts: Vec<[f64; 2]> = sel
+            .iter()
+            .map(|s| [f64::from(s.x), f64::from(s.y)])
+            .collect();
         let depths = vec![1.0; pts.len()];
-        (TrackingReference::new(&reference, &pts, &depths).unwrap(), target)
+        (
+            TrackingReference::new(&reference, &pts, &depths).unwrap(),
+            target,
+        )
     }
 
     #[test]
@@ -650,10 +798,20 @@ mod tests {
         let truth = exp_se3(&Vector6::new(0.02, -0.01, 0.015, 0.01, -0.008, 0.005));
         let (reference, target) = setup(&truth);
         let tracker = Tracker::new(TrackerConfig::default()).unwrap();
-        let r = tracker.track(&reference, &target, &[Isometry3::identity()], &TrackingPrior::default()).unwrap();
+        let r = tracker
+            .track(
+                &reference,
+                &target,
+                &[Isometry3::identity()],
+                &TrackingPrior::default(),
+            )
+            .unwrap();
         let (dt, dr) = pose_difference(&r.target_from_reference, &truth);
         assert!(r.is_good(), "{r:?}");
-        assert!(dt < 1e-3 && dr < 1e-3_f64.to_radians() * 50.0, "dt {dt} dr {dr} {r:?}");
+        assert!(
+            dt < 1e-3 && dr < 1e-3_f64.to_radians() * 50.0,
+            "dt {dt} dr {dr} {r:?}"
+        );
         assert!(r.flow.rotation_translation_px > 1.0);
         assert_eq!(r.rmse_per_level.len(), 4);
     }
@@ -676,7 +834,11 @@ mod tests {
         let pts = vec![[100.0, 100.0]; 20];
         assert!(matches!(
             TrackingReference::new(&reference, &pts, &[f64::NAN; 20]),
-            Err(VoError::NonFinite { what: "inverse_depths", index: 0, .. })
+            Err(VoError::NonFinite {
+                what: "inverse_depths",
+                index: 0,
+                ..
+            })
         ));
         assert!(TrackingReference::new(&reference, &pts, &[1.0; 19]).is_err());
         assert!(TrackingReference::new(&reference, &[[700.0, 1.0]; 20], &[1.0; 20]).is_err());
@@ -684,23 +846,41 @@ mod tests {
         let blank = Pyramid::from_f32(&camera(), &vec![50.0; 640 * 480]).unwrap();
         let tracker = Tracker::new(TrackerConfig::default()).unwrap();
         assert!(matches!(
-            tracker.track(&r, &blank, &[Isometry3::identity()], &TrackingPrior::default()),
+            tracker.track(
+                &r,
+                &blank,
+                &[Isometry3::identity()],
+                &TrackingPrior::default()
+            ),
             Err(VoError::NotEnoughTexture { .. })
         ));
-        assert!(tracker.track(&r, &reference, &[], &TrackingPrior::default()).is_err());
+        assert!(tracker
+            .track(&r, &reference, &[], &TrackingPrior::default())
+            .is_err());
         let other = Pinhole::new(500.0, 500.0, 319.5, 239.5, 320, 240).unwrap();
         let small = Pyramid::from_f32(&other, &vec![50.0; 320 * 240]).unwrap();
         assert!(matches!(
-            tracker.track(&r, &small, &[Isometry3::identity()], &TrackingPrior::default()),
+            tracker.track(
+                &r,
+                &small,
+                &[Isometry3::identity()],
+                &TrackingPrior::default()
+            ),
             Err(VoError::SizeMismatch { .. })
         ));
     }
 
     #[test]
     fn keyframe_score_follows_dso() {
-        let f = FlowIndicators { translation_px: 25.0, rotation_translation_px: 0.0 };
+        let f = FlowIndicators {
+            translation_px: 25.0,
+            rotation_translation_px: 0.0,
+        };
         assert!((f.keyframe_score(640, 480, 0.0) - 1.0).abs() < 1e-12);
-        let g = FlowIndicators { translation_px: 0.0, rotation_translation_px: 50.0 };
+        let g = FlowIndicators {
+            translation_px: 0.0,
+            rotation_translation_px: 50.0,
+        };
         assert!((g.keyframe_score(640, 480, 0.0) - 1.0).abs() < 1e-12);
         assert!((FlowIndicators::default().keyframe_score(640, 480, 0.5) - 1.0).abs() < 1e-12);
     }

@@ -89,8 +89,14 @@ class CameraPath:
         return np.stack([self.world_from_camera(float(t)) for t in times_secs])
 
 
-def path_for_scene(scene: SceneSpec, seed: int, *, speed_mps: float | None = None) -> CameraPath:
-    """A seeded path that stays in ``scene``'s free region."""
+def path_for_scene(
+    scene: SceneSpec, seed: int, *, speed_mps: float | None = None, rotation_scale: float = 1.0
+) -> CameraPath:
+    """A seeded path that stays in ``scene``'s free region.
+
+    ``rotation_scale`` multiplies the yaw, pitch and roll sway (harder sequences rotate more).
+    """
+    k = rotation_scale
     rng = np.random.default_rng([seed, 7])
     p = [float(v) for v in rng.uniform(0, 2 * math.pi, size=5)]
     phases = (p[0], p[1], p[2], p[3], p[4])
@@ -98,12 +104,12 @@ def path_for_scene(scene: SceneSpec, seed: int, *, speed_mps: float | None = Non
     if scene.name == "corridor":
         start = (-scene.length / 2 + 1.5, 0.0, scene.path_centre[2])
         return CameraPath(
-            start, (0.0, 0.0), speed_mps or 0.8, 0.0, (r, 0.1, 0.35, 0.08, 0.05), phases
+            start, (0.0, 0.0), speed_mps or 0.8, 0.0, (r, 0.1, 0.35 * k, 0.08 * k, 0.05 * k), phases
         )
     # Loops look outwards-forward: sideways motion gives the parallax monocular start-up needs.
     speed = speed_mps or (0.5 if scene.name == "room" else 1.2)
     radii = (r * float(rng.uniform(0.9, 1.1)), r * float(rng.uniform(0.7, 0.9)))
     look = -math.radians(float(rng.uniform(50, 70)))
     return CameraPath(
-        scene.path_centre, radii, speed, look, (0.15 * r, 0.1, 0.2, 0.08, 0.05), phases
+        scene.path_centre, radii, speed, look, (0.15 * r, 0.1, 0.2 * k, 0.08 * k, 0.05 * k), phases
     )

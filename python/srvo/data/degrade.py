@@ -1,15 +1,19 @@
-"""``srvo degrade``: the reference paper's degradation of a sequence.
+"""``srvo degrade``: a sequence as a low-cost camera would record it.
 
-Each raw frame is resampled to the target size (see :mod:`srvo.data.resize` for the kernel),
-rounded to 8 bits, and salt-and-pepper noise replaces an exact fraction of its pixels (half with
-0, half with 255). Intrinsics follow the pixel-centre rule ``cx' = (cx + 0.5)·s − 0.5``; times,
-exposures, ground truth and the photometric calibration (vignette resampled) carry over.
+By default this is the reference paper's degradation (the ``paper`` preset of
+:mod:`srvo.data.camera_model`): each raw frame is resampled to the target size (antialiased
+bicubic, see :mod:`srvo.data.resize`), rounded to 8 bits, and salt-and-pepper noise replaces an
+exact fraction of its pixels (half with 0, half with 255). Other presets add motion blur,
+rolling shutter, vignetting, exposure drift, sensor noise, a response curve and JPEG. Intrinsics
+follow the pixel-centre rule ``cx' = (cx + 0.5)·s − 0.5``; times, ground truth and the source's
+photometric calibration carry over (or the camera model's true vignette / response replace it);
+every parameter is recorded in ``degrade.json``.
 
 Aspect ratio: with ``aspect="crop"`` (default) the frame is first centre-cropped to the target
 aspect ratio, so pixels stay square (1280×1024 → crop 1280×960 → ×0.55 → 704×528);
 ``aspect="stretch"`` scales the axes independently.
 
-Noise is drawn per frame from ``default_rng([seed, frame_index])``: the same seed gives the same
+Random stages draw from ``default_rng([seed, frame_index, stage])``: the same seed gives the same
 bytes whatever order or subset of frames is processed.
 """
 
@@ -26,8 +30,11 @@ from numpy.typing import NDArray
 
 from srvo._srvo import Camera
 from srvo.data.camera_file import CameraCalibration
+from srvo.data.camera_model.motion import camera_rays, image_velocity
+from srvo.data.camera_model.pipeline import CameraModel, CropResize, FrameContext
+from srvo.data.camera_model.presets import CameraModelConfig, preset
+from srvo.data.camera_model.sensor import salt_and_pepper
 from srvo.data.photometric import PhotometricCalibration
-from srvo.data.resize import bicubic_resize
 from srvo.data.sequence import Sequence, SequenceWriter
 
 __all__ = [
@@ -41,49 +48,6 @@ __all__ = [
 ]
 
 ASPECT_RULES = ("crop", "stretch")
-
-
-@dataclass(frozen=True)
-class CropResize:
-    """A centre crop followed by a resize.
-
-    Attributes:
-        left: Columns removed on the left.
-        top: Rows removed at the top.
-        crop_width: Width after cropping.
-        crop_height: Height after cropping.
-        width: Final width.
-        height: Final height.
-    """
-
-    left: int
-    top: int
-    crop_width: int
-    crop_height: int
-    width: int
-    height: int
-
-    @property
-    def scale_x(self) -> float:
-        """Horizontal scale of the resize."""
-        return self.width / self.crop_width
-
-    @property
-    def scale_y(self) -> float:
-        """Vertical scale of the resize."""
-        return self.height / self.crop_height
-
-    def apply(self, image: NDArray[np.generic], *, antialias: bool = True) -> NDArray[np.float32]:
-        """Crops and resamples one image (float32 out)."""
-        cropped = image[
-            self.top : self.top + self.crop_height, self.left : self.left + self.crop_width
-        ]
-        return bicubic_resize(cropped, self.width, self.height, antialias=antialias)
-
-    def camera(self, camera: Camera) -> Camera:
-        """The camera of the output images."""
-        cropped = camera.cropped(self.left, self.top, self.crop_width, self.crop_height)
-        return cropped.scaled(self.scale_x, self.scale_y, self.width, self.height)
 
 
 def plan_resize(
@@ -108,51 +72,32 @@ def plan_resize(
     return CropResize(left, top, crop_w, crop_h, width, height)
 
 
-def salt_and_pepper(
-    image: NDArray[np.uint8], fraction: float, rng: np.random.Generator
-) -> tuple[NDArray[np.uint8], NDArray[np.bool_]]:
-    """Sets exactly ``round(fraction·H·W)`` distinct pixels, half to 0 and the rest to 255.
-
-    Returns:
-        The noisy copy and the mask of the replaced pixels.
-
-    Raises:
-        ValueError: ``fraction`` outside ``[0, 1]`` or a non-uint8 image.
-    """
-    if image.dtype != np.uint8:
-        raise ValueError(f"expected a uint8 image, got {image.dtype}")
-    if not 0.0 <= fraction <= 1.0:
-        raise ValueError(f"noise fraction must be in [0, 1], got {fraction}")
-    count = round(fraction * image.size)
-    chosen = rng.choice(image.size, size=count, replace=False)
-    noisy = image.copy()
-    flat = noisy.reshape(-1)
-    flat[chosen[: count // 2]] = 0
-    flat[chosen[count // 2 :]] = 255
-    mask = np.zeros(image.size, dtype=bool)
-    mask[chosen] = True
-    return noisy, mask.reshape(image.shape)
-
-
 @dataclass(frozen=True)
 class DegradeConfig:
     """The degradation.
 
     Attributes:
-        width: Output width.
-        height: Output height.
-        noise: Salt-and-pepper fraction (the paper uses 0.004).
-        seed: Seeds the noise.
+        width: Output (sensor) width.
+        height: Output (sensor) height.
+        noise: Salt-and-pepper fraction; ``None`` keeps the preset's (the paper's 0.004).
+        seed: Seeds every random stage.
         aspect: ``"crop"`` or ``"stretch"``.
-        antialias: Antialias when downscaling.
+        antialias: Antialias the bicubic kernel when downscaling.
+        camera: Camera-model preset (see :data:`srvo.data.camera_model.PRESETS`).
     """
 
     width: int
     height: int
-    noise: float = 0.004
+    noise: float | None = None
     seed: int = 0
     aspect: str = "crop"
     antialias: bool = True
+    camera: str = "paper"
+
+    def camera_model_config(self) -> CameraModelConfig:
+        """The preset with the overrides applied."""
+        config = preset(self.camera)
+        return config if self.noise is None else config.replace(salt_pepper=self.noise)
 
 
 @dataclass(frozen=True)
@@ -163,26 +108,15 @@ class DegradeSummary:
     frames: int
     width: int
     height: int
-    noise: float
+    camera: CameraModelConfig
     seconds: float
 
     def __str__(self) -> str:
         return (
-            f"{self.path}: {self.frames} frames {self.width}x{self.height}, "
-            f"salt-and-pepper {100 * self.noise:.2f} %, in {self.seconds:.2f} s "
-            f"({self.frames / max(self.seconds, 1e-9):.1f} frames/s)"
+            f"{self.path}: {self.frames} frames {self.width}x{self.height}, camera "
+            f"'{self.camera.name}', salt-and-pepper {100 * self.camera.salt_pepper:.2f} %, "
+            f"in {self.seconds:.2f} s ({self.frames / max(self.seconds, 1e-9):.1f} frames/s)"
         )
-
-
-def degrade_frame(
-    plan: CropResize, raw: NDArray[np.uint8], config: DegradeConfig, index: int
-) -> NDArray[np.uint8]:
-    """Degrades one raw frame (resize, round to 8 bits, salt and pepper)."""
-    resized = plan.apply(raw, antialias=config.antialias)
-    image = np.clip(np.rint(resized), 0, 255).astype(np.uint8)
-    if config.noise > 0:
-        image, _ = salt_and_pepper(image, config.noise, np.random.default_rng([config.seed, index]))
-    return image
 
 
 def _output_calibration(plan: CropResize, calibration: CameraCalibration) -> CameraCalibration:
@@ -199,6 +133,53 @@ def _output_calibration(plan: CropResize, calibration: CameraCalibration) -> Cam
     return CameraCalibration(camera, output, out_w, out_h)
 
 
+class _MotionSource:
+    """Image velocities of a rendered sequence, from its depth maps and ground-truth poses."""
+
+    def __init__(self, seq: Sequence) -> None:
+        gt = seq.groundtruth
+        if gt is None:
+            raise ValueError(f"{seq.root}: motion blur needs ground-truth poses (groundtruth.txt)")
+        stamps = seq.timestamps_secs
+        index = np.searchsorted(gt.timestamps_secs, stamps).clip(0, len(gt) - 1)
+        before = (index - 1).clip(0, len(gt) - 1)
+        nearest = np.where(
+            np.abs(gt.timestamps_secs[before] - stamps)
+            < np.abs(gt.timestamps_secs[index] - stamps),
+            before,
+            index,
+        )
+        if np.any(np.abs(gt.timestamps_secs[nearest] - stamps) > 1e-6):
+            raise ValueError(f"{seq.root}: motion blur needs a ground-truth pose for every frame")
+        poses = np.tile(np.eye(4), (len(gt), 1, 1))
+        poses[:, :3, :3] = gt.rotations()
+        poses[:, :3, 3] = gt.positions
+        self.poses = poses[nearest]
+        self.seq = seq
+        self.rays = camera_rays(seq.calibration.camera)
+
+    def velocity(self, i: int) -> NDArray[np.float32]:
+        depth = self.seq.depth(i)
+        if depth is None:
+            raise ValueError(
+                f"{self.seq.root}: motion blur needs depth maps (render with srvo synth)"
+            )
+        n = len(self.seq)
+        a, b = max(i - 1, 0), min(i + 1, n - 1)
+        if a == b:
+            return np.zeros((*depth.shape, 2), np.float32)
+        stamps = self.seq.timestamps_secs
+        return image_velocity(
+            self.seq.calibration.camera,
+            depth,
+            self.poses[i],
+            self.poses[a],
+            self.poses[b],
+            float(stamps[b] - stamps[a]),
+            rays=self.rays,
+        )
+
+
 def degrade_sequence(
     source: str | Path, out: str | Path, config: DegradeConfig, *, overwrite: bool = False
 ) -> DegradeSummary:
@@ -207,20 +188,32 @@ def degrade_sequence(
     Raises:
         FileNotFoundError / SequenceFormatError: ``source`` is missing or malformed.
         FileExistsError: ``out`` exists and ``overwrite`` is false.
-        ValueError: Invalid settings.
+        ValueError: Invalid settings, or a motion stage without depth and poses.
     """
     start = time.perf_counter()
-    if not 0.0 <= config.noise <= 1.0:
-        raise ValueError(f"noise fraction must be in [0, 1], got {config.noise}")
+    camera_config = config.camera_model_config()
     seq = Sequence(source)
     cam = seq.calibration.camera
     plan = plan_resize(cam.width, cam.height, config.width, config.height, config.aspect)
-    vignette = seq.photometric.vignette
-    if vignette is not None:
-        vignette = np.clip(plan.apply(vignette), 1e-6, None)
-        vignette = (vignette / vignette.max()).astype(np.float32)
-    photometric = PhotometricCalibration(seq.photometric.inverse_response, vignette)
     exposures = seq.exposures_ms
+    base_exposure = float(np.median(exposures)) if exposures is not None else 10.0
+    model = CameraModel(
+        camera_config,
+        plan,
+        seed=config.seed,
+        base_exposure_ms=base_exposure,
+        antialias=config.antialias,
+    )
+    motion = _MotionSource(seq) if model.needs_motion else None
+    photometric = model.photometric()
+    if photometric is None and seq.photometric.vignette is not None:
+        # No lens model of our own: the source's calibration, resampled, still describes it.
+        vignette = np.clip(plan.apply(seq.photometric.vignette), 1e-6, None)
+        photometric = PhotometricCalibration(
+            seq.photometric.inverse_response, (vignette / vignette.max()).astype(np.float32)
+        )
+    elif photometric is None and seq.photometric.inverse_response is not None:
+        photometric = PhotometricCalibration(seq.photometric.inverse_response, None)
     with SequenceWriter(
         out,
         _output_calibration(plan, seq.calibration),
@@ -228,17 +221,27 @@ def degrade_sequence(
         overwrite=overwrite,
     ) as writer:
         for i in range(len(seq)):
-            writer.add(
-                degrade_frame(plan, seq.frame(i), config, i),
-                float(seq.timestamps_secs[i]),
-                exposure_ms=None if exposures is None else float(exposures[i]),
-            )
+            t = float(seq.timestamps_secs[i])
+            velocity = motion.velocity(i) if motion is not None else None
+            image, exposure_ms = model.apply(seq.frame(i), FrameContext(i, t, velocity))
+            if (
+                exposures is not None
+                and not model.config.exposure_drift_stops
+                and not model.config.gain_jitter
+            ):
+                exposure_ms = float(exposures[i])  # the source's own exposure carries over
+            writer.add(image, t, exposure_ms=exposure_ms if camera_config.report_exposure else None)
     for name in ("groundtruth.txt", "groundtruthSync.txt"):
         if (seq.root / name).exists():
             shutil.copyfile(seq.root / name, Path(out) / name)
-    record = {"source": str(seq.root), **asdict(config), "crop": asdict(plan)}
+    record = {
+        "source": str(seq.root),
+        **{k: v for k, v in asdict(config).items() if k != "camera"},
+        "camera": asdict(camera_config),
+        "crop": asdict(plan),
+    }
     (Path(out) / "degrade.json").write_text(json.dumps(record, indent=2) + "\n")
     seq.close()
     return DegradeSummary(
-        Path(out), len(seq), config.width, config.height, config.noise, time.perf_counter() - start
+        Path(out), len(seq), config.width, config.height, camera_config, time.perf_counter() - start
     )

@@ -55,6 +55,7 @@ class SynthConfig:
         lens: ``"pinhole"`` or ``"fov"`` (raw frames through TUM monoVO's wide FOV lens,
             rectified by ``camera.txt`` ``crop`` to half the raw size).
         speed_mps: Mean camera speed; ``None`` uses the layout's default.
+        rotation_scale: Multiplies the camera's yaw, pitch and roll sway.
         exposure_ms: Base exposure time.
         exposure_stops: Amplitude, in stops, of a smooth exposure drift (0 = fixed exposure).
         vignette: Vignetting strength ``v`` of ``1 − v·r²`` (r normalised to the half-diagonal).
@@ -70,6 +71,7 @@ class SynthConfig:
     fps: float = 30.0
     lens: str = "pinhole"
     speed_mps: float | None = None
+    rotation_scale: float = 1.0
     exposure_ms: float = 10.0
     exposure_stops: float = 0.0
     vignette: float = 0.0
@@ -92,6 +94,8 @@ class SynthConfig:
             raise ValueError(f"exposure {self.exposure_ms} ms does not fit a {self.fps} fps frame")
         if not 0.0 <= self.vignette < 1.0:
             raise ValueError(f"vignette must be in [0, 1), got {self.vignette}")
+        if not self.rotation_scale >= 0:
+            raise ValueError(f"rotation_scale must be >= 0, got {self.rotation_scale}")
         if self.blur_samples < 1:
             raise ValueError(f"blur_samples must be >= 1, got {self.blur_samples}")
 
@@ -172,7 +176,9 @@ def synthesize(out: str | Path, config: SynthConfig, *, overwrite: bool = False)
         speed = config.speed_mps or 0.8
         corridor_length = max(30.0, speed * times[-1] + 6.0)
     scene_spec = build_scene(config.scene, config.seed, corridor_length=corridor_length)
-    path = path_for_scene(scene_spec, config.seed, speed_mps=config.speed_mps)
+    path = path_for_scene(
+        scene_spec, config.seed, speed_mps=config.speed_mps, rotation_scale=config.rotation_scale
+    )
     path_probe = path
     scene = scene_spec.compile()
     calibration = make_camera(config.lens, config.width, config.height)

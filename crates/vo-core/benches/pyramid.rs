@@ -1,0 +1,24 @@
+//! Pyramid and gradient construction at 640×480 (a rendered frame).
+#![allow(missing_docs, clippy::unwrap_used)]
+
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use std::hint::black_box;
+use vo_core::Pyramid;
+
+fn pyramid(c: &mut Criterion) {
+    let frame = common::render(
+        &common::renderer(),
+        &common::room_scene(),
+        &common::world_from_reference(),
+    );
+    let camera = common::pinhole();
+    c.bench_function("pyramid_gradients_640x480", |b| {
+        b.iter(|| Pyramid::from_f32(&camera, black_box(&frame.intensity)).unwrap());
+    });
+}
+
+criterion_group!(benches, pyramid);
+criterion_main!(benches);

@@ -1,0 +1,164 @@
+"""LR/HR pairs from sequence folders, with the data layer's degradations (numpy only).
+
+HR is the frame at the output size (704×528 by default; other sizes are centre-cropped and
+resampled by :func:`srvo.data.degrade.plan_resize`). LR is HR resampled to the low-resolution
+size with the data layer's antialiased bicubic, rounded to 8 bits, plus salt-and-pepper noise
+(:func:`srvo.data.degrade.degrade_frame`; with a fixed seed this is byte-for-byte what
+``srvo degrade --seed`` writes). The split is by sequence, never by frame: sequences are sorted
+by folder name and every ``holdout_every``-th one (1-based: 5, 10, …, as the paper) is held out.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from srvo.data.degrade import DegradeConfig, degrade_frame, plan_resize
+from srvo.data.sequence import Sequence
+
+__all__ = [
+    "HR_SIZE",
+    "LR_SIZES",
+    "FramePair",
+    "find_sequences",
+    "hr_frame",
+    "iter_test_pairs",
+    "scale_of",
+    "split_sequences",
+    "test_pair",
+]
+
+HR_SIZE = (704, 528)
+"""The paper's output size, ``(width, height)``."""
+LR_SIZES = ((320, 240), (192, 144))
+"""The paper's two low-resolution sizes, ``(width, height)``."""
+PAPER_NOISE = 0.004
+"""The paper's salt-and-pepper fraction."""
+
+
+def scale_of(lr_size: tuple[int, int], hr_size: tuple[int, int] = HR_SIZE) -> Fraction:
+    """The exact scale factor ``hr/lr`` (``11/5`` for 320×240, ``11/3`` for 192×144).
+
+    Raises:
+        ValueError: The two axes have different factors.
+    """
+    sx, sy = Fraction(hr_size[0], lr_size[0]), Fraction(hr_size[1], lr_size[1])
+    if sx != sy:
+        raise ValueError(f"{lr_size} -> {hr_size} scales the axes differently ({sx} vs {sy})")
+    return sx
+
+
+def find_sequences(root: str | Path) -> list[Path]:
+    """Sequence folders (those with a ``times.txt``) at or directly below ``root``, sorted.
+
+    Raises:
+        FileNotFoundError: ``root`` does not exist or holds no sequence.
+    """
+    root = Path(root)
+    if not root.exists():
+        raise FileNotFoundError(f"no such sequence folder: {root}")
+    if (root / "times.txt").exists():
+        return [root]
+    found = sorted(p for p in root.iterdir() if (p / "times.txt").exists())
+    if not found:
+        raise FileNotFoundError(f"no sequence (a folder with times.txt) in {root}")
+    return found
+
+
+def split_sequences(sequences: list[Path], holdout_every: int = 5) -> tuple[list[Path], list[Path]]:
+    """Splits by sequence: every ``holdout_every``-th (1-based) is a test sequence.
+
+    With fewer than ``holdout_every`` sequences the last one is held out, so there is always
+    a test sequence when there are two or more.
+
+    Returns:
+        ``(train, test)``.
+    """
+    ordered = sorted(sequences)
+    test = [s for i, s in enumerate(ordered, 1) if i % holdout_every == 0]
+    if not test and len(ordered) > 1:
+        test = [ordered[-1]]
+    train = [s for s in ordered if s not in test]
+    return train, test
+
+
+def hr_frame(seq: Sequence, index: int, hr_size: tuple[int, int] = HR_SIZE) -> NDArray[np.uint8]:
+    """Frame ``index`` of ``seq`` at the HR size (as stored when it already has that size)."""
+    raw = seq.frame(index)
+    if raw.shape == (hr_size[1], hr_size[0]):
+        return raw
+    cam = seq.calibration.camera
+    plan = plan_resize(cam.width, cam.height, *hr_size)
+    return np.clip(np.rint(plan.apply(raw)), 0, 255).astype(np.uint8)
+
+
+@dataclass(frozen=True)
+class FramePair:
+    """One held-out frame: the noisy LR input and the HR ground truth (both uint8).
+
+    Attributes:
+        sequence: Sequence folder name.
+        index: Frame index.
+        lr: Noisy low-resolution frame ``(h, w)``.
+        hr: Ground truth ``(H, W)``.
+    """
+
+    sequence: str
+    index: int
+    lr: NDArray[np.uint8]
+    hr: NDArray[np.uint8]
+
+
+def test_pair(
+    hr: NDArray[np.uint8],
+    lr_size: tuple[int, int],
+    *,
+    noise: float = PAPER_NOISE,
+    seed: int = 0,
+    index: int = 0,
+) -> NDArray[np.uint8]:
+    """The degraded LR frame for ``hr``: exactly :func:`srvo.data.degrade.degrade_frame`."""
+    h, w = hr.shape
+    plan = plan_resize(w, h, *lr_size)
+    return degrade_frame(plan, hr, DegradeConfig(lr_size[0], lr_size[1], noise, seed), index)
+
+
+def iter_test_pairs(
+    sequences: list[Path],
+    lr_size: tuple[int, int],
+    *,
+    hr_size: tuple[int, int] = HR_SIZE,
+    noise: float = PAPER_NOISE,
+    seed: int = 0,
+    frames_per_sequence: int | None = None,
+) -> Iterator[FramePair]:
+    """Deterministic LR/HR pairs for evaluation (noise from ``default_rng([seed, index])``).
+
+    Args:
+        sequences: Sequence folders.
+        lr_size: ``(width, height)`` of the LR frames.
+        hr_size: ``(width, height)`` of the ground truth.
+        noise: Salt-and-pepper fraction.
+        seed: Noise seed.
+        frames_per_sequence: Use this many frames spread evenly over each sequence (all if
+            ``None``).
+    """
+    for root in sequences:
+        seq = Sequence(root)
+        try:
+            n = len(seq)
+            if frames_per_sequence is None or frames_per_sequence >= n:
+                indices = list(range(n))
+            else:
+                indices = sorted({int(i) for i in np.linspace(0, n - 1, frames_per_sequence)})
+            for i in indices:
+                hr = hr_frame(seq, i, hr_size)
+                lr = test_pair(hr, lr_size, noise=noise, seed=seed, index=i)
+                yield FramePair(Path(root).name, i, lr, hr)
+        finally:
+            seq.close()
