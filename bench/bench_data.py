@@ -19,11 +19,10 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-import numpy as np
-
-from srvo._srvo import Renderer
+from srvo._srvo import Renderer, Scene
+from srvo.data.camera_model import CameraModel, FrameContext, preset
 from srvo.data.camera_path import path_for_scene
-from srvo.data.degrade import DegradeConfig, degrade_frame, plan_resize
+from srvo.data.degrade import plan_resize
 from srvo.data.scene import build_scene
 from srvo.data.sequence import Sequence
 from srvo.data.synth import SynthConfig, make_camera, synthesize
@@ -41,6 +40,16 @@ def median_secs(fn: Callable[[], object], repeats: int) -> float:
     return statistics.median(times)
 
 
+def render_secs(renderer: Renderer, scene: Scene, poses: list[np.ndarray], repeats: int) -> float:
+    """Median time of one render, cycling through ``poses``."""
+    times = []
+    for k in range(repeats + 1):
+        start = time.perf_counter()
+        renderer.render(scene, poses[k % len(poses)])
+        times.append(time.perf_counter() - start)
+    return statistics.median(times[1:])  # the first is a warm-up
+
+
 def machine() -> str:
     cpu = platform.processor() or platform.machine()
     try:
@@ -56,7 +65,9 @@ def machine() -> str:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=20)
-    parser.add_argument("--frames", type=int, default=60, help="frames for the end-to-end synth run")
+    parser.add_argument(
+        "--frames", type=int, default=60, help="frames for the end-to-end synth run"
+    )
     args = parser.parse_args()
     rows: list[dict[str, object]] = []
 
@@ -66,36 +77,40 @@ def main() -> int:
             scene, path = spec.compile(), path_for_scene(spec, 0)
             renderer = Renderer(make_camera("pinhole", w, h).camera)
             poses = [path.world_from_camera(0.1 * k) for k in range(8)]
-            k = iter(range(10**9))
-            secs = median_secs(lambda: renderer.render(scene, poses[next(k) % 8]), args.repeats)
+            secs = render_secs(renderer, scene, poses, args.repeats)
             rows.append({"case": f"render {scene_name} {w}x{h}", "ms": 1e3 * secs, "fps": 1 / secs})
 
     with tempfile.TemporaryDirectory() as tmp:
         seq_path = Path(tmp) / "room"
         summary = synthesize(seq_path, SynthConfig(frames=args.frames, width=640, height=480))
-        rows.append({
-            "case": f"synth to disk room 640x480 ({args.frames} frames, png + depth + gt)",
-            "ms": 1e3 * summary.seconds / args.frames,
-            "fps": args.frames / summary.seconds,
-        })
+        rows.append(
+            {
+                "case": f"synth to disk room 640x480 ({args.frames} frames, png + depth + gt)",
+                "ms": 1e3 * summary.seconds / args.frames,
+                "fps": args.frames / summary.seconds,
+            }
+        )
         hr_path = Path(tmp) / "hr"
         synthesize(hr_path, SynthConfig(frames=10, width=1280, height=1024))
         seq = Sequence(hr_path)
         read = median_secs(lambda: seq.frame(3), args.repeats)
-        rows.append({"case": "read 1280x1024 png frame (baseline)", "ms": 1e3 * read, "fps": 1 / read})
+        rows.append(
+            {"case": "read 1280x1024 png frame (baseline)", "ms": 1e3 * read, "fps": 1 / read}
+        )
         raw = seq.frame(3)
         for w, h in ((704, 528), (320, 240), (192, 144)):
-            plan = plan_resize(1280, 1024, w, h)
-            cfg = DegradeConfig(w, h, noise=0.004)
-            secs = median_secs(lambda: degrade_frame(plan, raw, cfg, 0), args.repeats)
-            rows.append({
-                "case": f"degrade 1280x1024 -> {w}x{h} + 0.4% S&P",
-                "ms": 1e3 * secs,
-                "fps": 1 / secs,
-                "vs_read": secs / read,
-            })
+            model = CameraModel(preset("paper"), plan_resize(1280, 1024, w, h), seed=0)
+            secs = median_secs(lambda m=model: m.apply(raw, FrameContext(0, 0.0)), args.repeats)
+            rows.append(
+                {
+                    "case": f"degrade 1280x1024 -> {w}x{h} + 0.4% S&P",
+                    "ms": 1e3 * secs,
+                    "fps": 1 / secs,
+                    "vs_read": secs / read,
+                }
+            )
 
-    stamp = dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    stamp = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
     lines = [
         "# Data-layer benchmarks",
         "",

@@ -206,6 +206,7 @@ def _run_demo(args: argparse.Namespace) -> int:
 def _parser() -> argparse.ArgumentParser:
     from srvo import __version__
     from srvo.eval.cli import add_eval_subcommands
+    from srvo.sr.cli import add_sr_subcommands
 
     parser = argparse.ArgumentParser(
         prog="srvo", description=__doc__.splitlines()[0] if __doc__ else None
@@ -219,6 +220,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_suite(sub)
     _add_info(sub)
     add_eval_subcommands(sub)
+    add_sr_subcommands(sub)
     return parser
 
 

@@ -10,6 +10,7 @@ mod camera;
 mod errors;
 mod rectify;
 mod render;
+mod track;
 
 use pyo3::prelude::*;
 
@@ -22,5 +23,10 @@ fn _srvo(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<rectify::Rectifier>()?;
     m.add_class::<render::Scene>()?;
     m.add_class::<render::Renderer>()?;
+    m.add_function(wrap_pyfunction!(track::build_pyramid, m)?)?;
+    m.add_function(wrap_pyfunction!(track::select_pixels, m)?)?;
+    m.add_function(wrap_pyfunction!(track::motion_hypotheses, m)?)?;
+    m.add_class::<track::Tracker>()?;
+    m.add_class::<track::TrackingResult>()?;
     Ok(())
 }

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 __all__ = ["PRESETS", "RESIZE_KERNELS", "CameraModelConfig", "preset"]
 
 RESIZE_KERNELS = ("bicubic", "area")
-"""``bicubic``: antialiased bicubic (the paper's); ``area``: box integration over each sensor pixel."""
+"""``bicubic``: antialiased bicubic (the paper's); ``area``: box integration per sensor pixel."""
 
 
 @dataclass(frozen=True)

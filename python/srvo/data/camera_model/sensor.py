@@ -27,7 +27,7 @@ _POISSON_EXACT_BELOW = 50.0  # electrons
 
 
 def vignette_factor(width: int, height: int, strength: float) -> NDArray[np.float32]:
-    """``1 − v·r²`` at the pixel centres, ``r`` the distance from the centre over the half-diagonal."""
+    """``1 − v·r²`` at pixel centres, ``r`` the distance from the centre over the half-diagonal."""
     half_diagonal = 0.5 * math.hypot(width, height)
     u = (np.arange(width, dtype=np.float64) - (width - 1) / 2) / half_diagonal
     v = (np.arange(height, dtype=np.float64) - (height - 1) / 2) / half_diagonal

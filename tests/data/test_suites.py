@@ -1,0 +1,54 @@
+"""Benchmark suites: definitions, deterministic builds, manifests."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from srvo.data.sequence import Sequence
+from srvo.data.suites import SUITES, build_suite, suite
+
+
+def test_definitions_cover_what_the_experiments_need() -> None:
+    for name in ("ideal", "paper", "hard"):
+        seqs = suite(name).sequences
+        assert len({s.scene for s in seqs}) >= 2
+        assert len({s.seed for s in seqs}) >= 2
+    assert {(s.width, s.height) for s in suite("ideal").sequences} == {(640, 480), (704, 528)}
+    paper_inputs = {
+        (i.width, i.height, i.preset) for s in suite("paper").sequences for i in s.inputs
+    }
+    assert paper_inputs == {(320, 240, "paper"), (192, 144, "paper")}
+    hard = suite("hard").sequences
+    assert all(s.speed_mps == 1.0 and s.rotation_scale > 1 for s in hard)
+    assert {i.preset for s in hard for i in s.inputs} == {"vignette", "mild"}
+    names = [s.name for s in SUITES["paper"].sequences]
+    assert len(names) == len(set(names))
+    with pytest.raises(ValueError, match="unknown suite"):
+        suite("huge")
+
+
+def test_tiny_suite_builds_deterministically(tmp_path: Path) -> None:
+    manifest = build_suite("tiny", tmp_path / "a")
+    build_suite("tiny", tmp_path / "b")
+    assert (tmp_path / "a" / "manifest.json").read_bytes() == (
+        tmp_path / "b" / "manifest.json"
+    ).read_bytes()
+    on_disk = json.loads((tmp_path / "a" / "manifest.json").read_text())
+    assert on_disk["suite"] == "tiny" and on_disk["version"] == manifest["version"]
+    for entry in on_disk["sequences"]:
+        gt = Sequence(tmp_path / "a" / entry["groundtruth"])
+        assert len(gt) == entry["frames"]
+        for recorded in entry["inputs"]:
+            seq = Sequence(tmp_path / "a" / recorded["path"])
+            assert seq.frame(0).shape == (recorded["height"], recorded["width"])
+            other = Sequence(tmp_path / "b" / recorded["path"])
+            for i in range(len(seq)):
+                assert (seq.frame(i) == other.frame(i)).all()
+    assert json.loads((tmp_path / "a" / "timings.json").read_text())["total"] > 0
+    with pytest.raises(FileExistsError):
+        build_suite("tiny", tmp_path / "a")
+    short = build_suite("tiny", tmp_path / "short", frames=3)
+    assert short["frames_override"] == 3
