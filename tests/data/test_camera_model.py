@@ -75,8 +75,8 @@ def test_image_velocity_of_a_translating_camera_before_a_plane() -> None:
     before[0, 3], after[0, 3] = -speed * dt / 2, speed * dt / 2
     velocity = image_velocity(camera, depth, now, before, after, dt)
     # A camera moving right sees the plane move left at f·V/Z px/s.
-    assert np.allclose(velocity[..., 0], -100.0 * speed / 4.0, rtol=1e-6)
-    assert np.allclose(velocity[..., 1], 0.0, atol=1e-6)
+    assert np.allclose(velocity[..., 0], -100.0 * speed / 4.0, rtol=1e-4)  # float32 planes
+    assert np.allclose(velocity[..., 1], 0.0, atol=1e-3)
 
 
 def test_vignetting_and_exposure_factors_are_exact() -> None:

@@ -36,28 +36,35 @@ def camera_rays(camera: Camera) -> NDArray[np.float64]:
     return np.concatenate([xy, np.ones((xy.shape[0], 1))], axis=1)
 
 
-def _transform(a_from_b: NDArray[np.float64], points: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``a_from_b · points`` for ``(N, 3)`` points, column by column: an ``(N, 3) @ (3, 3)`` matmul
-    goes through BLAS with a tiny inner dimension and is ~50× slower here."""
-    r, t = a_from_b[:3, :3], a_from_b[:3, 3]
-    x, y, z = points[:, 0], points[:, 1], points[:, 2]
-    return np.stack([r[i, 0] * x + r[i, 1] * y + r[i, 2] * z + t[i] for i in range(3)], axis=1)
+def _pixels_in(
+    camera: Camera,
+    other_from_camera: NDArray[np.float64],
+    x: NDArray[np.float32],
+    y: NDArray[np.float32],
+    z: NDArray[np.float32],
+) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """Pixels of the points ``(x, y, z)`` (camera frame, one plane each) seen from ``other``.
 
-
-def _project(camera: Camera, points: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Projection; the pinhole case in numpy (4× faster than a per-point call for whole images)."""
+    Plane by plane in float32: an ``(N, 3) @ (3, 3)`` matmul goes through BLAS with a tiny inner
+    dimension and is ~50× slower here; the pinhole projection stays in numpy too.
+    """
+    r = other_from_camera[:3, :3].astype(np.float32)
+    t = other_from_camera[:3, 3].astype(np.float32)
+    xo = r[0, 0] * x + r[0, 1] * y + r[0, 2] * z + t[0]
+    yo = r[1, 0] * x + r[1, 1] * y + r[1, 2] * z + t[1]
+    zo = r[2, 0] * x + r[2, 1] * y + r[2, 2] * z + t[2]
     if camera.distortion != "none":
-        return camera.project(points)
-    z = points[:, 2]
+        uv = camera.project(
+            np.stack([xo.ravel(), yo.ravel(), zo.ravel()], axis=1).astype(np.float64)
+        )
+        return uv[:, 0].reshape(x.shape).astype(np.float32), uv[:, 1].reshape(x.shape).astype(
+            np.float32
+        )
     with np.errstate(divide="ignore", invalid="ignore"):
-        inv_z = np.where(z > 0, 1.0 / z, np.nan)
-    return np.stack(
-        [
-            camera.fx * points[:, 0] * inv_z + camera.cx,
-            camera.fy * points[:, 1] * inv_z + camera.cy,
-        ],
-        axis=1,
-    )
+        inv_z = np.where(zo > 0, np.float32(1.0) / zo, np.float32(np.nan))
+    return np.float32(camera.fx) * xo * inv_z + np.float32(camera.cx), np.float32(
+        camera.fy
+    ) * yo * inv_z + np.float32(camera.cy)
 
 
 def image_velocity(
@@ -89,15 +96,20 @@ def image_velocity(
         raise ValueError(f"dt_secs must be positive, got {dt_secs}")
     if rays is None:
         rays = camera_rays(camera)
-    z = np.where(np.isfinite(depth), depth, _FAR_DEPTH).astype(np.float64).ravel()
-    points = rays * z[:, None]
-    pixels = []
-    for world_from_other in (world_from_before, world_from_after):
-        other_from_camera = np.linalg.inv(world_from_other) @ world_from_camera
-        pixels.append(_project(camera, _transform(other_from_camera, points)))
-    velocity = (pixels[1] - pixels[0]) / dt_secs
+    shape = (camera.height, camera.width)
+    z = np.where(np.isfinite(depth), depth, np.float32(_FAR_DEPTH)).astype(np.float32)
+    x = rays[:, 0].reshape(shape).astype(np.float32) * z
+    y = rays[:, 1].reshape(shape).astype(np.float32) * z
+    (u0, v0), (u1, v1) = (
+        _pixels_in(camera, np.linalg.inv(pose) @ world_from_camera, x, y, z)
+        for pose in (world_from_before, world_from_after)
+    )
+    velocity = np.empty((*shape, 2), np.float32)
+    inv_dt = np.float32(1.0 / dt_secs)
+    velocity[..., 0] = (u1 - u0) * inv_dt
+    velocity[..., 1] = (v1 - v0) * inv_dt
     velocity[~np.isfinite(velocity)] = 0.0
-    return velocity.reshape(camera.height, camera.width, 2).astype(np.float32)
+    return velocity
 
 
 def blur_and_shutter(
