@@ -14,7 +14,12 @@ __all__ = [
     "Renderer",
     "Scene",
     "SrvoError",
+    "Tracker",
+    "TrackingResult",
     "__version__",
+    "build_pyramid",
+    "motion_hypotheses",
+    "select_pixels",
 ]
 
 class SrvoError(Exception):
@@ -106,3 +111,83 @@ class Renderer:
     def render(
         self, scene: Scene, world_from_camera: NDArray[np.float64]
     ) -> tuple[NDArray[np.float32], NDArray[np.float32]]: ...
+
+def build_pyramid(
+    image: NDArray[np.uint8] | NDArray[np.float32], camera: Camera
+) -> list[NDArray[np.float32]]:
+    """The image pyramid (DSO's level rule): one ``(H_l, W_l, 4)`` float32 array per level,
+    finest first, holding ``(I, dI/dx, dI/dy, |grad I|^2)`` in 0-255 units. The arrays own the
+    Rust buffers (moved, not copied)."""
+
+def select_pixels(
+    image: NDArray[np.uint8] | NDArray[np.float32],
+    camera: Camera,
+    *,
+    target_points: int = 2000,
+    threshold_offset: float = 7.0,
+    seed: int = 3141592,
+) -> tuple[NDArray[np.float64], NDArray[np.uint8]]:
+    """DSO's gradient-threshold pixel selection: ``(N, 2)`` pixel coordinates ``(x, y)`` in
+    raster order and ``(N,)`` block factors 1/2/4. Raises ``SrvoError`` on a blank image."""
+
+def motion_hypotheses(
+    last_from_reference: NDArray[np.float64], last_from_previous: NDArray[np.float64]
+) -> list[NDArray[np.float64]]:
+    """DSO's 31 motion hypotheses as 4x4 ``target_from_reference`` arrays, in trial order."""
+
+@final
+class TrackingResult:
+    """The result of one tracking call."""
+
+    @property
+    def target_from_reference(self) -> NDArray[np.float64]: ...
+    @property
+    def affine(self) -> tuple[float, float]: ...
+    @property
+    def log_affine(self) -> float: ...
+    @property
+    def rmse_per_level(self) -> list[float]: ...
+    @property
+    def iterations_per_level(self) -> list[int]: ...
+    @property
+    def flow_translation_px(self) -> float: ...
+    @property
+    def flow_rotation_translation_px(self) -> float: ...
+    @property
+    def valid_fraction(self) -> float: ...
+    @property
+    def saturated_fraction(self) -> float: ...
+    @property
+    def hypotheses_tried(self) -> int: ...
+    @property
+    def quality(self) -> str: ...
+    @property
+    def is_good(self) -> bool: ...
+    def keyframe_score(self) -> float: ...
+
+@final
+class Tracker:
+    """DSO's coarse tracker: SE(3) + affine direct alignment, coarse to fine."""
+
+    def __new__(
+        cls,
+        camera: Camera,
+        *,
+        optimize_affine: bool = True,
+        huber: float = 9.0,
+        cutoff: float = 20.0,
+        max_iterations: Sequence[int] | None = None,
+    ) -> Tracker: ...
+    def track(
+        self,
+        reference_image: NDArray[np.uint8] | NDArray[np.float32],
+        points: NDArray[np.float64],
+        inverse_depths: NDArray[np.float64],
+        target_image: NDArray[np.uint8] | NDArray[np.float32],
+        *,
+        initial: NDArray[np.float64] | None = None,
+        hypotheses: Sequence[NDArray[np.float64]] | None = None,
+        affine: tuple[float, float] = ...,
+        exposure_ratio: float = 1.0,
+        last_rmse: float | None = None,
+    ) -> TrackingResult: ...

@@ -7,7 +7,7 @@
 //! face. Texture footprints come from exact ray differentials:
 //! `∂P/∂u = t (∂d/∂u − d (n·∂d/∂u)/(n·d))`.
 
-use nalgebra::{Isometry3, Matrix3, Point2, Vector2, Vector3};
+use nalgebra::{Isometry3, Matrix3, Point2, Point3, Vector2, Vector3};
 use rayon::prelude::*;
 use vo_core::CameraModel;
 
@@ -276,7 +276,9 @@ impl Renderer {
             .boxes
             .iter()
             .map(|b| {
-                let c = camera_from_world * b.world_from_box.translation.vector;
+                // A point, not a vector: the box centre must be translated too.
+                let c =
+                    (camera_from_world * Point3::from(b.world_from_box.translation.vector)).coords;
                 #[allow(clippy::cast_possible_truncation)]
                 (c.cast::<f32>(), b.half_extents.norm() as f32, b.inside)
             })
@@ -550,15 +552,24 @@ mod tests {
     fn culling_does_not_change_the_image() {
         let r = Renderer::new(camera()).unwrap();
         let scene = room_scene();
-        let pose = looking_along_x();
+        // Off-centre and turned, so a culling bug that ignores the camera position shows.
+        let turn = UnitQuaternion::from_euler_angles(0.0, 0.0, -0.4);
+        let pose =
+            Isometry3::from_parts(Translation3::new(-1.2, 0.9, 0.3), turn) * looking_along_x();
         let culled = r.render(&scene, &pose);
         let placed = place_boxes(&scene, &pose);
         let all: Vec<u32> = (0..scene.boxes.len() as u32).collect();
-        for i in (0..160 * 120).step_by(37) {
+        let mut crate_pixels = 0;
+        for i in 0..160 * 120 {
             let [x, y] = r.rays[i];
             let hit = nearest_hit(&placed, &all, x, y).unwrap();
-            assert!((hit.t - culled.depth[i]).abs() < 1e-6);
+            assert!((hit.t - culled.depth[i]).abs() < 1e-6, "pixel {i}");
+            crate_pixels += usize::from(hit.box_index == 1);
         }
+        assert!(
+            crate_pixels > 100,
+            "the crate must be in view ({crate_pixels} pixels)"
+        );
     }
 
     #[test]

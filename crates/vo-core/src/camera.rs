@@ -55,9 +55,18 @@ impl Pinhole {
             )));
         }
         if width == 0 || height == 0 {
-            return Err(VoError::InvalidCamera(format!("empty image size {width}x{height}")));
+            return Err(VoError::InvalidCamera(format!(
+                "empty image size {width}x{height}"
+            )));
         }
-        Ok(Self { fx, fy, cx, cy, width, height })
+        Ok(Self {
+            fx,
+            fy,
+            cx,
+            cy,
+            width,
+            height,
+        })
     }
 
     /// A pinhole camera from intrinsics relative to the image size (`camera.txt` style).
@@ -74,7 +83,14 @@ impl Pinhole {
         height: usize,
     ) -> Result<Self> {
         let (w, h) = (width as f64, height as f64);
-        Self::new(fx_rel * w, fy_rel * h, cx_rel * w - 0.5, cy_rel * h - 0.5, width, height)
+        Self::new(
+            fx_rel * w,
+            fy_rel * h,
+            cx_rel * w - 0.5,
+            cy_rel * h - 0.5,
+            width,
+            height,
+        )
     }
 
     /// The intrinsics relative to the image size; the inverse of [`Pinhole::from_relative`].
@@ -82,7 +98,12 @@ impl Pinhole {
     #[allow(clippy::cast_precision_loss)]
     pub fn relative(&self) -> [f64; 4] {
         let (w, h) = (self.width as f64, self.height as f64);
-        [self.fx / w, self.fy / h, (self.cx + 0.5) / w, (self.cy + 0.5) / h]
+        [
+            self.fx / w,
+            self.fy / h,
+            (self.cx + 0.5) / w,
+            (self.cy + 0.5) / h,
+        ]
     }
 
     /// The camera after resampling the image by `scale_x`, `scale_y` to `width × height`.
@@ -108,19 +129,14 @@ impl Pinhole {
     /// As [`Pinhole::new`].
     #[allow(clippy::cast_precision_loss)]
     pub fn cropped(&self, left: usize, top: usize, width: usize, height: usize) -> Result<Self> {
-        Self::new(self.fx, self.fy, self.cx - left as f64, self.cy - top as f64, width, height)
-    }
-
-    /// The camera of pyramid level `level` (each level halves the image): intensities scaled
-    /// by `0.5^level` with the pixel-centre rule `cx_l = (cx + 0.5) / 2^l − 0.5`, size
-    /// `(width >> level, height >> level)`.
-    ///
-    /// # Errors
-    /// [`VoError::InvalidCamera`] when the level would be empty.
-    pub fn level(&self, level: usize) -> Result<Self> {
-        let (width, height) = (self.width >> level.min(63), self.height >> level.min(63));
-        let s = 0.5_f64.powi(i32::try_from(level).unwrap_or(i32::MAX));
-        self.scaled(s, s, width, height)
+        Self::new(
+            self.fx,
+            self.fy,
+            self.cx - left as f64,
+            self.cy - top as f64,
+            width,
+            height,
+        )
     }
 
     /// The camera of pyramid level `level` (each level halves the image): focal lengths
@@ -236,7 +252,9 @@ impl Distortion {
         if values.iter().all(|v| v.is_finite()) {
             Ok(())
         } else {
-            Err(VoError::InvalidCamera(format!("distortion parameters must be finite: {self:?}")))
+            Err(VoError::InvalidCamera(format!(
+                "distortion parameters must be finite: {self:?}"
+            )))
         }
     }
 
@@ -277,9 +295,11 @@ impl Distortion {
     /// accurate to ~1e-10 here and keep every model in one code path).
     fn distort_jacobian(&self, xy: Vector2<f64>) -> Matrix2<f64> {
         const H: f64 = 1e-7;
-        let dx = (self.distort(xy + Vector2::new(H, 0.0)) - self.distort(xy - Vector2::new(H, 0.0)))
+        let dx = (self.distort(xy + Vector2::new(H, 0.0))
+            - self.distort(xy - Vector2::new(H, 0.0)))
             / (2.0 * H);
-        let dy = (self.distort(xy + Vector2::new(0.0, H)) - self.distort(xy - Vector2::new(0.0, H)))
+        let dy = (self.distort(xy + Vector2::new(0.0, H))
+            - self.distort(xy - Vector2::new(0.0, H)))
             / (2.0 * H);
         Matrix2::from_columns(&[dx, dy])
     }
@@ -315,15 +335,15 @@ impl Distortion {
                     if residual.norm() < UNDISTORT_TOLERANCE {
                         return Ok(xy);
                     }
-                    let step = self
-                        .distort_jacobian(xy)
-                        .lu()
-                        .solve(&residual)
-                        .ok_or_else(|| {
-                            VoError::NoConvergence(format!(
-                                "singular distortion Jacobian at {xy_distorted:?}"
-                            ))
-                        })?;
+                    let step =
+                        self.distort_jacobian(xy)
+                            .lu()
+                            .solve(&residual)
+                            .ok_or_else(|| {
+                                VoError::NoConvergence(format!(
+                                    "singular distortion Jacobian at {xy_distorted:?}"
+                                ))
+                            })?;
                     xy -= step;
                     if !xy.iter().all(|v| v.is_finite()) {
                         break;
@@ -364,14 +384,18 @@ impl CameraModel {
     /// [`VoError::InvalidCamera`] for invalid distortion parameters.
     pub fn new(pinhole: Pinhole, distortion: Distortion) -> Result<Self> {
         distortion.validate()?;
-        Ok(Self { pinhole, distortion })
+        Ok(Self {
+            pinhole,
+            distortion,
+        })
     }
 
     /// Raw-image pixel of a normalised undistorted point.
     #[must_use]
     #[inline]
     pub fn pixel_from_normalized(&self, xy: Vector2<f64>) -> Point2<f64> {
-        self.pinhole.pixel_from_normalized(self.distortion.distort(xy))
+        self.pinhole
+            .pixel_from_normalized(self.distortion.distort(xy))
     }
 
     /// Normalised undistorted point of a raw-image pixel.
@@ -379,7 +403,8 @@ impl CameraModel {
     /// # Errors
     /// As [`Distortion::undistort`].
     pub fn normalized_from_pixel(&self, uv: Point2<f64>) -> Result<Vector2<f64>> {
-        self.distortion.undistort(self.pinhole.normalized_from_pixel(uv))
+        self.distortion
+            .undistort(self.pinhole.normalized_from_pixel(uv))
     }
 
     /// Projects a point in the camera frame to the raw image; `None` behind the camera.
@@ -400,8 +425,8 @@ mod tests {
     use proptest::prelude::*;
 
     fn tum_wide() -> CameraModel {
-        let pinhole = Pinhole::from_relative(0.349_153, 0.436_593, 0.493_140, 0.499_021, 1280, 1024)
-            .unwrap();
+        let pinhole =
+            Pinhole::from_relative(0.349_153, 0.436_593, 0.493_140, 0.499_021, 1280, 1024).unwrap();
         CameraModel::new(pinhole, Distortion::Fov { omega: 0.933_271 }).unwrap()
     }
 

@@ -114,6 +114,9 @@ pub struct TrackerConfig {
     /// translation in units of the mean scene depth, rotation in radians, `a` in log units and
     /// `b` in intensity units / 255.
     pub convergence_step: f64,
+    /// The same test on the coarser levels, which only need to land in the finer level's
+    /// basin (DSO uses 10⁻³ on every level).
+    pub coarse_convergence_step: f64,
     /// Whether `(a, b)` are estimated (DSO mode 1) or held at the initial value (mode 2).
     pub optimize_affine: bool,
     /// Tracking fails if `|log a_rel|` exceeds this (1.5).
@@ -144,6 +147,7 @@ impl Default for TrackerConfig {
             lambda_reject: 4.0,
             lambda_extrapolation_limit: 0.001,
             convergence_step: 1e-5,
+            coarse_convergence_step: 1e-3,
             optimize_affine: true,
             max_log_affine: 1.5,
             max_abs_b: 200.0,
@@ -180,7 +184,11 @@ impl TrackerConfig {
         {
             return bad("lambda_initial and lambda_accept must be positive, lambda_reject above 1");
         }
-        if !(self.convergence_step.is_finite() && self.convergence_step >= 0.0) {
+        if !(self.convergence_step.is_finite()
+            && self.convergence_step >= 0.0
+            && self.coarse_convergence_step.is_finite()
+            && self.coarse_convergence_step >= 0.0)
+        {
             return bad("convergence_step must be finite and non-negative");
         }
         if !(positive(self.abort_factor)

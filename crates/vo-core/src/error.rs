@@ -9,7 +9,9 @@ pub enum VoError {
     #[error("invalid camera: {0}")]
     InvalidCamera(String),
     /// An image buffer does not have the size its header or the camera promises.
-    #[error("image size mismatch: expected {expected_width}x{expected_height}, got {width}x{height}")]
+    #[error(
+        "image size mismatch: expected {expected_width}x{expected_height}, got {width}x{height}"
+    )]
     SizeMismatch {
         /// Width the caller expected.
         expected_width: usize,
@@ -53,7 +55,7 @@ pub enum VoError {
         min: usize,
     },
     /// An input value is NaN or infinite (or, for depths, not positive).
-    #[error("{what}[{index}] = {value} is not a finite positive value")]
+    #[error("{what}[{index}] = {value}: expected a finite value (positive for depths)")]
     NonFinite {
         /// Which input.
         what: &'static str,

@@ -20,15 +20,27 @@ impl<T: Copy> Image<T> {
     /// [`VoError::BadBuffer`] when the length does not match.
     pub fn from_vec(width: usize, height: usize, data: Vec<T>) -> Result<Self> {
         if data.len() != width * height || width == 0 || height == 0 {
-            return Err(VoError::BadBuffer { len: data.len(), width, height });
+            return Err(VoError::BadBuffer {
+                len: data.len(),
+                width,
+                height,
+            });
         }
-        Ok(Self { width, height, data })
+        Ok(Self {
+            width,
+            height,
+            data,
+        })
     }
 
     /// An image filled with `value`.
     #[must_use]
     pub fn filled(width: usize, height: usize, value: T) -> Self {
-        Self { width, height, data: vec![value; width * height] }
+        Self {
+            width,
+            height,
+            data: vec![value; width * height],
+        }
     }
 
     /// Width in pixels.
@@ -87,7 +99,8 @@ pub fn sample_bilinear(data: &[f32], width: usize, height: usize, x: f32, y: f32
     if ix + 1 >= width || iy + 1 >= height {
         // Allow sampling exactly on the last row / column.
         #[allow(clippy::cast_precision_loss)]
-        let on_last = (ix + 1 == width && x == (width - 1) as f32) || (iy + 1 == height && y == (height - 1) as f32);
+        let on_last = (ix + 1 == width && x == (width - 1) as f32)
+            || (iy + 1 == height && y == (height - 1) as f32);
         if !on_last || ix >= width || iy >= height {
             return None;
         }
@@ -100,7 +113,16 @@ pub fn sample_bilinear(data: &[f32], width: usize, height: usize, x: f32, y: f32
 
 #[inline]
 #[allow(clippy::too_many_arguments, clippy::cast_precision_loss)]
-fn bilinear_at(data: &[f32], width: usize, ix: usize, iy: usize, ix1: usize, iy1: usize, x: f32, y: f32) -> f32 {
+fn bilinear_at(
+    data: &[f32],
+    width: usize,
+    ix: usize,
+    iy: usize,
+    ix1: usize,
+    iy1: usize,
+    x: f32,
+    y: f32,
+) -> f32 {
     let fx = x - ix as f32;
     let fy = y - iy as f32;
     let p00 = data[iy * width + ix];
@@ -119,7 +141,9 @@ mod tests {
     #[test]
     fn bilinear_is_exact_on_planes() {
         let (w, h) = (5, 4);
-        let data: Vec<f32> = (0..w * h).map(|i| (i % w) as f32 * 2.0 + (i / w) as f32 * 3.0).collect();
+        let data: Vec<f32> = (0..w * h)
+            .map(|i| (i % w) as f32 * 2.0 + (i / w) as f32 * 3.0)
+            .collect();
         let v = sample_bilinear(&data, w, h, 1.25, 2.5).unwrap();
         assert!((v - (2.5 + 7.5)).abs() < 1e-5);
         assert_eq!(sample_bilinear(&data, w, h, 4.0, 3.0), Some(17.0));

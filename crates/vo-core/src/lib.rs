@@ -23,11 +23,11 @@ pub mod select;
 pub mod track;
 
 pub use camera::{CameraModel, Distortion, Pinhole};
+pub use config::{SelectionConfig, TrackerConfig};
 pub use error::VoError;
 pub use image::Image;
-pub use rectify::Rectifier;
-pub use config::{SelectionConfig, TrackerConfig};
 pub use pyramid::{Pyramid, PyramidLevel};
+pub use rectify::Rectifier;
 pub use residual::AffineBrightness;
 pub use select::{select_pixels, SelectedPixel};
 pub use track::{

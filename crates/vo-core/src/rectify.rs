@@ -84,7 +84,11 @@ impl Rectifier {
         } else {
             build_remap(&input, &output)
         };
-        Ok(Self { input, output, remap })
+        Ok(Self {
+            input,
+            output,
+            remap,
+        })
     }
 
     /// The pinhole camera of the rectified images.
@@ -112,17 +116,27 @@ impl Rectifier {
     pub fn rectify_into(&self, raw: &[f32], out: &mut [f32]) -> Result<()> {
         let (iw, ih) = (self.input.pinhole.width, self.input.pinhole.height);
         if raw.len() != iw * ih {
-            return Err(VoError::BadBuffer { len: raw.len(), width: iw, height: ih });
+            return Err(VoError::BadBuffer {
+                len: raw.len(),
+                width: iw,
+                height: ih,
+            });
         }
         let (ow, oh) = (self.output.width, self.output.height);
         if out.len() != ow * oh {
-            return Err(VoError::BadBuffer { len: out.len(), width: ow, height: oh });
+            return Err(VoError::BadBuffer {
+                len: out.len(),
+                width: ow,
+                height: oh,
+            });
         }
-        out.par_chunks_mut(ow).zip(self.remap.par_chunks(ow)).for_each(|(row, map)| {
-            for (o, &[x, y]) in row.iter_mut().zip(map) {
-                *o = sample_bilinear(raw, iw, ih, x, y).unwrap_or(0.0);
-            }
-        });
+        out.par_chunks_mut(ow)
+            .zip(self.remap.par_chunks(ow))
+            .for_each(|(row, map)| {
+                for (o, &[x, y]) in row.iter_mut().zip(map) {
+                    *o = sample_bilinear(raw, iw, ih, x, y).unwrap_or(0.0);
+                }
+            });
         Ok(())
     }
 
@@ -143,7 +157,9 @@ fn output_is_identity(input: &CameraModel, output: &Pinhole) -> bool {
 
 fn identity_remap(width: usize, height: usize) -> Vec<[f32; 2]> {
     #[allow(clippy::cast_precision_loss)]
-    (0..width * height).map(|i| [(i % width) as f32, (i / width) as f32]).collect()
+    (0..width * height)
+        .map(|i| [(i % width) as f32, (i / width) as f32])
+        .collect()
 }
 
 fn build_remap(input: &CameraModel, output: &Pinhole) -> Vec<[f32; 2]> {
@@ -192,19 +208,26 @@ fn crop_rect(input: &CameraModel) -> Result<Rect> {
     let right = input.normalized_from_pixel(Point2::new(wl, p.cy.clamp(0.0, hl)))?;
     let top = input.normalized_from_pixel(Point2::new(p.cx.clamp(0.0, wl), 0.0))?;
     let bottom = input.normalized_from_pixel(Point2::new(p.cx.clamp(0.0, wl), hl))?;
-    let mut rect = Rect { x0: left.x, x1: right.x, y0: top.y, y1: bottom.y };
+    let mut rect = Rect {
+        x0: left.x,
+        x1: right.x,
+        y0: top.y,
+        y1: bottom.y,
+    };
     for _ in 0..CROP_MAX_STEPS {
         let n = BORDER_SAMPLES;
         let inside = |xy: Vector2<f64>| sampleable(p, input.pixel_from_normalized(xy));
         let left_ok = (0..n).all(|i| inside(Vector2::new(rect.x0, lerp(rect.y0, rect.y1, i, n))));
         let right_ok = (0..n).all(|i| inside(Vector2::new(rect.x1, lerp(rect.y0, rect.y1, i, n))));
         let top_ok = (0..n).all(|i| inside(Vector2::new(lerp(rect.x0, rect.x1, i, n), rect.y0)));
-        let bottom_ok =
-            (0..n).all(|i| inside(Vector2::new(lerp(rect.x0, rect.x1, i, n), rect.y1)));
+        let bottom_ok = (0..n).all(|i| inside(Vector2::new(lerp(rect.x0, rect.x1, i, n), rect.y1)));
         if left_ok && right_ok && top_ok && bottom_ok {
             return Ok(rect);
         }
-        let (dx, dy) = ((rect.x1 - rect.x0) * CROP_SHRINK_STEP, (rect.y1 - rect.y0) * CROP_SHRINK_STEP);
+        let (dx, dy) = (
+            (rect.x1 - rect.x0) * CROP_SHRINK_STEP,
+            (rect.y1 - rect.y0) * CROP_SHRINK_STEP,
+        );
         if !left_ok {
             rect.x0 += dx;
         }
@@ -221,7 +244,9 @@ fn crop_rect(input: &CameraModel) -> Result<Rect> {
             break;
         }
     }
-    Err(VoError::NoConvergence("no rectangle is fully covered by the raw image".into()))
+    Err(VoError::NoConvergence(
+        "no rectangle is fully covered by the raw image".into(),
+    ))
 }
 
 /// The rectangle spanned by every raw border pixel that has a pinhole ray.
@@ -230,7 +255,12 @@ fn full_rect(input: &CameraModel) -> Result<Rect> {
     #[allow(clippy::cast_precision_loss)]
     let (wl, hl) = ((p.width - 1) as f64, (p.height - 1) as f64);
     let n = BORDER_SAMPLES;
-    let mut rect = Rect { x0: f64::MAX, x1: f64::MIN, y0: f64::MAX, y1: f64::MIN };
+    let mut rect = Rect {
+        x0: f64::MAX,
+        x1: f64::MIN,
+        y0: f64::MAX,
+        y1: f64::MIN,
+    };
     for i in 0..n {
         for uv in [
             Point2::new(lerp(0.0, wl, i, n), 0.0),
@@ -239,7 +269,9 @@ fn full_rect(input: &CameraModel) -> Result<Rect> {
             Point2::new(wl, lerp(0.0, hl, i, n)),
         ] {
             // Border pixels seen past 90 degrees (wide FOV lenses) have no pinhole image.
-            let Ok(xy) = input.normalized_from_pixel(uv) else { continue };
+            let Ok(xy) = input.normalized_from_pixel(uv) else {
+                continue;
+            };
             rect.x0 = rect.x0.min(xy.x);
             rect.x1 = rect.x1.max(xy.x);
             rect.y0 = rect.y0.min(xy.y);
@@ -249,7 +281,9 @@ fn full_rect(input: &CameraModel) -> Result<Rect> {
     if rect.x1 > rect.x0 && rect.y1 > rect.y0 {
         Ok(rect)
     } else {
-        Err(VoError::NoConvergence("no border pixel of the raw image has a pinhole ray".into()))
+        Err(VoError::NoConvergence(
+            "no border pixel of the raw image has a pinhole ray".into(),
+        ))
     }
 }
 
@@ -257,7 +291,14 @@ fn full_rect(input: &CameraModel) -> Result<Rect> {
 fn pinhole_from_rect(rect: Rect, width: usize, height: usize) -> Result<Pinhole> {
     let fx = width as f64 / (rect.x1 - rect.x0);
     let fy = height as f64 / (rect.y1 - rect.y0);
-    Pinhole::new(fx, fy, -0.5 - rect.x0 * fx, -0.5 - rect.y0 * fy, width, height)
+    Pinhole::new(
+        fx,
+        fy,
+        -0.5 - rect.x0 * fx,
+        -0.5 - rect.y0 * fy,
+        width,
+        height,
+    )
 }
 
 #[cfg(test)]
@@ -266,15 +307,18 @@ mod tests {
     use crate::camera::Distortion;
 
     fn tum_wide() -> CameraModel {
-        let pinhole = Pinhole::from_relative(0.349_153, 0.436_593, 0.493_140, 0.499_021, 1280, 1024)
-            .unwrap();
+        let pinhole =
+            Pinhole::from_relative(0.349_153, 0.436_593, 0.493_140, 0.499_021, 1280, 1024).unwrap();
         CameraModel::new(pinhole, Distortion::Fov { omega: 0.933_271 }).unwrap()
     }
 
     #[test]
     fn crop_covers_only_valid_pixels() {
         let r = Rectifier::new(tum_wide(), OutputCalibration::Crop, 640, 480).unwrap();
-        assert!(r.remap().iter().all(|p| p[0] >= 0.0 && p[1] >= 0.0 && p[0] <= 1279.0 && p[1] <= 1023.0));
+        assert!(r
+            .remap()
+            .iter()
+            .all(|p| p[0] >= 0.0 && p[1] >= 0.0 && p[0] <= 1279.0 && p[1] <= 1023.0));
         let full = Rectifier::new(tum_wide(), OutputCalibration::Full, 640, 480).unwrap();
         // The full field of view is wider, so its focal length is shorter.
         assert!(full.output().fx < r.output().fx);

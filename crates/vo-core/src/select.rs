@@ -243,8 +243,7 @@ fn best_in(
     let mut best: Option<(f32, usize, usize)> = None;
     for y in y0..y1 {
         let row = &pixels[y * w..(y + 1) * w];
-        for x in x0..x1 {
-            let p = row[x];
+        for (x, p) in row.iter().enumerate().take(x1).skip(x0) {
             let (fx, fy) = (x << shift, y << shift);
             if p[GRAD_SQUARED] > factor * thresholds.at(fx, fy) {
                 let score = (p[GRAD_X] * dir.0 + p[GRAD_Y] * dir.1).abs();

@@ -12,7 +12,7 @@
 //!   `λ = 10⁻³` the step is extrapolated by `(10⁻³ / λ)^¼`. A step is accepted when the energy per
 //!   residual term drops. A level stops after its iteration budget (10, 20, 50, … finest first)
 //!   or when the step norm (translation in units of the mean scene depth) falls below
-//!   `convergence_step · 2^level`.
+//!   `convergence_step` (level 0) or `coarse_convergence_step` (coarser levels).
 //! - If more than 60 % of the residuals exceed the cutoff at the start of a level, the cutoff
 //!   doubles (up to 50×) and the level restarts.
 //! - Deviation from DSO: on the coarsest level the pose is first aligned with `(a, b)` held at
@@ -458,11 +458,12 @@ impl Tracker {
                 "motion hypothesis {i} is not finite"
             )));
         }
-        if !(prior.exposure_ratio.is_finite() && prior.exposure_ratio > 0.0)
-            || !prior.affine.a.is_finite()
-            || !prior.affine.b.is_finite()
-            || prior.last_rmse.is_some_and(|r| !r.is_finite())
-        {
+        let prior_ok = prior.exposure_ratio.is_finite()
+            && prior.exposure_ratio > 0.0
+            && prior.affine.a.is_finite()
+            && prior.affine.b.is_finite()
+            && prior.last_rmse.is_none_or(f64::is_finite);
+        if !prior_ok {
             return Err(VoError::InvalidArgument(format!(
                 "invalid tracking prior {prior:?}"
             )));
@@ -565,7 +566,11 @@ impl Tracker {
                 last_eq = Some(eq);
                 break;
             }
-            let threshold = c.convergence_step * f64::from(1u32 << l.min(31));
+            let threshold = if l == 0 {
+                c.convergence_step
+            } else {
+                c.coarse_convergence_step
+            };
             let budget = c.max_iterations.get(l).copied().unwrap_or(0);
             let mut iterations = 0;
             // On the coarsest level the pose is first aligned with (a, b) held, then jointly:
@@ -616,14 +621,16 @@ impl Tracker {
             rmse_per_level[l] = eq.rmse();
             iterations_per_level[l] = iterations;
             last_eq = Some(eq);
-            if !state.pose.to_homogeneous().iter().all(|v| v.is_finite())
-                || !(state.a.is_finite() && state.b.is_finite())
-            {
+            let finite = state.pose.to_homogeneous().iter().all(|v| v.is_finite())
+                && state.a.is_finite()
+                && state.b.is_finite();
+            if !finite {
                 quality = TrackingQuality::Diverged;
                 break;
             }
             if let Some(best) = abort.and_then(|b| b.get(l)) {
-                if !(eq.rmse() <= c.abort_factor * best) {
+                let rmse = eq.rmse();
+                if rmse.is_nan() || rmse > c.abort_factor * best {
                     aborted = true;
                     break;
                 }
