@@ -31,8 +31,8 @@ test: test-rust test-python
 lint: setup
 	cargo fmt --all -- --check
 	cargo clippy --workspace --all-targets -- -D warnings
-	$(VENV)/bin/ruff check python tests bench
-	$(VENV)/bin/ruff format --check python tests bench
+	$(VENV)/bin/ruff check --no-cache python tests bench
+	$(VENV)/bin/ruff format --check --no-cache python tests bench
 	$(VENV)/bin/mypy
 	$(PY) -m mypy.stubtest srvo._srvo --allowlist .stubtest-allowlist
 

@@ -19,6 +19,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 from srvo._srvo import Renderer, Scene
 from srvo.data.camera_model import CameraModel, FrameContext, preset
 from srvo.data.camera_path import path_for_scene

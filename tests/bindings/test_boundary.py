@@ -6,9 +6,9 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
-from srvo._srvo import Camera, ConvergenceError, Rectifier, Renderer, Scene, SrvoError
 
 import srvo
+from srvo._srvo import Camera, ConvergenceError, Rectifier, Renderer, Scene, SrvoError
 from srvo.data.scene import build_scene
 from srvo.errors import SequenceFormatError
 

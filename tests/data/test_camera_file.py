@@ -6,8 +6,8 @@ import re
 from pathlib import Path
 
 import pytest
-from srvo._srvo import Camera
 
+from srvo._srvo import Camera
 from srvo.data.camera_file import CameraCalibration, read_camera_file, write_camera_file
 from srvo.errors import SequenceFormatError
 

@@ -9,8 +9,8 @@ import cv2
 import numpy as np
 import pytest
 from PIL import Image
-from srvo._srvo import Camera
 
+from srvo._srvo import Camera
 from srvo.data.degrade import DegradeConfig, degrade_sequence, plan_resize, salt_and_pepper
 from srvo.data.resize import bicubic_resize
 from srvo.data.sequence import Sequence

@@ -8,8 +8,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from srvo._srvo import Camera
 
+from srvo._srvo import Camera
 from srvo.data.camera_file import CameraCalibration
 from srvo.data.photometric import PhotometricCalibration
 from srvo.data.sequence import Sequence, SequenceWriter

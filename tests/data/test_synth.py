@@ -8,8 +8,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from srvo._srvo import Camera, Renderer
 
+from srvo._srvo import Camera, Renderer
 from srvo.data.camera_path import path_for_scene
 from srvo.data.scene import SCENES, build_scene
 from srvo.data.sequence import Sequence
