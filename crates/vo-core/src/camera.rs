@@ -418,17 +418,25 @@ impl CameraModel {
     }
 }
 
+/// Cameras shared by the unit tests of this crate.
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use approx::assert_relative_eq;
-    use proptest::prelude::*;
+pub(crate) mod fixtures {
+    use super::{CameraModel, Distortion, Pinhole};
 
-    fn tum_wide() -> CameraModel {
+    /// TUM monoVO's wide lens (sequence_01's relative FOV calibration) on 1280×1024.
+    pub(crate) fn tum_wide() -> CameraModel {
         let pinhole =
             Pinhole::from_relative(0.349_153, 0.436_593, 0.493_140, 0.499_021, 1280, 1024).unwrap();
         CameraModel::new(pinhole, Distortion::Fov { omega: 0.933_271 }).unwrap()
     }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::fixtures::tum_wide;
+    use super::*;
+    use approx::assert_relative_eq;
+    use proptest::prelude::*;
 
     #[test]
     fn relative_round_trip() {

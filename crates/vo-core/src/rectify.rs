@@ -304,13 +304,8 @@ fn pinhole_from_rect(rect: Rect, width: usize, height: usize) -> Result<Pinhole>
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::camera::fixtures::tum_wide;
     use crate::camera::Distortion;
-
-    fn tum_wide() -> CameraModel {
-        let pinhole =
-            Pinhole::from_relative(0.349_153, 0.436_593, 0.493_140, 0.499_021, 1280, 1024).unwrap();
-        CameraModel::new(pinhole, Distortion::Fov { omega: 0.933_271 }).unwrap()
-    }
 
     #[test]
     fn crop_covers_only_valid_pixels() {
