@@ -106,6 +106,12 @@ def _add_degrade(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
     p.add_argument(
         "--no-antialias", action="store_true", help="plain OpenCV cubic when downscaling"
     )
+    p.add_argument(
+        "--exposure",
+        choices=("preset", "report", "hide"),
+        default="preset",
+        help="write the true exposure to times.txt, or none as cheap cameras (default: preset's)",
+    )
     p.add_argument("--overwrite", action="store_true")
     p.set_defaults(func=_run_degrade)
 
@@ -115,7 +121,14 @@ def _run_degrade(args: argparse.Namespace) -> int:
 
     w, h = args.size
     config = DegradeConfig(
-        w, h, args.noise, args.seed, args.aspect, not args.no_antialias, camera=args.camera
+        w,
+        h,
+        args.noise,
+        args.seed,
+        args.aspect,
+        not args.no_antialias,
+        camera=args.camera,
+        report_exposure={"preset": None, "report": True, "hide": False}[args.exposure],
     )
     print(degrade_sequence(args.sequence, args.out, config, overwrite=args.overwrite))
     return 0

@@ -41,6 +41,11 @@ def test_synth_degrade_info(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
         and "ground truth: 3 poses" in out
     )
     assert Sequence(lr).frame(0).shape == (48, 64)
+    hidden = tmp_path / "hidden"
+    args = ["degrade", str(hr), str(hidden), "--size", "64x48", "--camera", "vignette"]
+    assert main([*args, "--exposure", "hide"]) == 0
+    assert Sequence(hidden).exposures_ms is None
+    assert Sequence(lr).exposures_ms is not None
 
 
 def test_errors_are_one_line_and_exit_1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -84,6 +84,8 @@ class DegradeConfig:
         aspect: ``"crop"`` or ``"stretch"``.
         antialias: Antialias the bicubic kernel when downscaling.
         camera: Camera-model preset (see :data:`srvo.data.camera_model.PRESETS`).
+        report_exposure: Write the true exposure to ``times.txt`` (``True``) or none
+            (``False``); ``None`` keeps the preset's choice.
     """
 
     width: int
@@ -93,11 +95,16 @@ class DegradeConfig:
     aspect: str = "crop"
     antialias: bool = True
     camera: str = "paper"
+    report_exposure: bool | None = None
 
     def camera_model_config(self) -> CameraModelConfig:
         """The preset with the overrides applied."""
         config = preset(self.camera)
-        return config if self.noise is None else config.replace(salt_pepper=self.noise)
+        if self.noise is not None:
+            config = config.replace(salt_pepper=self.noise)
+        if self.report_exposure is not None:
+            config = config.replace(report_exposure=self.report_exposure)
+        return config
 
 
 @dataclass(frozen=True)
