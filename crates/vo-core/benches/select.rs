@@ -6,7 +6,7 @@ mod common;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
-use vo_core::{select_pixels, Pyramid, SelectionConfig};
+use vo_core::{select_pixels, PixelSelector, Pyramid, SelectionConfig};
 
 fn select(c: &mut Criterion) {
     let frame = common::render(
@@ -19,6 +19,11 @@ fn select(c: &mut Criterion) {
     assert_eq!(select_pixels(&pyramid, &config).unwrap().len(), 2000);
     c.bench_function("select_pixels_640x480_2000", |b| {
         b.iter(|| select_pixels(black_box(&pyramid), &config).unwrap());
+    });
+    // The same with the buffers kept between calls (a `PixelSelector`).
+    let mut selector = PixelSelector::new(config).unwrap();
+    c.bench_function("pixel_selector_640x480_2000", |b| {
+        b.iter(|| selector.select(black_box(&pyramid)).unwrap().len());
     });
 }
 

@@ -117,6 +117,9 @@ pub struct TrackerConfig {
     /// The same test on the coarser levels, which only need to land in the finer level's
     /// basin (DSO uses 10⁻³ on every level).
     pub coarse_convergence_step: f64,
+    /// The pose-only warm-up on the coarsest level (with `(a, b)` held, see [`crate::track`])
+    /// uses the cutoff times this factor (3; 1 disables it). Not in DSO.
+    pub warm_up_cutoff_factor: f32,
     /// Whether `(a, b)` are estimated (DSO mode 1) or held at the initial value (mode 2).
     pub optimize_affine: bool,
     /// Tracking fails if `|log a_rel|` exceeds this (1.5).
@@ -148,6 +151,7 @@ impl Default for TrackerConfig {
             lambda_extrapolation_limit: 0.001,
             convergence_step: 1e-5,
             coarse_convergence_step: 1e-3,
+            warm_up_cutoff_factor: 3.0,
             optimize_affine: true,
             max_log_affine: 1.5,
             max_abs_b: 200.0,
@@ -177,6 +181,10 @@ impl TrackerConfig {
             && positive(f64::from(self.gradient_weight_c2)))
         {
             return bad("max_cutoff_factor and gradient_weight_c2 must be positive");
+        }
+        if !(f64::from(self.warm_up_cutoff_factor).is_finite() && self.warm_up_cutoff_factor >= 1.0)
+        {
+            return bad("warm_up_cutoff_factor must be finite and at least 1");
         }
         if !(positive(self.lambda_initial)
             && positive(self.lambda_accept)

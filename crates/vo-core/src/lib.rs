@@ -5,13 +5,15 @@
 //! output ([`rectify`]), a plain row-major image type ([`image`]) and the typed error enum
 //! ([`error`]), and the tracking front end: SE(3) helpers ([`geometry`]), image pyramids
 //! ([`pyramid`]), pixel selection ([`select`]), the photometric residual ([`residual`]), the
-//! coarse tracker ([`track`]) and their configuration ([`config`]).
+//! coarse tracker's one-pixel residual kernels ([`coarse`]), the coarse tracker ([`track`]) and
+//! their configuration ([`config`]).
 //!
 //! Pixel convention (DSO's): the centre of pixel `(0, 0)` is at `(0.0, 0.0)`; the image covers
 //! `[-0.5, w - 0.5] × [-0.5, h - 0.5]`.
 #![deny(missing_docs)]
 
 pub mod camera;
+pub mod coarse;
 pub mod config;
 pub mod error;
 pub mod geometry;
@@ -29,8 +31,8 @@ pub use image::Image;
 pub use pyramid::{Pyramid, PyramidLevel};
 pub use rectify::Rectifier;
 pub use residual::AffineBrightness;
-pub use select::{select_pixels, SelectedPixel};
+pub use select::{select_pixels, PixelSelector, SelectedPixel};
 pub use track::{
-    motion_hypotheses, FlowIndicators, Tracker, TrackingPrior, TrackingQuality, TrackingReference,
-    TrackingResult,
+    motion_hypotheses, FlowIndicators, Tracker, TrackerScratch, TrackingPrior, TrackingQuality,
+    TrackingReference, TrackingResult,
 };

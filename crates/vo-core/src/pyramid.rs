@@ -75,34 +75,50 @@ impl PyramidLevel {
     }
 
     /// Bilinear sample of `(I, gx, gy)` at `(x, y)`; the caller guarantees
-    /// `0 ≤ x < w − 1` and `0 ≤ y < h − 1` (the tracker checks a margin first).
+    /// `0 ≤ x < w − 1` and `0 ≤ y < h − 1` (the tracker checks a margin first). Outside that
+    /// range the result is unspecified (NaN beyond the buffer), never a panic.
     #[must_use]
     #[inline]
     pub fn sample_unchecked(&self, x: f32, y: f32) -> [f32; 3] {
+        let [i, gx, gy, _] = self.bilinear_unchecked(x, y);
+        [i, gx, gy]
+    }
+
+    /// Bilinear interpolation of all four channels `(I, gx, gy, |∇I|²)` at `(x, y)`, under the
+    /// contract of [`PyramidLevel::sample_unchecked`].
+    #[must_use]
+    #[inline]
+    pub fn bilinear_unchecked(&self, x: f32, y: f32) -> [f32; 4] {
         // Truncation is the floor: callers pass non-negative coordinates.
         #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
         let (ix, iy) = (x as usize, y as usize);
         #[allow(clippy::cast_precision_loss)]
         let (fx, fy) = (x - ix as f32, y - iy as f32);
+        self.interpolate(iy * self.camera.width + ix, fx, fy)
+    }
+
+    /// Bilinear interpolation of all four channels between pixel `index` (row-major), its
+    /// right, lower and lower-right neighbours, with fractions `fx`, `fy` in `[0, 1]`; NaN
+    /// when those taps leave the buffer.
+    ///
+    /// Each tap is one 4-lane vector, so the interpolation is four vector multiplies and
+    /// three adds.
+    #[must_use]
+    #[inline(always)]
+    pub fn interpolate(&self, index: usize, fx: f32, fy: f32) -> [f32; 4] {
         let w = self.camera.width;
-        let i = iy * w + ix;
-        let (p00, p10, p01, p11) = (
-            self.data[i],
-            self.data[i + 1],
-            self.data[i + w],
-            self.data[i + w + 1],
-        );
+        // One range check covers all four taps.
+        let Some(window) = self.data.get(index..index + w + 2) else {
+            return [f32::NAN; 4];
+        };
+        let (p00, p10, p01, p11) = (window[0], window[1], window[w], window[w + 1]);
         let (w00, w10, w01, w11) = (
             (1.0 - fx) * (1.0 - fy),
             fx * (1.0 - fy),
             (1.0 - fx) * fy,
             fx * fy,
         );
-        let mut out = [0.0; 3];
-        for (c, o) in out.iter_mut().enumerate() {
-            *o = w00 * p00[c] + w10 * p10[c] + w01 * p01[c] + w11 * p11[c];
-        }
-        out
+        std::array::from_fn(|c| w00 * p00[c] + w10 * p10[c] + w01 * p01[c] + w11 * p11[c])
     }
 
     /// Bilinear sample of `(I, gx, gy)`, or `None` unless `(x, y)` lies at least `margin`

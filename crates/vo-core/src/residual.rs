@@ -22,6 +22,9 @@
 //! `Σ w ∇I ∇Iᵀ`, the 2-vectors `Σ w ∇I · ∂r/∂a`, `Σ w ∇I · ∂r/∂b`, `Σ w ∇I r` and the scalars of
 //! the affine block are summed over the pattern; `J_geo` then maps them to the 8×8 system once.
 //! [`linearize_point`] is the plain dense reference the fast kernel is tested against.
+//!
+//! This is the residual of DSO's windowed optimisation. The coarse tracker uses one pixel per
+//! point instead, as DSO's does ([`crate::coarse`]); both share [`WarpModel`] and the weights.
 
 use nalgebra::{Isometry3, SMatrix, SVector};
 
@@ -242,6 +245,20 @@ impl WarpModel {
             a_rel: a_rel as f32,
             b: b as f32,
         }
+    }
+
+    /// The brightness factor `a_rel` of `I_t ≈ a_rel I_r + b`.
+    #[must_use]
+    #[inline]
+    pub fn a_rel(&self) -> f32 {
+        self.a_rel
+    }
+
+    /// The brightness offset `b` of `I_t ≈ a_rel I_r + b`, intensity units.
+    #[must_use]
+    #[inline]
+    pub fn b(&self) -> f32 {
+        self.b
     }
 
     /// Warps reference pixel `(u, v)` with inverse depth `ρ`: target pixel and the homogeneous

@@ -16,6 +16,13 @@
 //!    seeded subsample keeps exactly `n_target` points when there are more.
 //!
 //! Everything is deterministic: the directions and the subsample come from a seeded xorshift.
+//!
+//! # Cost
+//! Level 0 is read twice per call, whatever the number of block-size adaptations: once for
+//! the histograms, once to write the *candidates* (the gradient of each pixel above its
+//! threshold, NaN below it) into two compact `f32` planes. Every adaptation then scans those
+//! planes only. A [`PixelSelector`] keeps all buffers between calls; [`select_pixels`]
+//! allocates a fresh one.
 
 use crate::config::SelectionConfig;
 use crate::error::{Result, VoError};
@@ -71,74 +78,223 @@ impl XorShift {
     }
 }
 
+/// Histogram bins per pixel row are computed in chunks of this many pixels.
+const BIN_CHUNK: usize = 64;
+/// Interleaved copies of each block histogram: consecutive pixels of a row increment
+/// different copies, so equal bins do not serialise on one counter.
+const HISTOGRAM_COPIES: usize = 2;
+
 /// Squared gradient thresholds per block, with the block lookup per column and row.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 struct ThresholdMap {
     blocks_x: usize,
+    /// Block side, pixels.
+    block: usize,
+    /// Unsmoothed thresholds (quantile + offset), row-major over blocks.
+    raw: Vec<f32>,
     /// Squared, smoothed thresholds, row-major over blocks.
     squared: Vec<f32>,
-    block_of_column: Vec<u32>,
-    block_of_row: Vec<u32>,
+    /// Block histograms of one block row, `HISTOGRAM_COPIES` interleaved copies each.
+    histograms: Vec<u32>,
+    /// Histogram bins of one chunk of a pixel row.
+    bins: Vec<u32>,
+    /// One block's histogram, its copies summed.
+    merged: Vec<u32>,
+    /// Per column, the offset of its histogram copy in `histograms`.
+    column_offset: Vec<u32>,
 }
 
 impl ThresholdMap {
-    fn new(level0: &PyramidLevel, config: &SelectionConfig) -> Self {
+    /// Computes the thresholds of `level0` in place (the buffers are reused).
+    #[allow(clippy::cast_precision_loss)]
+    fn compute(&mut self, level0: &PyramidLevel, config: &SelectionConfig) {
         let (w, h, b) = (level0.width(), level0.height(), config.threshold_block);
         let (bx, by) = (w.div_ceil(b), h.div_ceil(b));
         let bins = config.histogram_max + 1;
-        let mut raw = vec![0.0f32; bx * by];
-        let mut hist = vec![0u32; bins];
+        self.blocks_x = bx;
+        self.block = b;
+        self.raw.clear();
+        self.raw.resize(bx * by, 0.0);
+        self.histograms.resize(bx * bins * HISTOGRAM_COPIES, 0);
+        self.bins.resize(BIN_CHUNK, 0);
         let pixels = level0.pixels();
-        #[allow(clippy::cast_precision_loss)]
         let clamp = config.histogram_max as f32;
+        self.merged.resize(bins, 0);
+        self.column_offset.clear();
+        #[allow(clippy::cast_possible_truncation)]
+        self.column_offset.extend(
+            (0..w).map(|x| (((x / b) * HISTOGRAM_COPIES + x % HISTOGRAM_COPIES) * bins) as u32),
+        );
         for j in 0..by {
-            for i in 0..bx {
-                hist.iter_mut().for_each(|c| *c = 0);
-                let (x0, x1) = (i * b, ((i + 1) * b).min(w));
-                for y in j * b..((j + 1) * b).min(h) {
-                    for p in &pixels[y * w + x0..y * w + x1] {
-                        // Truncation is the binning.
-                        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-                        let bin = p[GRAD_SQUARED].sqrt().min(clamp) as usize;
-                        hist[bin] += 1;
+            self.histograms.fill(0);
+            for y in j * b..((j + 1) * b).min(h) {
+                let row = &pixels[y * w..(y + 1) * w];
+                for (c, chunk) in row.chunks(BIN_CHUNK).enumerate() {
+                    let out = &mut self.bins[..chunk.len()];
+                    // Vectorised: `⌊min(|∇I|, clamp)⌋` (truncation is the binning).
+                    for (o, p) in out.iter_mut().zip(chunk) {
+                        *o = floor_index(p[GRAD_SQUARED].sqrt().min(clamp));
+                    }
+                    let offsets = &self.column_offset[c * BIN_CHUNK..];
+                    for (&bin, &offset) in out.iter().zip(offsets) {
+                        if let Some(count) = self.histograms.get_mut((offset + bin) as usize) {
+                            *count += 1;
+                        }
                     }
                 }
-                raw[j * bx + i] =
-                    quantile_bin(&hist, config.histogram_quantile) + config.threshold_offset;
+            }
+            for i in 0..bx {
+                let base = i * HISTOGRAM_COPIES * bins;
+                for (k, m) in self.merged.iter_mut().enumerate() {
+                    *m = (0..HISTOGRAM_COPIES)
+                        .map(|copy| self.histograms[base + copy * bins + k])
+                        .sum();
+                }
+                self.raw[j * bx + i] =
+                    quantile_bin(&self.merged, config.histogram_quantile) + config.threshold_offset;
             }
         }
-        let mut squared = vec![0.0f32; bx * by];
+        self.squared.clear();
+        self.squared.resize(bx * by, 0.0);
         for j in 0..by {
             for i in 0..bx {
                 let (mut sum, mut n) = (0.0f32, 0.0f32);
                 for jj in j.saturating_sub(1)..(j + 2).min(by) {
                     for ii in i.saturating_sub(1)..(i + 2).min(bx) {
-                        sum += raw[jj * bx + ii];
+                        sum += self.raw[jj * bx + ii];
                         n += 1.0;
                     }
                 }
                 let t = sum / n;
-                squared[j * bx + i] = t * t;
+                self.squared[j * bx + i] = t * t;
             }
-        }
-        #[allow(clippy::cast_possible_truncation)]
-        let block_of_column = (0..w).map(|x| (x / b) as u32).collect();
-        #[allow(clippy::cast_possible_truncation)]
-        let block_of_row = (0..h).map(|y| (y / b) as u32).collect();
-        Self {
-            blocks_x: bx,
-            squared,
-            block_of_column,
-            block_of_row,
         }
     }
 
+    /// The squared threshold at level-0 pixel `(x, y)`.
     #[inline]
     fn at(&self, x: usize, y: usize) -> f32 {
         self.squared
-            [self.block_of_row[y] as usize * self.blocks_x + self.block_of_column[x] as usize]
+            .get((y / self.block) * self.blocks_x + x / self.block)
+            .copied()
+            .unwrap_or(f32::INFINITY)
     }
 }
+
+/// `⌊x⌋` for `0 ≤ x < 2²²` in vectorisable arithmetic (see [`crate::coarse`]'s floor): adding
+/// `2²³` rounds `x` to an integer in the low mantissa bits.
+#[inline]
+fn floor_index(x: f32) -> u32 {
+    const MAGIC: f32 = 8_388_608.0;
+    let t = x + MAGIC;
+    let up = t - MAGIC > x;
+    (t.to_bits() - MAGIC.to_bits()).wrapping_sub(u32::from(up))
+}
+
+/// Exponent and quiet bit of an `f32` NaN.
+const QUIET_NAN_BITS: u32 = 0x7FC0_0000;
+
+/// Level-0 pixels above their threshold: their gradient, NaN elsewhere (two row-major planes).
+#[derive(Debug, Clone, Default)]
+struct Candidates {
+    width: usize,
+    gx: Vec<f32>,
+    gy: Vec<f32>,
+    /// One block row of thresholds expanded to the columns.
+    row_threshold: Vec<f32>,
+}
+
+impl Candidates {
+    /// Fills the planes from `level0` and `thresholds` (the buffers are reused).
+    fn compute(&mut self, level0: &PyramidLevel, thresholds: &ThresholdMap) {
+        let (w, h) = (level0.width(), level0.height());
+        self.width = w;
+        self.gx.resize(w * h, f32::NAN);
+        self.gy.resize(w * h, f32::NAN);
+        self.row_threshold.resize(w, 0.0);
+        let pixels = level0.pixels();
+        for y in 0..h {
+            if y % thresholds.block == 0 {
+                for (x, t) in self.row_threshold.iter_mut().enumerate() {
+                    *t = thresholds.at(x, y);
+                }
+            }
+            let range = y * w..(y + 1) * w;
+            let (gx, gy) = (&mut self.gx[range.clone()], &mut self.gy[range.clone()]);
+            for (((p, t), ox), oy) in pixels[range]
+                .iter()
+                .zip(&self.row_threshold)
+                .zip(gx)
+                .zip(gy)
+            {
+                // Branch-free: OR-ing a quiet-NaN pattern into the bits makes any float NaN.
+                let nan = u32::from(p[GRAD_SQUARED] <= *t).wrapping_neg() & QUIET_NAN_BITS;
+                *ox = f32::from_bits(p[GRAD_X].to_bits() | nan);
+                *oy = f32::from_bits(p[GRAD_Y].to_bits() | nan);
+            }
+        }
+    }
+
+    /// Best candidate of the level-0 rectangle `(x0, x1, y0, y1)` by `|∇I · d|`, the first in
+    /// raster order among equals; `(x, y)`.
+    ///
+    /// The block's scores go to `keys` as the bit patterns of the non-negative floats, which
+    /// order as integers exactly as the floats do, with [`NO_KEY`] for NaN (below the
+    /// threshold). An integer max vectorises on SSE2 where a NaN-aware float max does not;
+    /// its first position is the winner.
+    #[inline]
+    fn best_in(
+        &self,
+        (x0, x1, y0, y1): (usize, usize, usize, usize),
+        (dx, dy): (f32, f32),
+        keys: &mut Vec<i32>,
+    ) -> Option<(usize, usize)> {
+        let (w, bw) = (self.width, x1.saturating_sub(x0));
+        keys.resize(bw * y1.saturating_sub(y0), NO_KEY);
+        for (y, out) in (y0..y1).zip(keys.chunks_exact_mut(bw.max(1))) {
+            let (Some(gx), Some(gy)) = (
+                self.gx.get(y * w + x0..y * w + x1),
+                self.gy.get(y * w + x0..y * w + x1),
+            ) else {
+                return None;
+            };
+            score_keys(out, gx, gy, (dx, dy));
+        }
+        let best = keys.iter().fold(NO_KEY, |m, &k| m.max(k));
+        if best == NO_KEY {
+            return None;
+        }
+        let k = keys.iter().position(|&k| k == best)?;
+        Some((x0 + k % bw, y0 + k / bw))
+    }
+}
+
+/// [`score_key`] of each candidate. A function of its own: its slices cannot alias, so LLVM
+/// vectorises the loop without runtime overlap checks.
+#[inline]
+fn score_keys(out: &mut [i32], gx: &[f32], gy: &[f32], (dx, dy): (f32, f32)) {
+    for (o, (&a, &b)) in out.iter_mut().zip(gx.iter().zip(gy)) {
+        *o = score_key(a, b, dx, dy);
+    }
+}
+
+/// The key of a candidate's score `|∇I · d|` (see [`Candidates::best_in`]).
+#[inline]
+fn score_key(gx: f32, gy: f32, dx: f32, dy: f32) -> i32 {
+    let bits = (gx * dx + gy * dy).abs().to_bits();
+    // Non-negative finite floats (and +∞) stay below the NaN patterns, and below 2³¹.
+    #[allow(clippy::cast_possible_wrap)]
+    if bits > INFINITY_BITS {
+        NO_KEY
+    } else {
+        bits as i32
+    }
+}
+
+/// The bits of `+∞`; larger patterns (without the sign bit) are NaN.
+const INFINITY_BITS: u32 = 0x7F80_0000;
+/// Below every key: no candidate.
+const NO_KEY: i32 = -1;
 
 /// The smallest bin whose cumulative count exceeds `quantile` of the total.
 #[allow(clippy::cast_precision_loss)]
@@ -158,72 +314,126 @@ fn quantile_bin(hist: &[u32], quantile: f32) -> f32 {
 /// Selects pixels of `pyramid`'s level 0 with DSO's gradient-threshold rule.
 ///
 /// Returns the points in raster order; their number is `config.target_points` when the image
-/// has enough texture, fewer otherwise.
+/// has enough texture, fewer otherwise. Allocates its buffers; a [`PixelSelector`] reuses them.
 ///
 /// # Errors
 /// [`VoError::InvalidArgument`] for an invalid config; [`VoError::NotEnoughTexture`] when fewer
 /// than [`MIN_SELECTED_POINTS`] pixels pass the threshold (a blank image).
 pub fn select_pixels(pyramid: &Pyramid, config: &SelectionConfig) -> Result<Vec<SelectedPixel>> {
-    config.validate()?;
-    let levels = pyramid.levels();
-    let [l0, l1, l2, ..] = levels else {
-        return Err(VoError::InvalidArgument(format!(
-            "pixel selection needs 3 pyramid levels, got {}",
-            levels.len()
-        )));
-    };
-    let thresholds = ThresholdMap::new(l0, config);
-    #[allow(clippy::cast_precision_loss)]
-    let want = config.target_points as f64;
-    #[allow(
-        clippy::cast_precision_loss,
-        clippy::cast_possible_truncation,
-        clippy::cast_sign_loss
-    )]
-    let mut pot = config.initial_block.unwrap_or_else(|| {
-        ((l0.width() * l0.height()) as f64 / want)
-            .sqrt()
-            .floor()
-            .max(1.0) as usize
-    });
-    let mut selected;
-    let mut rounds = 0;
-    loop {
-        selected = select_with_block(l0, l1, l2, &thresholds, pot, config);
+    let mut selector = PixelSelector::new(*config)?;
+    selector.select(pyramid).map(<[SelectedPixel]>::to_vec)
+}
+
+/// The pixel selection of [`select_pixels`] with buffers kept between calls: after the first
+/// call at a resolution, [`PixelSelector::select`] allocates nothing.
+#[derive(Debug, Clone)]
+pub struct PixelSelector {
+    config: SelectionConfig,
+    thresholds: ThresholdMap,
+    candidates: Candidates,
+    selected: Vec<SelectedPixel>,
+    /// Score keys of one block.
+    keys: Vec<i32>,
+}
+
+impl PixelSelector {
+    /// A selector with `config`.
+    ///
+    /// # Errors
+    /// [`VoError::InvalidArgument`] for an invalid config.
+    pub fn new(config: SelectionConfig) -> Result<Self> {
+        config.validate()?;
+        Ok(Self {
+            config,
+            thresholds: ThresholdMap::default(),
+            candidates: Candidates::default(),
+            selected: Vec::new(),
+            keys: Vec::new(),
+        })
+    }
+
+    /// The configuration.
+    #[must_use]
+    pub fn config(&self) -> &SelectionConfig {
+        &self.config
+    }
+
+    /// Selects pixels of `pyramid`'s level 0 (see [`select_pixels`]); the result lives until
+    /// the next call.
+    ///
+    /// # Errors
+    /// As [`select_pixels`], without the config error.
+    pub fn select(&mut self, pyramid: &Pyramid) -> Result<&[SelectedPixel]> {
+        let config = self.config;
+        let levels = pyramid.levels();
+        let [l0, l1, l2, ..] = levels else {
+            return Err(VoError::InvalidArgument(format!(
+                "pixel selection needs 3 pyramid levels, got {}",
+                levels.len()
+            )));
+        };
+        self.thresholds.compute(l0, &config);
+        self.candidates.compute(l0, &self.thresholds);
         #[allow(clippy::cast_precision_loss)]
-        let have = selected.len() as f64;
-        if rounds >= config.max_adaptations || have == 0.0 {
-            break;
-        }
-        let ideal = ((have * ((pot + 1) * (pot + 1)) as f64 / want).sqrt() - 1.0).max(1.0);
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-        let ideal = ideal.round() as usize;
-        if have * TOO_FEW_FACTOR < want && pot > 1 {
-            pot = ideal.min(pot - 1).max(1);
-        } else if have > want * TOO_MANY_FACTOR {
-            pot = ideal.max(pot + 1);
-        } else {
-            break;
-        }
-        rounds += 1;
-    }
-    if selected.len() < MIN_SELECTED_POINTS {
-        return Err(VoError::NotEnoughTexture {
-            found: selected.len(),
-            needed: MIN_SELECTED_POINTS,
+        let want = config.target_points as f64;
+        #[allow(
+            clippy::cast_precision_loss,
+            clippy::cast_possible_truncation,
+            clippy::cast_sign_loss
+        )]
+        let mut pot = config.initial_block.unwrap_or_else(|| {
+            ((l0.width() * l0.height()) as f64 / want)
+                .sqrt()
+                .floor()
+                .max(1.0) as usize
         });
-    }
-    if selected.len() > config.target_points {
-        let mut rng = XorShift::new(config.seed ^ 0x5EED);
-        // Partial Fisher–Yates: the first `target` entries become a uniform random subset.
-        for i in 0..config.target_points {
-            let j = i + rng.below(selected.len() - i);
-            selected.swap(i, j);
+        let mut rounds = 0;
+        let levels = (l0, l1, l2);
+        loop {
+            select_with_block(
+                levels,
+                &self.thresholds,
+                &self.candidates,
+                pot,
+                &config,
+                (&mut self.selected, &mut self.keys),
+            );
+            #[allow(clippy::cast_precision_loss)]
+            let have = self.selected.len() as f64;
+            if rounds >= config.max_adaptations || have == 0.0 {
+                break;
+            }
+            let ideal = ((have * ((pot + 1) * (pot + 1)) as f64 / want).sqrt() - 1.0).max(1.0);
+            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+            let ideal = ideal.round() as usize;
+            if have * TOO_FEW_FACTOR < want && pot > 1 {
+                pot = ideal.min(pot - 1).max(1);
+            } else if have > want * TOO_MANY_FACTOR {
+                pot = ideal.max(pot + 1);
+            } else {
+                break;
+            }
+            rounds += 1;
         }
-        selected.truncate(config.target_points);
-        selected.sort_unstable_by_key(|p| (p.y, p.x));
+        let selected = &mut self.selected;
+        if selected.len() < MIN_SELECTED_POINTS {
+            return Err(VoError::NotEnoughTexture {
+                found: selected.len(),
+                needed: MIN_SELECTED_POINTS,
+            });
+        }
+        if selected.len() > config.target_points {
+            let mut rng = XorShift::new(config.seed ^ 0x5EED);
+            // Partial Fisher–Yates: the first `target` entries become a uniform random subset.
+            for i in 0..config.target_points {
+                let j = i + rng.below(selected.len() - i);
+                selected.swap(i, j);
+            }
+            selected.truncate(config.target_points);
+            selected.sort_unstable_by_key(|p| (p.y, p.x));
+        }
+        Ok(selected)
     }
-    Ok(selected)
 }
 
 /// Best pixel of a rectangle of `level` (coordinates in that level) above `factor · threshold`,
@@ -256,15 +466,15 @@ fn best_in(
     best
 }
 
-/// One selection pass with block size `pot`.
+/// One selection pass with block size `pot` into `out` (cleared first).
 fn select_with_block(
-    l0: &PyramidLevel,
-    l1: &PyramidLevel,
-    l2: &PyramidLevel,
+    (l0, l1, l2): (&PyramidLevel, &PyramidLevel, &PyramidLevel),
     thresholds: &ThresholdMap,
+    candidates: &Candidates,
     pot: usize,
     config: &SelectionConfig,
-) -> Vec<SelectedPixel> {
+    (out, keys): (&mut Vec<SelectedPixel>, &mut Vec<i32>),
+) {
     let directions: [(f32, f32); DIRECTIONS] = std::array::from_fn(|k| {
         #[allow(clippy::cast_precision_loss)]
         let angle = std::f32::consts::TAU * k as f32 / DIRECTIONS as f32;
@@ -275,7 +485,7 @@ fn select_with_block(
     let (lo, hi_x, hi_y) = (SELECTION_BORDER, w - SELECTION_BORDER, h - SELECTION_BORDER);
     let dw1 = config.downweight_per_level;
     let dw2 = dw1 * dw1;
-    let mut out = Vec::new();
+    out.clear();
     let (p1, p2, p4) = (pot, 2 * pot, 4 * pot);
     let to_u32 = |v: usize| u32::try_from(v).unwrap_or(u32::MAX);
     for y4 in (lo..hi_y).step_by(p4) {
@@ -292,7 +502,7 @@ fn select_with_block(
                         for x1 in (x2..x2e).step_by(p1) {
                             let dir1 = directions[rng.below(DIRECTIONS)];
                             let rect = (x1, (x1 + p1).min(x2e), y1, (y1 + p1).min(y2e));
-                            if let Some((_, x, y)) = best_in(l0, thresholds, 0, 1.0, rect, dir1) {
+                            if let Some((x, y)) = candidates.best_in(rect, dir1, keys) {
                                 out.push(SelectedPixel {
                                     x: to_u32(x),
                                     y: to_u32(y),
@@ -329,7 +539,6 @@ fn select_with_block(
         }
     }
     out.sort_unstable_by_key(|p| (p.y, p.x));
-    out
 }
 
 #[cfg(test)]

@@ -5,8 +5,10 @@
 //! - Unknowns `x = [ρ; ω; a; b]`: a left perturbation `target_from_reference ← exp([ρ; ω]) ·
 //!   target_from_reference` (tangent order of [`crate::geometry`]) and the brightness transfer
 //!   `I_target ≈ a_rel I_reference + b` with `a_rel = e^a · exposure_ratio`.
-//! - Residuals, weights and Jacobians are those of [`crate::residual`] (8-pixel pattern,
-//!   factorised Jacobian).
+//! - Residuals, weights and Jacobians are those of [`crate::coarse`]: one pixel per point at
+//!   every level (DSO's coarse tracker), with the weights of [`crate::residual`]. A trial step
+//!   costs a warp and an energy; the 8×8 system is built only for accepted states. The
+//!   buffers live in a [`TrackerScratch`], so a call allocates nothing per iteration.
 //! - Per level: the normal equations `H δ = −g` are damped Marquardt-style, `H_ii ← (1 + λ) H_ii`;
 //!   λ starts at 0.01, halves on an accepted step and quadruples on a rejected one; below
 //!   `λ = 10⁻³` the step is extrapolated by `(10⁻³ / λ)^¼`. A step is accepted when the energy per
@@ -19,6 +21,12 @@
 //!   their initial values, then jointly with them. From a few degrees off, free brightness
 //!   parameters otherwise collapse the contrast (`a → −∞` fits a misaligned image by its mean)
 //!   and the pose loses its signal; the rendered 3 cm / 2° basin tests fail without this.
+//!   This pose-only warm-up runs with the cutoff widened by `warm_up_cutoff_factor` (3): at
+//!   3 cm / 2° about 45 % of the one-pixel residuals saturate at the cutoff of 20 and carry no
+//!   gradient, and LM stalls within the first few steps (the 8-pixel pattern happened to creep
+//!   out of that plateau; one pixel per point does not). Measured on the rendered room, 8
+//!   offset directions (the 4 tested and their mirrors): at 1× (3 cm / 2°) 7 of 8 converge
+//!   (pattern tracker: 8), at 1.5× 5 of 8 (pattern: 3), at 2× 3 of 8 (pattern: 2).
 //! - Points per level: level 0 uses the given points; a coarser level averages the inverse
 //!   depths of the points falling into each of its pixels (DSO's pooled depth map, without
 //!   dilation).
@@ -28,15 +36,15 @@
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3, Vector6};
 
+use std::sync::Mutex;
+
 use crate::camera::Pinhole;
+use crate::coarse::{CoarseEnergy, CoarsePoints, CoarseSamples};
 use crate::config::{TrackerConfig, MAX_PYRAMID_LEVELS};
 use crate::error::{Result, VoError};
 use crate::geometry::{exp_se3, scale_pose};
-use crate::pyramid::Pyramid;
-use crate::residual::{
-    accumulate, AffineBrightness, NormalEquations, ReferencePoints, ResidualParams, Vector8,
-    WarpModel,
-};
+use crate::pyramid::{Pyramid, GRAD_SQUARED};
+use crate::residual::{AffineBrightness, Matrix8, ResidualParams, Vector8, WarpModel};
 
 /// Fewest reference points a tracking call accepts.
 pub const MIN_TRACK_POINTS: usize = 10;
@@ -160,7 +168,7 @@ impl Default for TrackingPrior {
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrackingReference {
     cameras: Vec<Pinhole>,
-    levels: Vec<ReferencePoints>,
+    levels: Vec<CoarsePoints>,
     mean_inverse_depth: f64,
     num_given: usize,
 }
@@ -169,7 +177,8 @@ impl TrackingReference {
     /// Reference points at level-0 pixels `points` (x, y) of `reference` with
     /// `inverse_depths` (1 / z, z along the optical axis).
     ///
-    /// Points whose pattern leaves the image are dropped.
+    /// Points whose intensity cannot be sampled (within one pixel of the right or bottom
+    /// border) are dropped.
     ///
     /// # Errors
     /// [`VoError::InvalidArgument`] for mismatched lengths or points outside the image,
@@ -217,7 +226,7 @@ impl TrackingReference {
         let mut levels = Vec::with_capacity(reference.num_levels());
         let mut cameras = Vec::with_capacity(reference.num_levels());
         for (l, level) in reference.levels().iter().enumerate() {
-            let mut set = ReferencePoints::with_capacity(points.len());
+            let mut set = CoarsePoints::with_capacity(points.len());
             #[allow(clippy::cast_possible_truncation)]
             if l == 0 {
                 for (p, &d) in points.iter().zip(inverse_depths) {
@@ -256,7 +265,7 @@ impl TrackingReference {
             levels.push(set);
             cameras.push(*level.camera());
         }
-        let usable = levels.first().map_or(0, ReferencePoints::len);
+        let usable = levels.first().map_or(0, CoarsePoints::len);
         if usable < MIN_TRACK_POINTS {
             return Err(VoError::TooFewPoints {
                 valid: usable,
@@ -264,9 +273,7 @@ impl TrackingReference {
                 needed: MIN_TRACK_POINTS,
             });
         }
-        let mean_inverse_depth = levels
-            .first()
-            .map_or(1.0, ReferencePoints::mean_inverse_depth);
+        let mean_inverse_depth = levels.first().map_or(1.0, CoarsePoints::mean_inverse_depth);
         Ok(Self {
             cameras,
             levels,
@@ -278,7 +285,7 @@ impl TrackingReference {
     /// Number of points used at level 0.
     #[must_use]
     pub fn num_points(&self) -> usize {
-        self.levels.first().map_or(0, ReferencePoints::len)
+        self.levels.first().map_or(0, CoarsePoints::len)
     }
 
     /// Number of points given (some may have been dropped at the border).
@@ -289,7 +296,7 @@ impl TrackingReference {
 
     /// Points per level, finest first.
     #[must_use]
-    pub fn levels(&self) -> &[ReferencePoints] {
+    pub fn levels(&self) -> &[CoarsePoints] {
         &self.levels
     }
 
@@ -353,10 +360,64 @@ struct State {
     b: f64,
 }
 
-/// The coarse tracker. Holds only its configuration; a call allocates nothing per iteration.
-#[derive(Debug, Clone, PartialEq)]
+/// The linearisation of an accepted state: its energy and 8×8 normal equations.
+#[derive(Clone, Copy)]
+struct Linearisation {
+    energy: CoarseEnergy,
+    hessian: Matrix8,
+    gradient: Vector8,
+}
+
+/// The reusable buffers of a tracking call (the warped samples of one level).
+///
+/// A [`Tracker`] keeps one for [`Tracker::track`]; [`Tracker::track_with`] takes one from the
+/// caller. They grow to the largest level seen and are never shrunk.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TrackerScratch {
+    samples: CoarseSamples,
+}
+
+impl TrackerScratch {
+    /// Empty buffers; they grow on first use.
+    #[must_use]
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Buffers for references of up to `num_points` points per level: no call allocates.
+    #[must_use]
+    pub fn with_capacity(num_points: usize) -> Self {
+        Self {
+            samples: CoarseSamples::with_capacity(num_points),
+        }
+    }
+}
+
+/// The coarse tracker: its configuration and the scratch buffers of [`Tracker::track`].
+///
+/// Calls from several threads at once are fine: a call that finds the tracker's own buffers
+/// in use works in fresh ones (use [`Tracker::track_with`] to avoid that allocation).
+#[derive(Debug)]
 pub struct Tracker {
     config: TrackerConfig,
+    scratch: Mutex<TrackerScratch>,
+}
+
+impl Clone for Tracker {
+    /// A tracker with the same configuration and fresh buffers.
+    fn clone(&self) -> Self {
+        Self {
+            config: self.config,
+            scratch: Mutex::default(),
+        }
+    }
+}
+
+impl PartialEq for Tracker {
+    /// Trackers are equal when their configurations are (the buffers are scratch).
+    fn eq(&self, other: &Self) -> bool {
+        self.config == other.config
+    }
 }
 
 impl Tracker {
@@ -366,7 +427,10 @@ impl Tracker {
     /// [`VoError::InvalidArgument`] for an invalid configuration.
     pub fn new(config: TrackerConfig) -> Result<Self> {
         config.validate()?;
-        Ok(Self { config })
+        Ok(Self {
+            config,
+            scratch: Mutex::default(),
+        })
     }
 
     /// The configuration.
@@ -376,7 +440,7 @@ impl Tracker {
     }
 
     /// Aligns `target` to `reference`, trying `hypotheses` (initial `target_from_reference`
-    /// poses, e.g. from [`motion_hypotheses`]) in order.
+    /// poses, e.g. from [`motion_hypotheses`]) in order, in the tracker's own buffers.
     ///
     /// Invalid inputs are errors; a tracking failure is a result whose
     /// [`TrackingResult::quality`] is not [`TrackingQuality::Good`].
@@ -392,6 +456,39 @@ impl Tracker {
         hypotheses: &[Isometry3<f64>],
         prior: &TrackingPrior,
     ) -> Result<TrackingResult> {
+        match self.scratch.try_lock() {
+            Ok(mut scratch) => self.track_with(&mut scratch, reference, target, hypotheses, prior),
+            // A poisoned lock only means an earlier call panicked mid-way: the buffers are
+            // overwritten before use, so they are still fine.
+            Err(std::sync::TryLockError::Poisoned(poisoned)) => self.track_with(
+                &mut poisoned.into_inner(),
+                reference,
+                target,
+                hypotheses,
+                prior,
+            ),
+            Err(std::sync::TryLockError::WouldBlock) => self.track_with(
+                &mut TrackerScratch::with_capacity(reference.num_points()),
+                reference,
+                target,
+                hypotheses,
+                prior,
+            ),
+        }
+    }
+
+    /// [`Tracker::track`] in the caller's `scratch` buffers.
+    ///
+    /// # Errors
+    /// As [`Tracker::track`].
+    pub fn track_with(
+        &self,
+        scratch: &mut TrackerScratch,
+        reference: &TrackingReference,
+        target: &Pyramid,
+        hypotheses: &[Isometry3<f64>],
+        prior: &TrackingPrior,
+    ) -> Result<TrackingResult> {
         self.check_inputs(reference, target, hypotheses, prior)?;
         let levels = reference.levels.len().min(MAX_PYRAMID_LEVELS);
         let mut best_rmse = vec![f64::INFINITY; levels];
@@ -399,7 +496,14 @@ impl Tracker {
         let mut fallback: Option<TrackingResult> = None;
         for (tried, hypothesis) in hypotheses.iter().enumerate() {
             let abort = best.is_some().then_some(best_rmse.as_slice());
-            let attempt = self.track_one(reference, target, hypothesis, prior, abort);
+            let attempt = self.track_one(
+                &mut scratch.samples,
+                reference,
+                target,
+                hypothesis,
+                prior,
+                abort,
+            );
             let mut result = attempt.result;
             result.hypotheses_tried = tried + 1;
             if attempt.aborted {
@@ -493,11 +597,13 @@ impl Tracker {
                 reference.levels.len()
             )));
         }
-        // A blank target has no gradient anywhere: nothing to align to.
+        // A blank target has no gradient anywhere: nothing to align to. (The scan stops at the
+        // first MIN_TRACK_POINTS textured pixels, so a textured image costs next to nothing.)
         let textured = target.level(0).map_or(0, |l| {
             l.pixels()
                 .iter()
-                .filter(|p| p[3] > BLANK_GRADIENT_SQUARED)
+                .filter(|p| p[GRAD_SQUARED] > BLANK_GRADIENT_SQUARED)
+                .take(MIN_TRACK_POINTS)
                 .count()
         });
         if textured < MIN_TRACK_POINTS {
@@ -512,6 +618,7 @@ impl Tracker {
     #[allow(clippy::too_many_lines)]
     fn track_one(
         &self,
+        samples: &mut CoarseSamples,
         reference: &TrackingReference,
         target: &Pyramid,
         initial: &Isometry3<f64>,
@@ -528,7 +635,7 @@ impl Tracker {
         let mut rmse_per_level = vec![f64::NAN; levels];
         let mut iterations_per_level = vec![0; levels];
         let mut quality = TrackingQuality::Good;
-        let mut last_eq: Option<NormalEquations> = None;
+        let mut last_energy: Option<CoarseEnergy> = None;
         let log_ratio = prior.exposure_ratio.ln();
         let mean_depth_scale = reference.mean_inverse_depth;
         let mut aborted = false;
@@ -543,29 +650,38 @@ impl Tracker {
             if points.is_empty() {
                 continue;
             }
-            let evaluate = |s: &State, cutoff: f32| {
+            // Pass 1 of `crate::coarse`: warp and sample at `s`.
+            let sample = |samples: &mut CoarseSamples, s: &State| {
                 let model = WarpModel::new(camera, &s.pose, (s.a + log_ratio).exp(), s.b);
-                let params = ResidualParams {
-                    huber: c.huber,
-                    cutoff,
-                    gradient_weight_c2: c.gradient_weight_c2,
-                };
-                accumulate(level, points, &model, &params)
+                samples.sample(level, points, &model);
+            };
+            let params = |cutoff: f32| ResidualParams {
+                huber: c.huber,
+                cutoff,
+                gradient_weight_c2: c.gradient_weight_c2,
             };
             let mut cutoff = c.cutoff;
-            let mut eq = evaluate(&state, cutoff);
-            while eq.num_terms > 0
-                && eq.saturated_fraction() > f64::from(c.saturated_fraction_raise)
+            sample(samples, &state);
+            let mut energy = samples.weigh(&params(cutoff));
+            // Raising the cutoff only re-weighs the samples.
+            while energy.num_terms > 0
+                && energy.saturated_fraction() > f64::from(c.saturated_fraction_raise)
                 && cutoff * 2.0 <= c.cutoff * c.max_cutoff_factor
             {
                 cutoff *= 2.0;
-                eq = evaluate(&state, cutoff);
+                energy = samples.weigh(&params(cutoff));
             }
-            if eq.num_points < MIN_TRACK_POINTS {
+            last_energy = Some(energy);
+            if energy.num_terms < MIN_TRACK_POINTS {
                 quality = TrackingQuality::TooFewPoints;
-                last_eq = Some(eq);
                 break;
             }
+            let (hessian, gradient) = samples.normal_equations(camera);
+            let mut lin = Linearisation {
+                energy,
+                hessian,
+                gradient,
+            };
             let threshold = if l == 0 {
                 c.convergence_step
             } else {
@@ -581,11 +697,32 @@ impl Tracker {
                 (false, true) => &[false],
                 (_, false) => &[true],
             };
+            let level_cutoff = cutoff;
             for &fix_affine in phases {
+                // The pose-only warm-up of the coarsest level runs with a wider cutoff: far
+                // from the optimum many residuals saturate and carry no gradient.
+                let warm_up = fix_affine && phases.len() > 1;
+                let phase_cutoff = if warm_up {
+                    (level_cutoff * c.warm_up_cutoff_factor).min(c.cutoff * c.max_cutoff_factor)
+                } else {
+                    level_cutoff
+                };
+                #[allow(clippy::float_cmp)]
+                if phase_cutoff != cutoff {
+                    cutoff = phase_cutoff;
+                    sample(samples, &state);
+                    let energy = samples.weigh(&params(cutoff));
+                    let (hessian, gradient) = samples.normal_equations(camera);
+                    lin = Linearisation {
+                        energy,
+                        hessian,
+                        gradient,
+                    };
+                }
                 let mut lambda = c.lambda_initial;
                 for _ in 0..budget {
                     iterations += 1;
-                    let Some(mut step) = solve(&eq, lambda, fix_affine) else {
+                    let Some(mut step) = solve(&lin, lambda, fix_affine) else {
                         lambda *= c.lambda_reject;
                         continue;
                     };
@@ -598,12 +735,19 @@ impl Tracker {
                         a: state.a + step[6],
                         b: state.b + step[7],
                     };
-                    let new_eq = evaluate(&candidate, cutoff);
-                    if new_eq.num_points >= MIN_TRACK_POINTS
-                        && new_eq.mean_energy() < eq.mean_energy()
+                    // A trial costs a warp and an energy; the system only when accepted.
+                    sample(samples, &candidate);
+                    let trial = samples.weigh(&params(cutoff));
+                    if trial.num_terms >= MIN_TRACK_POINTS
+                        && trial.mean_energy() < lin.energy.mean_energy()
                     {
                         state = candidate;
-                        eq = new_eq;
+                        let (hessian, gradient) = samples.normal_equations(camera);
+                        lin = Linearisation {
+                            energy: trial,
+                            hessian,
+                            gradient,
+                        };
                         lambda *= c.lambda_accept;
                     } else {
                         lambda *= c.lambda_reject;
@@ -618,9 +762,9 @@ impl Tracker {
                     }
                 }
             }
-            rmse_per_level[l] = eq.rmse();
+            rmse_per_level[l] = lin.energy.rmse();
             iterations_per_level[l] = iterations;
-            last_eq = Some(eq);
+            last_energy = Some(lin.energy);
             let finite = state.pose.to_homogeneous().iter().all(|v| v.is_finite())
                 && state.a.is_finite()
                 && state.b.is_finite();
@@ -629,7 +773,7 @@ impl Tracker {
                 break;
             }
             if let Some(best) = abort.and_then(|b| b.get(l)) {
-                let rmse = eq.rmse();
+                let rmse = lin.energy.rmse();
                 if rmse.is_nan() || rmse > c.abort_factor * best {
                     aborted = true;
                     break;
@@ -642,13 +786,10 @@ impl Tracker {
         {
             quality = TrackingQuality::AffineOutOfRange;
         }
-        let total0 = reference.levels.first().map_or(0, ReferencePoints::len);
-        let (valid_fraction, saturated_fraction) = match last_eq {
+        let total0 = reference.levels.first().map_or(0, CoarsePoints::len);
+        let (valid_fraction, saturated_fraction) = match last_energy {
             #[allow(clippy::cast_precision_loss)]
-            Some(eq) if total0 > 0 => (
-                eq.num_points as f64 / total0 as f64,
-                eq.saturated_fraction(),
-            ),
+            Some(e) if total0 > 0 => (e.num_terms as f64 / total0 as f64, e.saturated_fraction()),
             _ => (0.0, 1.0),
         };
         if quality == TrackingQuality::Good && valid_fraction < c.min_valid_fraction {
@@ -684,9 +825,9 @@ impl Tracker {
 
 /// The damped LM step, or `None` when the damped system is not positive definite. With
 /// `fix_affine` the step leaves `(a, b)` unchanged.
-fn solve(eq: &NormalEquations, lambda: f64, fix_affine: bool) -> Option<Vector8> {
-    let mut h = eq.hessian;
-    let mut rhs = -eq.gradient;
+fn solve(lin: &Linearisation, lambda: f64, fix_affine: bool) -> Option<Vector8> {
+    let mut h = lin.hessian;
+    let mut rhs = -lin.gradient;
     for i in 0..8 {
         h[(i, i)] *= 1.0 + lambda;
     }
@@ -709,7 +850,7 @@ const BLANK_GRADIENT_SQUARED: f32 = 1.0;
 
 /// RMS flow of the translation alone and of the full motion over the level-0 points.
 fn flow_indicators(
-    points: &ReferencePoints,
+    points: &CoarsePoints,
     camera: &Pinhole,
     target_from_reference: &Isometry3<f64>,
 ) -> FlowIndicators {
