@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import threading
+import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -103,3 +106,41 @@ def test_rendering_releases_the_gil_and_is_thread_safe() -> None:
         parallel = list(pool.map(lambda p: renderer.render(scene, p)[0], poses))
     for a, b in zip(serial, parallel, strict=True):
         assert np.array_equal(a, b)
+
+
+def _main_thread_rate_during(call: Callable[[], object]) -> float:
+    """Iterations per second a tight Python loop in this thread makes while ``call`` runs in
+    another thread (three times), counted only inside the calls."""
+    spans: list[tuple[float, float]] = []
+
+    def work() -> None:
+        for _ in range(3):
+            start = time.perf_counter()
+            call()
+            spans.append((start, time.perf_counter()))
+
+    worker = threading.Thread(target=work)
+    stamps: list[float] = []
+    worker.start()
+    while worker.is_alive():
+        stamps.append(time.perf_counter())
+    worker.join()
+    inside = sum(1 for t in stamps if any(a < t < b for a, b in spans))
+    return inside / sum(b - a for a, b in spans)
+
+
+def test_the_gil_is_released_while_rendering() -> None:
+    """Python keeps running at full speed in another thread while a render is inside Rust.
+
+    The reference is a C call that holds the GIL (``str.count`` on a long string): during it the
+    loop here only runs in the interpreter's occasional hand-overs.
+    """
+    spec = build_scene("open", 2)
+    scene, renderer = spec.compile(), Renderer(Camera(1280, 1024, 768.0, 768.0, 639.5, 511.5))
+    pose = np.eye(4)
+    pose[:3, :3] = [[0, 0, 1], [-1, 0, 0], [0, -1, 0]]
+    pose[:3, 3] = [0.0, 0.0, 1.6]
+    text = "ab" * 30_000_000
+    held = _main_thread_rate_during(lambda: text.count("abb"))
+    released = _main_thread_rate_during(lambda: renderer.render(scene, pose))
+    assert released > 4 * held, (released, held)
