@@ -25,11 +25,15 @@
 //!   3 cm / 2° about 45 % of the one-pixel residuals saturate at the cutoff of 20 and carry no
 //!   gradient, and LM stalls within the first few steps (the 8-pixel pattern happened to creep
 //!   out of that plateau; one pixel per point does not). Measured on the rendered room, 8
-//!   offset directions (the 4 tested and their mirrors): at 1× (3 cm / 2°) 7 of 8 converge
-//!   (pattern tracker: 8), at 1.5× 5 of 8 (pattern: 3), at 2× 3 of 8 (pattern: 2).
+//!   offset directions (the 4 tested and their mirrors, all in the tests): at 1× (3 cm / 2°)
+//!   8 of 8 converge (pattern tracker: 8; without the coarsest-level dilation below: 7), at
+//!   1.25× 7 of 8 (pattern: 5), at 1.5× 3 of 8 (pattern: 3), at 2× 4 of 8 (pattern: 2).
 //! - Points per level: level 0 uses the given points; a coarser level averages the inverse
-//!   depths of the points falling into each of its pixels (DSO's pooled depth map, without
-//!   dilation).
+//!   depths of the points falling into each of its pixels (DSO's pooled depth map). The
+//!   coarsest level's map is then dilated once (DSO's `makeCoarseDepthL0` dilates every
+//!   level; here only the coarsest, `DILATED_LEVELS`): 4299 points instead of 1686 on the
+//!   rendered room (80×60 level, 2000 level-0 points), so more residuals where the warm-up
+//!   starts.
 //! - Hypotheses ([`motion_hypotheses`]) are tried in order; one aborts as soon as a level ends
 //!   with an RMSE above 1.5× the best seen at that level, and the search stops once the finest
 //!   RMSE is below 1.5× the previous frame's (or at the first good result without one).
@@ -250,6 +254,12 @@ impl TrackingReference {
                     cell.0 += d;
                     cell.1 += 1;
                 }
+                // Denser coarsest level(s): the pose-only warm-up starts there.
+                let cells = if l + DILATED_LEVELS >= reference.num_levels() {
+                    dilate(&cells, w, h, l)
+                } else {
+                    cells
+                };
                 for (i, &(sum, n)) in cells.iter().enumerate() {
                     if n > 0 {
                         #[allow(clippy::cast_precision_loss, clippy::cast_possible_truncation)]
@@ -305,6 +315,52 @@ impl TrackingReference {
     pub fn mean_inverse_depth(&self) -> f64 {
         self.mean_inverse_depth
     }
+}
+
+/// Number of coarsest levels whose pooled depth maps are dilated ([`dilate`]). Dilating the
+/// coarsest level alone makes all 8 offset directions of the rendered 3 cm / 2° basin probe
+/// converge (7 of 8 without); dilating every coarse level does no better and makes a
+/// tracking call 2.5× slower (level 1 grows from ~2 k to ~9.5 k points).
+const DILATED_LEVELS: usize = 1;
+/// Neighbour offsets of the dilation on level 1 (DSO: the diagonal neighbours on levels 0–1).
+const DIAGONAL_NEIGHBOURS: [(isize, isize); 4] = [(-1, -1), (1, -1), (-1, 1), (1, 1)];
+/// Neighbour offsets of the dilation on levels 2 and coarser (DSO: the 4-neighbours).
+const AXIAL_NEIGHBOURS: [(isize, isize); 4] = [(0, -1), (-1, 0), (1, 0), (0, 1)];
+
+/// One dilation of a pooled inverse-depth grid of level `l` (`w × h` cells of `(sum, count)`),
+/// DSO's `makeCoarseDepthL0`: every empty cell with occupied neighbours (diagonal on level 1,
+/// 4-neighbours coarser) gets their mean inverse depth. Reads the undilated grid only.
+fn dilate(cells: &[(f64, u32)], w: usize, h: usize, l: usize) -> Vec<(f64, u32)> {
+    let offsets = if l <= 1 {
+        &DIAGONAL_NEIGHBOURS
+    } else {
+        &AXIAL_NEIGHBOURS
+    };
+    let mut out = cells.to_vec();
+    for (i, cell) in out.iter_mut().enumerate() {
+        if cell.1 > 0 {
+            continue;
+        }
+        let (x, y) = (i % w, i / w);
+        let (mut sum, mut n) = (0.0f64, 0u32);
+        for &(dx, dy) in offsets {
+            let (Some(nx), Some(ny)) = (x.checked_add_signed(dx), y.checked_add_signed(dy)) else {
+                continue;
+            };
+            if nx >= w || ny >= h {
+                continue;
+            }
+            let (s, c) = cells[ny * w + nx];
+            if c > 0 {
+                sum += s / f64::from(c);
+                n += 1;
+            }
+        }
+        if n > 0 {
+            *cell = (sum, n);
+        }
+    }
+    out
 }
 
 /// DSO's motion hypotheses for a new frame, in the order they are tried.
@@ -962,6 +1018,25 @@ mod tests {
         );
         assert!(r.flow.rotation_translation_px > 1.0);
         assert_eq!(r.rmse_per_level.len(), 4);
+    }
+
+    #[test]
+    fn dilation_fills_empty_cells_with_the_neighbour_mean() {
+        // A 3×3 grid with two occupied cells: (0, 0) with mean 2 and (2, 0) with mean 4.
+        let mut cells = vec![(0.0, 0u32); 9];
+        cells[0] = (4.0, 2);
+        cells[2] = (4.0, 1);
+        // Coarser levels: 4-neighbours. (1, 0) sees both, (0, 1) and (2, 1) one each.
+        let axial = dilate(&cells, 3, 3, 2);
+        assert_eq!(axial[0], (4.0, 2));
+        assert_eq!(axial[1], (6.0, 2));
+        assert_eq!(axial[3], (2.0, 1));
+        assert_eq!(axial[5], (4.0, 1));
+        assert!([4, 6, 7, 8].iter().all(|&i| axial[i].1 == 0));
+        // Level 1: diagonal neighbours. Only (1, 1) touches occupied cells diagonally.
+        let diagonal = dilate(&cells, 3, 3, 1);
+        assert_eq!(diagonal[4], (6.0, 2));
+        assert!([1, 3, 5, 6, 7, 8].iter().all(|&i| diagonal[i].1 == 0));
     }
 
     #[test]

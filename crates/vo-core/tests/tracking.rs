@@ -167,7 +167,9 @@ fn converges_from_3cm_and_2deg_initial_errors() {
             r / 3f64.sqrt(),
         ],
     ];
-    for (k, p) in perturbations.iter().enumerate() {
+    // The four directions above and their mirrors.
+    let mirrored = perturbations.map(|p| p.map(|x| -x));
+    for (k, p) in perturbations.iter().chain(&mirrored).enumerate() {
         let error = exp_se3(&Vector6::from(*p));
         let initial = error * truth;
         let (dt, dr) = (error.translation.vector.norm(), error.rotation.angle());
