@@ -72,7 +72,8 @@ def lanczos_upsample(image: NDArray[np.generic], width: int, height: int) -> NDA
 
 def impulse_mask(image: NDArray[np.uint8]) -> NDArray[np.bool_]:
     """Pixels at exactly 0 or 255 (the salt-and-pepper candidates)."""
-    return (image == 0) | (image == 255)
+    mask: NDArray[np.bool_] = (image == 0) | (image == 255)
+    return mask
 
 
 def switching_median(image: NDArray[np.uint8]) -> NDArray[np.uint8]:

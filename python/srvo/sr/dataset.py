@@ -27,10 +27,10 @@ import torch
 from numpy.typing import NDArray
 from torch.utils.data import IterableDataset, get_worker_info
 
-from srvo.data.degrade import plan_resize, salt_and_pepper
+from srvo.data.degrade import salt_and_pepper
 from srvo.data.sequence import Sequence
 from srvo.sr.baselines import bicubic_upsample
-from srvo.sr.pairs import HR_SIZE, LR_SIZES, PAPER_NOISE, hr_frame, scale_of
+from srvo.sr.pairs import HR_SIZE, LR_SIZES, PAPER_NOISE, downscale, hr_frame, scale_of
 
 __all__ = ["PatchConfig", "PatchStream"]
 
@@ -137,9 +137,8 @@ class PatchStream(IterableDataset[tuple[torch.Tensor, torch.Tensor]]):
         return len(self._frames)
 
     def __len__(self) -> int:
-        """Patches this rank yields per epoch."""
-        share = len(range(self.rank, len(self._frames), self.world_size))
-        return share * self.config.patches_per_frame
+        """Patches this rank yields per epoch (the same on every rank)."""
+        return len(self._frames) // self.world_size * self.config.patches_per_frame
 
     def set_epoch(self, epoch: int) -> None:
         """Selects the epoch's frame order and noise (call before iterating)."""
@@ -156,9 +155,7 @@ class PatchStream(IterableDataset[tuple[torch.Tensor, torch.Tensor]]):
     def _lr_clean(self, s: int, i: int, size: tuple[int, int]) -> NDArray[np.uint8]:
         key = (s, i, size)
         if key not in self._cache.lr:
-            hr = self._hr(s, i)
-            plan = plan_resize(hr.shape[1], hr.shape[0], *size)
-            self._cache.lr[key] = np.clip(np.rint(plan.apply(hr)), 0, 255).astype(np.uint8)
+            self._cache.lr[key] = downscale(self._hr(s, i), size)
         return self._cache.lr[key]
 
     def _pairs(
@@ -211,6 +208,7 @@ class PatchStream(IterableDataset[tuple[torch.Tensor, torch.Tensor]]):
         info = get_worker_info()
         worker, workers = (info.id, info.num_workers) if info is not None else (0, 1)
         order = np.random.default_rng([self.seed, self.epoch]).permutation(len(self._frames))
+        order = order[: len(order) - len(order) % self.world_size]  # equal shares: DDP in step
         mine = order[self.rank :: self.world_size][worker::workers]
         rng = np.random.default_rng([self.seed, self.epoch, self.rank, worker, 1])
         buffer: list[tuple[NDArray[np.float32], NDArray[np.float32]]] = []
@@ -234,6 +232,6 @@ class PatchStream(IterableDataset[tuple[torch.Tensor, torch.Tensor]]):
                 j = int(rng.integers(cap))
                 buffer[j], pair = pair, buffer[j]
                 yield emit(pair)
-        rng.shuffle(buffer)  # type: ignore[arg-type]
+        rng.shuffle(buffer)
         for pair in buffer:
             yield emit(pair)

@@ -30,12 +30,13 @@ from torch import Tensor, nn
 
 __all__ = [
     "MODEL_NAMES",
+    "SRCNN",
     "VDSR",
     "LRNet",
     "PaperNet",
     "PaperUnshuffle",
+    "RationalBicubic",
     "SRModel",
-    "SRCNN",
     "build_model",
     "macs_per_output_pixel",
     "median3x3",
@@ -126,7 +127,8 @@ class _PaperRes(nn.Module):
         self.c = c
 
     def forward(self, x: Tensor) -> Tensor:
-        return self.c * (self.conv2(F.relu(self.conv1(x))) + x)
+        out: Tensor = self.c * (self.conv2(F.relu(self.conv1(x))) + x)
+        return out
 
 
 class _PaperBody(nn.Module):
@@ -230,14 +232,76 @@ def switching_median(x: Tensor) -> tuple[Tensor, Tensor]:
     return torch.where(mask > 0, median3x3(x), x), mask
 
 
+def _keys_cubic(x: float, a: float = -0.75) -> float:
+    x = abs(x)
+    if x <= 1:
+        return ((a + 2) * x - (a + 3)) * x * x + 1
+    if x < 2:
+        return ((a * x - 5 * a) * x + 8 * a) * x - 4 * a
+    return 0.0
+
+
+class RationalBicubic(nn.Module):
+    """Bicubic resize by an exact rational factor ``p/q`` as two strided convolutions.
+
+    Equal (to float rounding) to ``F.interpolate(mode="bicubic", align_corners=False)`` with
+    output size ``n·p/q`` — Keys' cubic with a = −0.75, half-pixel centres, clamped borders —
+    for inputs whose sides are multiples of ``q``. Along each axis, every block of ``q`` input
+    pixels gives ``p`` output pixels; the ``p`` phases are fixed 4-tap filters, so the resize is
+    a ``(1 → p)``-channel convolution with stride ``q`` followed by an interleave. This exports
+    to plain ``Conv``/``Transpose``/``Reshape`` (onnxruntime's ``Resize`` is several times
+    slower at 704×528).
+
+    Args:
+        p: Output pixels per block.
+        q: Input pixels per block.
+    """
+
+    def __init__(self, p: int, q: int) -> None:
+        super().__init__()
+        taps: list[dict[int, float]] = []
+        for j in range(p):
+            centre = (j + 0.5) * q / p - 0.5
+            base = math.floor(centre)
+            taps.append({base + t: _keys_cubic(centre - (base + t)) for t in range(-1, 3)})
+        self.lo = min(min(t) for t in taps)
+        hi = max(max(t) for t in taps)
+        self.pad_lo, self.pad_hi = max(0, -self.lo), max(0, hi - (q - 1))
+        size = hi - self.lo + 1
+        weight = torch.zeros(p, 1, 1, size, dtype=torch.float64)
+        for j, tap in enumerate(taps):
+            for offset, value in tap.items():
+                weight[j, 0, 0, offset - self.lo] = value
+        self.weight: Tensor
+        self.register_buffer("weight", weight.float())
+        self.p, self.q = p, q
+
+    def _axis(self, x: Tensor) -> Tensor:
+        """Resizes the last axis of ``(N, 1, h, w)``."""
+        n, h = x.shape[0], x.shape[2]
+        x = F.pad(x, (self.pad_lo, self.pad_hi, 0, 0), mode="replicate")
+        start = self.lo + self.pad_lo  # >= 0
+        if start:
+            x = x[..., start:]
+        y = F.conv2d(x, self.weight, stride=(1, self.q))  # (N, p, h, w/q)
+        return y.permute(0, 2, 3, 1).reshape(n, 1, h, -1)
+
+    def forward(self, x: Tensor) -> Tensor:
+        """Resizes ``(N, 1, h, w)`` (sides multiples of ``q``) to ``(N, 1, h·p/q, w·p/q)``."""
+        y = self._axis(x)
+        return self._axis(y.transpose(2, 3)).transpose(2, 3)
+
+
 class LRNet(SRModel):
     """Fast model (b): all convolutions at the low resolution, sub-pixel upsampling at the end.
 
     ``x_clean, mask = switching_median(x)`` (optional, in the graph); a plain stack of 3×3
     convolutions with ReLU on ``[x_clean, mask]`` with a local skip; a convolution to ``r²``
     channels and PixelShuffle ×r; a bilinear resize of that residual to the exact output size
-    ``(h·num // den, w·num // den)``; plus the bicubic upsampling of ``x_clean`` (the global
-    skip, ``Resize(cubic, a = −0.75)`` in ONNX).
+    ``(h·num / den, w·num / den)``; plus the bicubic upsampling of ``x_clean`` (the global
+    skip). Both resizes are :class:`RationalBicubic` (bicubic, a = −0.75, exactly as
+    ``F.interpolate``), so the input sides must be multiples of ``den`` (320×240 and 192×144
+    are).
 
     Args:
         scale: Output/input size ratio as ``"num/den"`` (``"11/5"`` or ``"11/3"``) or a number.
@@ -275,17 +339,19 @@ class LRNet(SRModel):
             body += [_conv(features, features), nn.ReLU(inplace=True)]
         self.body = nn.Sequential(*body)
         self.up = _conv(features, r * r)
+        self.skip_resize = RationalBicubic(frac.numerator, frac.denominator)
+        res = frac / r
+        self.res_resize = RationalBicubic(res.numerator, res.denominator)
         nn.init.zeros_(self.up.weight)
-        nn.init.zeros_(self.up.bias)
+        if self.up.bias is not None:
+            nn.init.zeros_(self.up.bias)
 
     def output_size(self, h: int, w: int) -> tuple[int, int]:
         """The output ``(H, W)`` for an ``h × w`` input."""
         return h * self.num // self.den, w * self.num // self.den
 
     def forward(self, x: Tensor) -> Tensor:
-        """Super-resolves a low-resolution frame by ``num/den``."""
-        h, w = x.shape[-2], x.shape[-1]
-        size = (h * self.num // self.den, w * self.num // self.den)
+        """Super-resolves a low-resolution frame (sides multiples of ``den``) by ``num/den``."""
         if self.denoise:
             clean, mask = switching_median(x)
             feat = self.head(torch.cat([clean, mask], dim=1))
@@ -294,9 +360,8 @@ class LRNet(SRModel):
             feat = self.head(x)
         feat = F.relu(feat)
         res = F.pixel_shuffle(self.up(self.body(feat) + feat), self.r)
-        res = F.interpolate(res, size=size, mode="bilinear", align_corners=False)
-        skip = F.interpolate(clean, size=size, mode="bicubic", align_corners=False)
-        return skip + res
+        out: Tensor = self.skip_resize(clean) + self.res_resize(res)
+        return out
 
 
 _REGISTRY: dict[str, Callable[..., SRModel]] = {
@@ -355,4 +420,4 @@ def macs_per_output_pixel(model: SRModel, lr_size: tuple[int, int] = (320, 240))
     finally:
         for h in handles:
             h.remove()
-    return total / (out.shape[-1] * out.shape[-2])
+    return float(total) / float(out.shape[-1] * out.shape[-2])

@@ -2,10 +2,13 @@
 
 HR is the frame at the output size (704×528 by default; other sizes are centre-cropped and
 resampled by :func:`srvo.data.degrade.plan_resize`). LR is HR resampled to the low-resolution
-size with the data layer's antialiased bicubic, rounded to 8 bits, plus salt-and-pepper noise
-(:func:`srvo.data.degrade.degrade_frame`; with a fixed seed this is byte-for-byte what
-``srvo degrade --seed`` writes). The split is by sequence, never by frame: sequences are sorted
-by folder name and every ``holdout_every``-th one (1-based: 5, 10, …, as the paper) is held out.
+size with the data layer's antialiased bicubic (:func:`srvo.data.degrade.plan_resize`), rounded
+to 8 bits, plus the data layer's salt-and-pepper noise
+(:func:`srvo.data.degrade.salt_and_pepper`, exactly ``round(p·H·W)`` pixels): the ``paper``
+camera preset of ``srvo degrade``. Evaluation noise comes from ``default_rng([seed, index])``.
+
+The split is by sequence, never by frame: sequences are sorted by folder name and every
+``holdout_every``-th one (1-based: 5, 10, …, as the paper) is held out.
 """
 
 from __future__ import annotations
@@ -18,19 +21,21 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from srvo.data.degrade import DegradeConfig, degrade_frame, plan_resize
+from srvo.data.degrade import plan_resize, salt_and_pepper
 from srvo.data.sequence import Sequence
 
 __all__ = [
     "HR_SIZE",
     "LR_SIZES",
+    "PAPER_NOISE",
     "FramePair",
+    "degrade_lr",
+    "downscale",
     "find_sequences",
     "hr_frame",
     "iter_test_pairs",
     "scale_of",
     "split_sequences",
-    "test_pair",
 ]
 
 HR_SIZE = (704, 528)
@@ -114,7 +119,14 @@ class FramePair:
     hr: NDArray[np.uint8]
 
 
-def test_pair(
+def downscale(hr: NDArray[np.uint8], lr_size: tuple[int, int]) -> NDArray[np.uint8]:
+    """``hr`` resampled to ``lr_size`` (antialiased bicubic, centre crop) and rounded to uint8."""
+    h, w = hr.shape
+    plan = plan_resize(w, h, *lr_size)
+    return np.clip(np.rint(plan.apply(hr)), 0, 255).astype(np.uint8)
+
+
+def degrade_lr(
     hr: NDArray[np.uint8],
     lr_size: tuple[int, int],
     *,
@@ -122,10 +134,11 @@ def test_pair(
     seed: int = 0,
     index: int = 0,
 ) -> NDArray[np.uint8]:
-    """The degraded LR frame for ``hr``: exactly :func:`srvo.data.degrade.degrade_frame`."""
-    h, w = hr.shape
-    plan = plan_resize(w, h, *lr_size)
-    return degrade_frame(plan, hr, DegradeConfig(lr_size[0], lr_size[1], noise, seed), index)
+    """The degraded LR frame for ``hr``, noise from ``default_rng([seed, index])``."""
+    lr = downscale(hr, lr_size)
+    if noise > 0:
+        lr, _ = salt_and_pepper(lr, noise, np.random.default_rng([seed, index]))
+    return lr
 
 
 def iter_test_pairs(
@@ -158,7 +171,7 @@ def iter_test_pairs(
                 indices = sorted({int(i) for i in np.linspace(0, n - 1, frames_per_sequence)})
             for i in indices:
                 hr = hr_frame(seq, i, hr_size)
-                lr = test_pair(hr, lr_size, noise=noise, seed=seed, index=i)
+                lr = degrade_lr(hr, lr_size, noise=noise, seed=seed, index=i)
                 yield FramePair(Path(root).name, i, lr, hr)
         finally:
             seq.close()

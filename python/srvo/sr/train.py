@@ -1,0 +1,460 @@
+"""Training (``srvo train``): Adam, L2 (or L1), step decay, checkpoints, resume, DDP.
+
+The defaults are the paper's (§4.1.1): 44×44 patches, Adam with lr 1e-4 divided by 10 every
+10 epochs, L2 loss, batch 32 / 4 / 8 for SRCNN / VDSR / the proposed network (8 for ours).
+An epoch is one pass over the training frames with ``patches_per_frame`` fresh patch pairs
+each (see :mod:`srvo.sr.dataset`). The split is by sequence (every fifth held out).
+
+Each epoch ends with a validation on held-out frames (full frames, fp32, clipped and rounded,
+PSNR with ``shave = ceil(scale)``), and rank 0 writes ``last.pt`` (and ``best.pt`` when
+validation PSNR improved) plus ``history.json`` to the run folder. ``resume`` continues from a
+``last.pt`` with the optimiser, scheduler and epoch counter. Under ``torchrun`` the model is
+wrapped in :class:`~torch.nn.parallel.DistributedDataParallel`; each rank trains on its own
+share of the frames.
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import logging
+import math
+import time
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from torch import nn
+from torch.nn.parallel import DistributedDataParallel
+from torch.utils.data import DataLoader
+
+from srvo.sr.baselines import bicubic_upsample, to_uint8
+from srvo.sr.dataset import PatchConfig, PatchStream
+from srvo.sr.distributed import DistInfo, cleanup, setup
+from srvo.sr.metrics import default_shave, psnr
+from srvo.sr.models import SRModel, build_model
+from srvo.sr.pairs import (
+    HR_SIZE,
+    LR_SIZES,
+    find_sequences,
+    iter_test_pairs,
+    scale_of,
+    split_sequences,
+)
+
+__all__ = [
+    "DEFAULT_BATCH",
+    "TrainConfig",
+    "TrainResult",
+    "load_checkpoint",
+    "model_from_checkpoint",
+    "parse_model_args",
+    "run_model",
+    "train",
+]
+
+logger = logging.getLogger(__name__)
+
+DEFAULT_BATCH = {"srcnn": 32, "vdsr": 4, "paper": 8}
+"""The paper's batch sizes; other models default to 8."""
+
+
+@dataclass
+class TrainConfig:
+    """Everything a training run needs (stored in every checkpoint).
+
+    Attributes:
+        data: Folder of sequence folders (or one sequence).
+        out: Run folder for checkpoints and ``history.json``.
+        model: Registry name (:data:`srvo.sr.models.MODEL_NAMES`).
+        model_kwargs: Constructor arguments.
+        lr_sizes: LR ``(width, height)`` sizes (one for ``"lr"`` models; their scale follows).
+        hr_size: HR ``(width, height)``.
+        patch: HR patch side.
+        patches_per_frame: Patches per frame visit.
+        noise: Salt-and-pepper fraction.
+        noise_range: Randomised fraction ``(low, high)`` instead of ``noise``.
+        batch_size: ``None``: the paper's for the model (:data:`DEFAULT_BATCH`).
+        epochs: Epochs to train.
+        lr: Initial learning rate.
+        lr_step: Divide the learning rate by ``1/lr_gamma`` every this many epochs.
+        lr_gamma: Decay factor.
+        loss: ``"l2"`` or ``"l1"``.
+        holdout_every: Hold out every n-th sequence (1-based).
+        val_frames: Validation frames per held-out sequence and LR size (0: no validation).
+        val_every: Validate every this many epochs (and after the last).
+        seed: Seeds weights, data order, noise and patches.
+        amp: ``"none"`` or ``"bf16"`` (autocast for the forward pass; weights stay fp32).
+        threads: torch intra-op threads (``None``: torch's default).
+        device: ``"cpu"``, ``"cuda"`` or ``None`` (CUDA when available).
+        workers: DataLoader worker processes.
+        progress: Show a progress bar (tqdm, off when not a TTY).
+    """
+
+    data: str
+    out: str
+    model: str = "paper"
+    model_kwargs: dict[str, Any] = field(default_factory=dict)
+    lr_sizes: list[tuple[int, int]] = field(default_factory=lambda: list(LR_SIZES))
+    hr_size: tuple[int, int] = HR_SIZE
+    patch: int = 44
+    patches_per_frame: int = 32
+    noise: float = 0.004
+    noise_range: tuple[float, float] | None = None
+    batch_size: int | None = None
+    epochs: int = 40
+    lr: float = 1e-4
+    lr_step: int = 10
+    lr_gamma: float = 0.1
+    loss: str = "l2"
+    holdout_every: int = 5
+    val_frames: int = 2
+    val_every: int = 1
+    seed: int = 0
+    amp: str = "none"
+    threads: int | None = None
+    device: str | None = None
+    workers: int = 0
+    progress: bool = True
+
+    @property
+    def batch(self) -> int:
+        """The batch size in use."""
+        return self.batch_size or DEFAULT_BATCH.get(self.model, 8)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain types only (lists for tuples), for checkpoints and JSON."""
+        d = asdict(self)
+        d["lr_sizes"] = [list(s) for s in self.lr_sizes]
+        d["hr_size"] = list(self.hr_size)
+        d["noise_range"] = list(self.noise_range) if self.noise_range is not None else None
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
+        """Inverse of :meth:`to_dict` (unknown keys are rejected).
+
+        Raises:
+            ValueError: Unknown keys.
+        """
+        names = {f.name for f in fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise ValueError(f"unknown training options: {sorted(unknown)}")
+        d = dict(d)
+        if "lr_sizes" in d:
+            d["lr_sizes"] = [(int(w), int(h)) for w, h in d["lr_sizes"]]
+        if "hr_size" in d:
+            d["hr_size"] = (int(d["hr_size"][0]), int(d["hr_size"][1]))
+        if d.get("noise_range") is not None:
+            d["noise_range"] = (float(d["noise_range"][0]), float(d["noise_range"][1]))
+        return cls(**d)
+
+    def validate(self) -> None:
+        """Raises ``ValueError`` on bad settings."""
+        if self.loss not in ("l1", "l2"):
+            raise ValueError(f"loss must be 'l1' or 'l2', got {self.loss!r}")
+        if self.amp not in ("none", "bf16"):
+            raise ValueError(f"amp must be 'none' or 'bf16', got {self.amp!r}")
+        if self.epochs < 1 or self.lr_step < 1 or self.batch < 1:
+            raise ValueError("epochs, lr_step and batch_size must be positive")
+        if not self.lr > 0:
+            raise ValueError(f"learning rate must be positive, got {self.lr}")
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What :func:`train` produced.
+
+    Attributes:
+        last: Path of ``last.pt``.
+        best: Path of ``best.pt`` (the last checkpoint when there is no validation).
+        best_psnr: Best mean validation PSNR (NaN without validation).
+        history: One dict per epoch (``epoch``, ``loss``, ``val_psnr``, ``lr``, ``seconds``).
+    """
+
+    last: Path
+    best: Path
+    best_psnr: float
+    history: list[dict[str, float]]
+
+
+def parse_model_args(items: list[str]) -> dict[str, Any]:
+    """``["features=48", "scale=11/5"]`` → ``{"features": 48, "scale": "11/5"}``.
+
+    Raises:
+        ValueError: An item without ``=``.
+    """
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"model argument must be KEY=VALUE, got {item!r}")
+        try:
+            out[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            out[key] = value
+    return out
+
+
+def _build(config: TrainConfig) -> SRModel:
+    kwargs = dict(config.model_kwargs)
+    if config.model == "lr" and "scale" not in kwargs:
+        if len(config.lr_sizes) != 1:
+            raise ValueError(f"an 'lr' model needs exactly one LR size, got {config.lr_sizes}")
+        s = scale_of(config.lr_sizes[0], config.hr_size)
+        kwargs["scale"] = f"{s.numerator}/{s.denominator}"
+    model = build_model(config.model, **kwargs)
+    if model.input_kind == "lr":
+        for size in config.lr_sizes:
+            if scale_of(size, config.hr_size) != model.scale:
+                raise ValueError(
+                    f"model scale {model.scale} does not match LR size {size} -> {config.hr_size}"
+                )
+    return model
+
+
+def run_model(
+    model: SRModel, lr: np.ndarray[Any, Any], width: int, height: int
+) -> np.ndarray[Any, Any]:
+    """Runs a torch model on one uint8 LR frame (fp32, no grad); uint8 ``height × width`` out."""
+    device = next(model.parameters()).device
+    if model.input_kind == "hr":
+        x = bicubic_upsample(lr, width, height)
+    else:
+        x = lr.astype(np.float32) / np.float32(255.0)
+    with torch.no_grad():
+        y = model(torch.from_numpy(x)[None, None].to(device))
+    out = y[0, 0].float().cpu().numpy()
+    if out.shape != (height, width):
+        raise ValueError(f"model produced {out.shape[::-1]}, expected {width}x{height}")
+    return to_uint8(out)
+
+
+def _validate(model: SRModel, sequences: list[Path], config: TrainConfig) -> float:
+    if not sequences or config.val_frames < 1:
+        return math.nan
+    was_training = model.training
+    model.eval()
+    scores: list[float] = []
+    for size in config.lr_sizes:
+        shave = default_shave(scale_of(size, config.hr_size))
+        pairs = iter_test_pairs(
+            sequences,
+            size,
+            hr_size=config.hr_size,
+            noise=config.noise,
+            seed=config.seed,
+            frames_per_sequence=config.val_frames,
+        )
+        for pair in pairs:
+            sr = run_model(model, pair.lr, config.hr_size[0], config.hr_size[1])
+            scores.append(psnr(sr, pair.hr, shave=shave))
+    model.train(was_training)
+    return float(np.mean(scores))
+
+
+def load_checkpoint(path: str | Path) -> dict[str, Any]:
+    """Reads a checkpoint written by :func:`train` (tensors and plain types only).
+
+    Raises:
+        FileNotFoundError: No such file.
+        ValueError: Not an srvo checkpoint.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no such checkpoint: {path}")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:  # torch raises several unrelated types for a bad file
+        raise ValueError(f"{path}: not a readable torch checkpoint ({error})") from error
+    if not isinstance(ckpt, dict) or "arch" not in ckpt or "state_dict" not in ckpt:
+        raise ValueError(f"{path}: not an srvo SR checkpoint (no 'arch'/'state_dict')")
+    return ckpt
+
+
+def model_from_checkpoint(path: str | Path) -> SRModel:
+    """Rebuilds the model of a checkpoint with its weights, in eval mode, on the CPU."""
+    ckpt = load_checkpoint(path)
+    model = build_model(str(ckpt["arch"]), **dict(ckpt["kwargs"]))
+    model.load_state_dict(ckpt["state_dict"])
+    return model.eval()
+
+
+def _save(path: Path, model: SRModel, opt: torch.optim.Optimizer, sched: Any, **extra: Any) -> None:
+    ckpt = {
+        "arch": model.arch,
+        "kwargs": model.kwargs,
+        "input_kind": model.input_kind,
+        "state_dict": model.state_dict(),
+        "optimizer": opt.state_dict(),
+        "scheduler": sched.state_dict(),
+        **extra,
+    }
+    tmp = path.with_suffix(".tmp")
+    torch.save(ckpt, tmp)
+    tmp.replace(path)
+
+
+def _loss(name: str) -> nn.Module:
+    return nn.MSELoss() if name == "l2" else nn.L1Loss()
+
+
+def train(
+    config: TrainConfig, *, resume: str | Path | None = None, init: str | Path | None = None
+) -> TrainResult:
+    """Trains a model; see the module docstring.
+
+    Args:
+        config: The run's settings.
+        resume: A ``last.pt`` to continue from (its model must match ``config.model``).
+        init: A checkpoint whose weights start this run (fine-tuning): a fresh optimiser,
+            schedule and epoch count. Ignored with ``resume``.
+
+    Returns:
+        Checkpoint paths, best validation PSNR and the per-epoch history (on every rank).
+
+    Raises:
+        FileNotFoundError: No data or no checkpoint to resume.
+        ValueError: Bad settings or a checkpoint of another model.
+    """
+    config.validate()
+    info = setup(config.device)
+    try:
+        return _train(config, info, resume, init)
+    finally:
+        cleanup(info)
+
+
+def _train(
+    config: TrainConfig, info: DistInfo, resume: str | Path | None, init: str | Path | None
+) -> TrainResult:
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    torch.manual_seed(config.seed)
+    train_seqs, test_seqs = split_sequences(find_sequences(config.data), config.holdout_every)
+    if not train_seqs:
+        raise ValueError(f"{config.data}: no training sequence left after the split")
+    model = _build(config).to(info.device)
+    opt = torch.optim.Adam(model.parameters(), lr=config.lr)
+    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=config.lr_step, gamma=config.lr_gamma)
+    history: list[dict[str, float]] = []
+    start_epoch, best = 0, -math.inf
+    out = Path(config.out)
+    if init is not None and resume is None:
+        start = load_checkpoint(init)
+        if start["arch"] != model.arch:
+            raise ValueError(f"{init}: a {start['arch']!r} checkpoint, not {model.arch!r}")
+        model.load_state_dict(start["state_dict"])
+        logger.info("initialised from %s", init)
+    if resume is not None:
+        ckpt = load_checkpoint(resume)
+        if ckpt["arch"] != model.arch:
+            raise ValueError(f"{resume}: a {ckpt['arch']!r} checkpoint, not {model.arch!r}")
+        model.load_state_dict(ckpt["state_dict"])
+        opt.load_state_dict(ckpt["optimizer"])
+        sched.load_state_dict(ckpt["scheduler"])
+        start_epoch = int(ckpt["epoch"]) + 1
+        history = list(ckpt.get("history", []))
+        best = float(ckpt.get("best_psnr", -math.inf))
+        logger.info("resumed %s at epoch %d", resume, start_epoch)
+    if info.is_main:
+        out.mkdir(parents=True, exist_ok=True)
+    patch_cfg = PatchConfig(
+        input_kind=model.input_kind,
+        lr_sizes=tuple(config.lr_sizes),
+        hr_size=config.hr_size,
+        patch=config.patch,
+        patches_per_frame=config.patches_per_frame,
+        noise=config.noise,
+        noise_range=config.noise_range,
+    )
+    stream = PatchStream(
+        train_seqs, patch_cfg, seed=config.seed, rank=info.rank, world_size=info.world_size
+    )
+    loader = DataLoader(stream, batch_size=config.batch, num_workers=config.workers, drop_last=True)
+    net: nn.Module = model
+    if info.distributed:
+        net = DistributedDataParallel(
+            model, device_ids=[info.device] if info.device.type == "cuda" else None
+        )
+    criterion = _loss(config.loss)
+    steps = len(stream) // config.batch
+    if steps < 1:
+        raise ValueError(
+            f"an epoch has {len(stream)} patches per rank, fewer than one batch of {config.batch}"
+        )
+    from tqdm import tqdm  # type: ignore[import-untyped]  # only training needs it
+
+    last, best_path = out / "last.pt", out / "best.pt"
+    for epoch in range(start_epoch, config.epochs):
+        stream.set_epoch(epoch)
+        net.train()
+        t0 = time.perf_counter()
+        total, count = torch.zeros((), dtype=torch.float64), 0
+        bar = tqdm(
+            total=steps,
+            desc=f"epoch {epoch + 1}/{config.epochs}",
+            unit="batch",
+            disable=None if (config.progress and info.is_main) else True,
+            leave=False,
+        )
+        for step, (x, y) in enumerate(loader):
+            if step >= steps:  # equal step counts on every rank
+                break
+            x, y = x.to(info.device), y.to(info.device)
+            with torch.autocast(
+                info.device.type, dtype=torch.bfloat16, enabled=config.amp == "bf16"
+            ):
+                pred = net(x)
+            loss = criterion(pred.float(), y)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            total += loss.detach().double().cpu()
+            count += 1
+            bar.update(1)
+            bar.set_postfix(loss=f"{loss.item():.3g}")
+        bar.close()
+        if info.distributed:
+            stats = torch.stack([total, torch.tensor(float(count), dtype=torch.float64)])
+            dist.all_reduce(stats)
+            total, count = stats[0], int(stats[1].item())
+        mean_loss = float(total) / max(count, 1)
+        lr_now = float(opt.param_groups[0]["lr"])
+        sched.step()
+        due = (epoch + 1) % max(1, config.val_every) == 0 or epoch + 1 == config.epochs
+        val = _validate(model, test_seqs, config) if info.is_main and due else math.nan
+        row = {
+            "epoch": float(epoch + 1),
+            "loss": mean_loss,
+            "val_psnr": val,
+            "lr": lr_now,
+            "seconds": time.perf_counter() - t0,
+        }
+        history.append(row)
+        improved = not math.isnan(val) and val > best
+        if improved:
+            best = val
+        if info.is_main:
+            extra = {
+                "epoch": epoch,
+                "history": history,
+                "best_psnr": best,
+                "config": config.to_dict(),
+                "val_psnr": val,
+            }
+            _save(last, model, opt, sched, **extra)
+            if improved or (math.isnan(val) and best == -math.inf):
+                _save(best_path, model, opt, sched, **extra)
+            (out / "history.json").write_text(json.dumps(history, indent=1) + "\n")
+            msg = f"epoch {epoch + 1}/{config.epochs} loss {mean_loss:.3g} val PSNR {val:.3f} dB"
+            logger.info("%s (lr %.1e, %.1f s)", msg, lr_now, row["seconds"])
+            if config.progress:
+                tqdm.write(msg)
+        if info.distributed:
+            dist.barrier()
+    return TrainResult(last, best_path, best if best > -math.inf else math.nan, history)

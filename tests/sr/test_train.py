@@ -1,0 +1,145 @@
+"""Tiny real trainings: loss goes down, checkpoints, resume, validation, settings."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from srvo.sr.pairs import iter_test_pairs  # noqa: E402
+from srvo.sr.train import (  # noqa: E402
+    TrainConfig,
+    load_checkpoint,
+    model_from_checkpoint,
+    parse_model_args,
+    run_model,
+    train,
+)
+
+pytestmark = pytest.mark.usefixtures("torch_threads")
+
+
+def test_paper_training_learns(tiny_runs: dict) -> None:
+    _, result = tiny_runs["paper"]
+    losses = [row["loss"] for row in result.history]
+    assert len(losses) == 2
+    assert losses[1] < 0.7 * losses[0]  # from random weights the first epochs drop fast
+
+
+def test_lr_training_writes_history_and_checkpoints(tiny_runs: dict) -> None:
+    config, result = tiny_runs["lr"]
+    assert len(result.history) == 3
+    assert all(math.isfinite(row["val_psnr"]) and row["val_psnr"] > 25 for row in result.history)
+    weight = model_from_checkpoint(result.last).up.weight.detach()
+    assert float(weight.abs().sum()) > 0  # the zero-initialised upsampling conv has learned
+    assert result.best_psnr == max(row["val_psnr"] for row in result.history)
+    assert json.loads((Path(config.out) / "history.json").read_text()) == result.history
+    ckpt = load_checkpoint(result.last)
+    assert ckpt["arch"] == "lr" and ckpt["epoch"] == 2
+    assert ckpt["config"]["lr_sizes"] == [[320, 240]]
+    assert ckpt["kwargs"]["scale"] == "11/5"
+
+
+def test_paper_training_runs_both_scales(tiny_runs: dict, sr_data: Path) -> None:
+    config, result = tiny_runs["paper"]
+    assert config.batch == 8  # the paper's batch size for its network
+    model = model_from_checkpoint(result.best)
+    for size in config.lr_sizes:
+        pair = next(iter_test_pairs([sr_data / "seq_02"], size, frames_per_sequence=1))
+        out = run_model(model, pair.lr, 704, 528)
+        assert out.shape == (528, 704) and out.dtype == np.uint8
+
+
+def test_resume_continues(tiny_runs: dict, tmp_path: Path) -> None:
+    config, result = tiny_runs["lr"]
+    more = replace(config, out=str(tmp_path / "resumed"), epochs=4, val_frames=0)
+    resumed = train(more, resume=result.last)
+    assert [row["epoch"] for row in resumed.history] == [1.0, 2.0, 3.0, 4.0]
+    assert resumed.history[:3] == result.history
+    ckpt = load_checkpoint(resumed.last)
+    assert ckpt["epoch"] == 3
+    assert ckpt["scheduler"]["last_epoch"] == 4
+
+
+def test_init_starts_from_weights(tiny_runs: dict, tmp_path: Path) -> None:
+    config, result = tiny_runs["lr"]
+    tuned = train(
+        replace(config, out=str(tmp_path / "ft"), epochs=1, val_frames=0), init=result.last
+    )
+    assert len(tuned.history) == 1
+    assert load_checkpoint(tuned.last)["epoch"] == 0
+
+
+def test_resume_rejects_another_model(tiny_runs: dict, tmp_path: Path) -> None:
+    config, _ = tiny_runs["paper"]
+    _, lr_result = tiny_runs["lr"]
+    with pytest.raises(ValueError, match="not 'paper'"):
+        train(replace(config, out=str(tmp_path / "x")), resume=lr_result.last)
+
+
+def test_seeded_training_is_reproducible(sr_data: Path, tmp_path: Path) -> None:
+    base = TrainConfig(
+        data=str(sr_data),
+        out=str(tmp_path / "a"),
+        model="lr",
+        model_kwargs={"features": 4, "layers": 1},
+        lr_sizes=[(192, 144)],
+        epochs=1,
+        patches_per_frame=8,
+        val_frames=0,
+        progress=False,
+        seed=3,
+    )
+    a = train(base)
+    b = train(replace(base, out=str(tmp_path / "b")))
+    assert a.history[0]["loss"] == b.history[0]["loss"]
+    sa, sb = load_checkpoint(a.last)["state_dict"], load_checkpoint(b.last)["state_dict"]
+    assert all(torch.equal(sa[k], sb[k]) for k in sa)
+
+
+def test_checkpoint_errors(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError):
+        load_checkpoint(tmp_path / "missing.pt")
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="not a readable"):
+        load_checkpoint(bad)
+    other = tmp_path / "other.pt"
+    torch.save({"weights": torch.zeros(1)}, other)
+    with pytest.raises(ValueError, match="not an srvo SR checkpoint"):
+        load_checkpoint(other)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"loss": "huber"}, "loss"),
+        ({"amp": "fp16"}, "amp"),
+        ({"epochs": 0}, "positive"),
+        ({"lr": 0.0}, "learning rate"),
+    ],
+)
+def test_bad_settings(sr_data: Path, tmp_path: Path, change: dict, message: str) -> None:
+    config = replace(TrainConfig(data=str(sr_data), out=str(tmp_path)), **change)
+    with pytest.raises(ValueError, match=message):
+        train(config)
+
+
+def test_config_round_trip_and_model_args() -> None:
+    config = TrainConfig(data="d", out="o", noise_range=(0.001, 0.01))
+    assert TrainConfig.from_dict(config.to_dict()) == config
+    with pytest.raises(ValueError, match="unknown training options"):
+        TrainConfig.from_dict({"data": "d", "out": "o", "momentum": 0.9})
+    assert parse_model_args(["features=48", "scale=11/5", "denoise=False"]) == {
+        "features": 48,
+        "scale": "11/5",
+        "denoise": False,
+    }
+    with pytest.raises(ValueError, match="KEY=VALUE"):
+        parse_model_args(["features"])
