@@ -204,6 +204,9 @@ def _run_demo(args: argparse.Namespace) -> int:
 
     hr = args.out / "room_704x528"
     print(synthesize(hr, SynthConfig(frames=args.frames, width=704, height=528), overwrite=True))
+    from srvo.sr import SuperResolver, psnr
+
+    truth = Sequence(hr).frame(0)
     for w, h in ((320, 240), (192, 144)):
         lr = args.out / f"room_{w}x{h}_sp0.4"
         print(degrade_sequence(hr, lr, DegradeConfig(w, h, noise=0.004, seed=1), overwrite=True))
@@ -211,6 +214,10 @@ def _run_demo(args: argparse.Namespace) -> int:
         frame = seq.frame(0)
         impulses = int(((frame == 0) | (frame == 255)).sum())
         print(f"  camera {seq.calibration.camera}; frame 0 has {impulses} pixels at 0/255")
+        # Super-resolve frame 0 back to 704x528 with the shipped weights (no training step).
+        for method in ("bicubic", "median_bicubic", "fast"):
+            restored = SuperResolver(method, size=(704, 528))(frame)
+            print(f"  {method:>14}: PSNR {psnr(restored, truth):.2f} dB against the 704x528 frame")
         seq.close()
     print(f"ground truth: {hr / 'groundtruth.txt'} (camera-to-world, TUM format)")
     return 0
