@@ -35,7 +35,7 @@
 
 use crate::camera::Pinhole;
 use crate::pyramid::PyramidLevel;
-use crate::residual::{Matrix8, ResidualParams, Vector8, WarpModel, SAMPLE_MARGIN};
+use crate::residual::{Energy, Matrix8, ResidualParams, Vector8, WarpModel, SAMPLE_MARGIN};
 
 /// Width of the accumulation chunks; the sample buffers are padded to a multiple of it.
 pub const LANES: usize = 8;
@@ -130,47 +130,6 @@ impl CoarsePoints {
             .map(|&d| f64::from(d))
             .sum::<f64>()
             / n
-    }
-}
-
-/// Energy of one weighting of the samples.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct CoarseEnergy {
-    /// Total robust energy.
-    pub energy: f64,
-    /// Points inside the target (one residual term each).
-    pub num_terms: usize,
-    /// Terms above the cutoff.
-    pub num_saturated: usize,
-}
-
-impl CoarseEnergy {
-    /// Energy per term, `∞` without terms.
-    #[must_use]
-    pub fn mean_energy(&self) -> f64 {
-        if self.num_terms == 0 {
-            return f64::INFINITY;
-        }
-        #[allow(clippy::cast_precision_loss)]
-        let n = self.num_terms as f64;
-        self.energy / n
-    }
-
-    /// RMSE of the robust residual, `sqrt(energy / terms)`.
-    #[must_use]
-    pub fn rmse(&self) -> f64 {
-        self.mean_energy().sqrt()
-    }
-
-    /// Fraction of terms above the cutoff (1 without terms).
-    #[must_use]
-    pub fn saturated_fraction(&self) -> f64 {
-        if self.num_terms == 0 {
-            return 1.0;
-        }
-        #[allow(clippy::cast_precision_loss)]
-        let f = self.num_saturated as f64 / self.num_terms as f64;
-        f
     }
 }
 
@@ -341,7 +300,7 @@ impl CoarseSamples {
 
     /// Weights, saturation and energy of the samples for `params` (pass 2).
     #[must_use]
-    pub fn weigh(&mut self, params: &ResidualParams) -> CoarseEnergy {
+    pub fn weigh(&mut self, params: &ResidualParams) -> Energy {
         let (k, cutoff, c2) = (params.huber, params.cutoff, params.gradient_weight_c2);
         let saturated_energy = 2.0 * k * cutoff - k * k;
         let padded = self.weight.len();
@@ -373,7 +332,7 @@ impl CoarseSamples {
             weight[i] = kept * valid[i] * w;
         }
         #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-        CoarseEnergy {
+        Energy {
             energy: sum(energy),
             num_terms: sum(valid).round() as usize,
             num_saturated: sum(saturated).round() as usize,

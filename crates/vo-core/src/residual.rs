@@ -296,24 +296,18 @@ impl WarpModel {
     }
 }
 
-/// The normal equations and energy of one evaluation.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct NormalEquations {
-    /// `H = Σ w J Jᵀ` (8×8, symmetric).
-    pub hessian: Matrix8,
-    /// `g = Σ w J r`.
-    pub gradient: Vector8,
+/// The robust energy of one evaluation: what the LM loop compares between steps.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Energy {
     /// Total robust energy.
     pub energy: f64,
-    /// Residual terms in the energy (valid points × 8).
+    /// Residual terms in the energy.
     pub num_terms: usize,
     /// Terms above the cutoff.
     pub num_saturated: usize,
-    /// Points whose whole pattern warped inside the target.
-    pub num_points: usize,
 }
 
-impl NormalEquations {
+impl Energy {
     /// Energy per term, `∞` without terms.
     #[must_use]
     pub fn mean_energy(&self) -> f64 {
@@ -331,7 +325,7 @@ impl NormalEquations {
         self.mean_energy().sqrt()
     }
 
-    /// Fraction of terms above the cutoff.
+    /// Fraction of terms above the cutoff (1 without terms).
     #[must_use]
     pub fn saturated_fraction(&self) -> f64 {
         if self.num_terms == 0 {
@@ -341,6 +335,19 @@ impl NormalEquations {
         let f = self.num_saturated as f64 / self.num_terms as f64;
         f
     }
+}
+
+/// The normal equations and energy of one evaluation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NormalEquations {
+    /// `H = Σ w J Jᵀ` (8×8, symmetric).
+    pub hessian: Matrix8,
+    /// `g = Σ w J r`.
+    pub gradient: Vector8,
+    /// The robust energy (terms: valid points × 8).
+    pub energy: Energy,
+    /// Points whose whole pattern warped inside the target.
+    pub num_points: usize,
 }
 
 /// Warps all 8 pattern pixels of point `i`; `None` if any leaves the target or goes behind the
@@ -474,9 +481,11 @@ pub fn accumulate(
     NormalEquations {
         hessian,
         gradient: Vector8::from(g),
-        energy,
-        num_terms,
-        num_saturated,
+        energy: Energy {
+            energy,
+            num_terms,
+            num_saturated,
+        },
         num_points,
     }
 }
@@ -658,8 +667,8 @@ mod tests {
                     g += jac[q] * (w * r[q]);
                 }
             }
-            prop_assert_eq!(fast.num_terms, terms);
-            prop_assert!((fast.energy - e).abs() <= 1e-4 * e.abs().max(1.0), "{} vs {}", fast.energy, e);
+            prop_assert_eq!(fast.energy.num_terms, terms);
+            prop_assert!((fast.energy.energy - e).abs() <= 1e-4 * e.abs().max(1.0), "{} vs {}", fast.energy.energy, e);
             let scale = h.abs().max();
             prop_assert!((fast.hessian - h).abs().max() <= 1e-4 * scale, "H differs");
             prop_assert!((fast.gradient - g).abs().max() <= 1e-4 * g.abs().max().max(1e-3 * scale.sqrt()), "g differs");
@@ -691,7 +700,7 @@ mod tests {
         };
         let eq = accumulate(&target, &pts, &model, &params);
         assert_eq!(eq.num_points, 100);
-        assert!(eq.rmse() < 1e-3, "{}", eq.rmse());
+        assert!(eq.energy.rmse() < 1e-3, "{}", eq.energy.rmse());
         assert!(eq.gradient.norm() < 1e-2 * eq.hessian.norm().sqrt());
     }
 }

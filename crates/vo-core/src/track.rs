@@ -43,11 +43,12 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3, Vector6};
 use std::sync::Mutex;
 
 use crate::camera::Pinhole;
-use crate::coarse::{CoarseEnergy, CoarsePoints, CoarseSamples};
+use crate::coarse::{CoarsePoints, CoarseSamples};
 use crate::config::{TrackerConfig, MAX_PYRAMID_LEVELS};
 use crate::error::{Result, VoError};
 use crate::geometry::{exp_se3, scale_pose};
 use crate::pyramid::{Pyramid, GRAD_SQUARED};
+use crate::residual::Energy;
 use crate::residual::{AffineBrightness, Matrix8, ResidualParams, Vector8, WarpModel};
 
 /// Fewest reference points a tracking call accepts.
@@ -419,7 +420,7 @@ struct State {
 /// The linearisation of an accepted state: its energy and 8×8 normal equations.
 #[derive(Clone, Copy)]
 struct Linearisation {
-    energy: CoarseEnergy,
+    energy: Energy,
     hessian: Matrix8,
     gradient: Vector8,
 }
@@ -691,7 +692,7 @@ impl Tracker {
         let mut rmse_per_level = vec![f64::NAN; levels];
         let mut iterations_per_level = vec![0; levels];
         let mut quality = TrackingQuality::Good;
-        let mut last_energy: Option<CoarseEnergy> = None;
+        let mut last_energy: Option<Energy> = None;
         let log_ratio = prior.exposure_ratio.ln();
         let mean_depth_scale = reference.mean_inverse_depth;
         let mut aborted = false;
