@@ -35,7 +35,9 @@
 
 use crate::camera::Pinhole;
 use crate::pyramid::PyramidLevel;
-use crate::residual::{Energy, Matrix8, ResidualParams, Vector8, WarpModel, SAMPLE_MARGIN};
+use crate::residual::{
+    Energy, Matrix8, PointSet, ResidualParams, Vector8, WarpModel, SAMPLE_MARGIN,
+};
 
 /// Width of the accumulation chunks; the sample buffers are padded to a multiple of it.
 pub const LANES: usize = 8;
@@ -49,27 +51,10 @@ const UNKNOWNS: usize = 8;
 /// Entries of the lower triangle of the 8×8 normal matrix.
 const TRIANGLE: usize = UNKNOWNS * (UNKNOWNS + 1) / 2;
 
-/// Reference points of one pyramid level for the coarse tracker, structure-of-arrays.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct CoarsePoints {
-    u: Vec<f32>,
-    v: Vec<f32>,
-    inverse_depth: Vec<f32>,
-    color: Vec<f32>,
-}
+/// Reference points of one pyramid level for the coarse tracker: one intensity per point.
+pub type CoarsePoints = PointSet<f32>;
 
 impl CoarsePoints {
-    /// An empty set with room for `n` points.
-    #[must_use]
-    pub fn with_capacity(n: usize) -> Self {
-        Self {
-            u: Vec::with_capacity(n),
-            v: Vec::with_capacity(n),
-            inverse_depth: Vec::with_capacity(n),
-            color: Vec::with_capacity(n),
-        }
-    }
-
     /// Adds the point at pixel `(u, v)` of `reference` with `inverse_depth`, reading its
     /// (bilinear) intensity; returns `false` (and adds nothing) when `(u, v)` cannot be sampled.
     pub fn push_from(
@@ -82,54 +67,14 @@ impl CoarsePoints {
         let Some(sample) = reference.sample(u, v, 0.0) else {
             return false;
         };
-        self.u.push(u);
-        self.v.push(v);
-        self.inverse_depth.push(inverse_depth);
-        self.color.push(sample[0]);
+        self.push(u, v, inverse_depth, sample[0]);
         true
-    }
-
-    /// Number of points.
-    #[must_use]
-    pub fn len(&self) -> usize {
-        self.u.len()
-    }
-
-    /// Whether there are no points.
-    #[must_use]
-    pub fn is_empty(&self) -> bool {
-        self.u.is_empty()
-    }
-
-    /// Pixel `(u, v)` and inverse depth of point `i`.
-    #[must_use]
-    pub fn point(&self, i: usize) -> Option<(f32, f32, f32)> {
-        Some((
-            *self.u.get(i)?,
-            *self.v.get(i)?,
-            *self.inverse_depth.get(i)?,
-        ))
     }
 
     /// Reference intensity of point `i`.
     #[must_use]
     pub fn color(&self, i: usize) -> Option<f32> {
-        self.color.get(i).copied()
-    }
-
-    /// Mean inverse depth (0 for an empty set).
-    #[must_use]
-    pub fn mean_inverse_depth(&self) -> f64 {
-        if self.is_empty() {
-            return 0.0;
-        }
-        #[allow(clippy::cast_precision_loss)]
-        let n = self.len() as f64;
-        self.inverse_depth
-            .iter()
-            .map(|&d| f64::from(d))
-            .sum::<f64>()
-            / n
+        self.colors.get(i).copied()
     }
 }
 
@@ -246,7 +191,7 @@ impl CoarseSamples {
         let hi_v = target.height() as f32 - 1.0 - SAMPLE_MARGIN;
         // Equal slice lengths let LLVM drop the bounds checks and vectorise the loops.
         let (u, v, d) = (&points.u[..n], &points.v[..n], &points.inverse_depth[..n]);
-        let reference_color = &points.color[..n];
+        let reference_color = &points.colors[..n];
         let (tu, tv) = (&mut self.target_u[..n], &mut self.target_v[..n]);
         let (rho, valid) = (&mut self.inverse_depth[..n], &mut self.valid[..n]);
         let (tap, frac_u, frac_v) = (

@@ -115,16 +115,21 @@ pub struct ResidualParams {
     pub gradient_weight_c2: f32,
 }
 
-/// Reference points of one pyramid level, structure-of-arrays.
+/// Reference points of one pyramid level, structure-of-arrays: pixel, inverse depth and the
+/// reference intensity `C` each residual model keeps (the 8-pixel pattern here, one pixel in
+/// the coarse tracker's [`crate::coarse::CoarsePoints`]).
 #[derive(Debug, Clone, Default, PartialEq)]
-pub struct ReferencePoints {
-    u: Vec<f32>,
-    v: Vec<f32>,
-    inverse_depth: Vec<f32>,
-    colors: Vec<[f32; PATTERN_SIZE]>,
+pub struct PointSet<C> {
+    pub(crate) u: Vec<f32>,
+    pub(crate) v: Vec<f32>,
+    pub(crate) inverse_depth: Vec<f32>,
+    pub(crate) colors: Vec<C>,
 }
 
-impl ReferencePoints {
+/// Points with their 8-pixel pattern intensities (the windowed optimisation's model).
+pub type ReferencePoints = PointSet<[f32; PATTERN_SIZE]>;
+
+impl<C> PointSet<C> {
     /// An empty set with room for `n` points.
     #[must_use]
     pub fn with_capacity(n: usize) -> Self {
@@ -136,27 +141,12 @@ impl ReferencePoints {
         }
     }
 
-    /// Adds the point at pixel `(u, v)` of `reference` with `inverse_depth`, reading its pattern
-    /// intensities; returns `false` (and adds nothing) when the pattern leaves the image.
-    pub fn push_from(
-        &mut self,
-        reference: &PyramidLevel,
-        u: f32,
-        v: f32,
-        inverse_depth: f32,
-    ) -> bool {
-        let mut colors = [0.0; PATTERN_SIZE];
-        for (c, o) in colors.iter_mut().zip(PATTERN) {
-            match reference.sample(u + o[0], v + o[1], 0.0) {
-                Some(s) => *c = s[0],
-                None => return false,
-            }
-        }
+    /// Appends one point.
+    pub(crate) fn push(&mut self, u: f32, v: f32, inverse_depth: f32, colors: C) {
         self.u.push(u);
         self.v.push(v);
         self.inverse_depth.push(inverse_depth);
         self.colors.push(colors);
-        true
     }
 
     /// Number of points.
@@ -194,6 +184,28 @@ impl ReferencePoints {
             .map(|&d| f64::from(d))
             .sum::<f64>()
             / n
+    }
+}
+
+impl ReferencePoints {
+    /// Adds the point at pixel `(u, v)` of `reference` with `inverse_depth`, reading its pattern
+    /// intensities; returns `false` (and adds nothing) when the pattern leaves the image.
+    pub fn push_from(
+        &mut self,
+        reference: &PyramidLevel,
+        u: f32,
+        v: f32,
+        inverse_depth: f32,
+    ) -> bool {
+        let mut colors = [0.0; PATTERN_SIZE];
+        for (c, o) in colors.iter_mut().zip(PATTERN) {
+            match reference.sample(u + o[0], v + o[1], 0.0) {
+                Some(s) => *c = s[0],
+                None => return false,
+            }
+        }
+        self.push(u, v, inverse_depth, colors);
+        true
     }
 }
 
