@@ -10,7 +10,6 @@ end to end: read, velocity from depth and poses, every stage, write.
 from __future__ import annotations
 
 import argparse
-import datetime as dt
 import math
 import tempfile
 from pathlib import Path
@@ -18,7 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from bench_data import machine  # type: ignore[import-not-found]
+from bench_data import report_header  # type: ignore[import-not-found]
 from srvo.data.camera_model import PRESETS
 from srvo.data.degrade import DegradeConfig, degrade_sequence
 from srvo.data.sequence import Sequence
@@ -72,14 +71,10 @@ def main() -> int:
             )
     RESULTS.mkdir(exist_ok=True)
     cv2.imwrite(str(RESULTS / "camera_model_strip.png"), np.hstack(strip))
-    stamp = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    script = "python bench/bench_camera_model.py"
+    command = f"{script} --frames {args.frames} --suite-frames {args.suite_frames}"
     lines = [
-        "# Camera model: speed, what each preset does, suite build times",
-        "",
-        f"- date: {stamp}",
-        f"- machine: {machine()}",
-        "- command: `python bench/bench_camera_model.py "
-        f"--frames {args.frames} --suite-frames {args.suite_frames}`",
+        *report_header("Camera model: speed, what each preset does, suite build times", command),
         "- source: a 704x528 room render at 1 m/s; every preset records it at 704x528"
         " (read, velocity, stages, PNG write: end to end)",
         "- target: `mild` ≥ 10 frames/s",

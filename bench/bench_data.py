@@ -64,6 +64,22 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
 
 
+def utc_stamp() -> str:
+    """Now, to the minute, in UTC."""
+    return dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
+
+
+def report_header(title: str, command: str) -> list[str]:
+    """The first lines of a results file: title, date, machine and the command that made it."""
+    return [
+        f"# {title}",
+        "",
+        f"- date: {utc_stamp()}",
+        f"- machine: {machine()}",
+        f"- command: `{command}`",
+    ]
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=20)
@@ -112,13 +128,9 @@ def main() -> int:
                 }
             )
 
-    stamp = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    command = f"python bench/bench_data.py --repeats {args.repeats} --frames {args.frames}"
     lines = [
-        "# Data-layer benchmarks",
-        "",
-        f"- date: {stamp}",
-        f"- machine: {machine()}",
-        f"- command: `python bench/bench_data.py --repeats {args.repeats} --frames {args.frames}`",
+        *report_header("Data-layer benchmarks", command),
         "- target: renderer ≥ 20 frames/s at 640x480 (≤ 50 ms/frame)",
         "",
         "| case | ms/frame | frames/s | ratio to png read |",
@@ -130,7 +142,7 @@ def main() -> int:
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "data_benchmarks.md").write_text("\n".join(lines) + "\n")
     (RESULTS / "data_benchmarks.json").write_text(
-        json.dumps({"date": stamp, "machine": machine(), "rows": rows}, indent=2) + "\n"
+        json.dumps({"date": utc_stamp(), "machine": machine(), "rows": rows}, indent=2) + "\n"
     )
     print("\n".join(lines))
     return 0
