@@ -7,6 +7,17 @@ engine lives in ``srvo._srvo``. Importing :mod:`srvo` itself is cheap: submodule
 
 from __future__ import annotations
 
-__all__ = ["__version__"]
+from typing import Any
+
+__all__ = ["Odometry", "__version__"]
 
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str) -> Any:
+    # `srvo.Odometry` without importing the compiled module on `import srvo`.
+    if name == "Odometry":
+        from srvo._srvo import Odometry
+
+        return Odometry
+    raise AttributeError(f"module 'srvo' has no attribute {name!r}")

@@ -10,6 +10,8 @@ __version__: str
 __all__ = [
     "Camera",
     "ConvergenceError",
+    "Odometry",
+    "OdometryResult",
     "Rectifier",
     "Renderer",
     "Scene",
@@ -191,3 +193,50 @@ class Tracker:
         exposure_ratio: float = 1.0,
         last_rmse: float | None = None,
     ) -> TrackingResult: ...
+
+@final
+class OdometryResult:
+    """The result of one frame of :class:`Odometry`."""
+
+    @property
+    def pose(self) -> NDArray[np.float64]: ...
+    @property
+    def status(self) -> str: ...
+    @property
+    def active_points(self) -> int: ...
+    @property
+    def is_keyframe(self) -> bool: ...
+    @property
+    def milliseconds(self) -> float: ...
+    @property
+    def index(self) -> int: ...
+    @property
+    def timestamp(self) -> float: ...
+    @property
+    def tracking_rmse(self) -> float: ...
+
+@final
+class Odometry:
+    """Monocular direct sparse odometry (DSO-class): feed rectified frames in order."""
+
+    def __new__(
+        cls, camera: Camera, config: str | dict[str, float | int | bool | str] | None = None
+    ) -> Odometry: ...
+    def track(
+        self,
+        image: NDArray[np.uint8] | NDArray[np.float32],
+        timestamp: float,
+        exposure: float | None = None,
+    ) -> OdometryResult: ...
+    def trajectory(
+        self,
+    ) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]: ...
+    def keyframes(
+        self,
+    ) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]: ...
+    def points(self) -> NDArray[np.float32]: ...
+    def reset(self) -> None: ...
+    @property
+    def is_initialized(self) -> bool: ...
+    @property
+    def num_frames(self) -> int: ...

@@ -227,6 +227,7 @@ def _parser() -> argparse.ArgumentParser:
     from srvo import __version__
     from srvo.eval.cli import add_eval_subcommands
     from srvo.sr.cli import add_sr_subcommands
+    from srvo.vo import add_vo_subcommand
 
     parser = argparse.ArgumentParser(
         prog="srvo", description=__doc__.splitlines()[0] if __doc__ else None
@@ -239,6 +240,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_degrade(sub)
     _add_suite(sub)
     _add_info(sub)
+    add_vo_subcommand(sub)
     add_eval_subcommands(sub)
     add_sr_subcommands(sub)
     return parser

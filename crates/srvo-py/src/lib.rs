@@ -8,6 +8,7 @@
 mod arrays;
 mod camera;
 mod errors;
+mod odometry;
 mod rectify;
 mod render;
 mod track;
@@ -27,6 +28,8 @@ fn _srvo(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(track::select_pixels, m)?)?;
     m.add_function(wrap_pyfunction!(track::motion_hypotheses, m)?)?;
     m.add_class::<track::Tracker>()?;
+    m.add_class::<odometry::Odometry>()?;
+    m.add_class::<odometry::OdometryResult>()?;
     m.add_class::<track::TrackingResult>()?;
     Ok(())
 }

@@ -15,23 +15,34 @@
 pub mod camera;
 pub mod coarse;
 pub mod config;
+pub mod depth;
 pub mod error;
+pub mod frame;
 pub mod geometry;
 pub mod image;
+pub mod init;
+pub mod keyframe;
+pub mod odometry_config;
+pub mod points;
 pub mod pyramid;
 pub mod rectify;
 pub mod residual;
 pub mod select;
+pub mod system;
 pub mod track;
+pub mod window;
 
 pub use camera::{CameraModel, Distortion, Pinhole};
 pub use config::{SelectionConfig, TrackerConfig};
 pub use error::VoError;
+pub use frame::FrameStatus;
 pub use image::Image;
+pub use odometry_config::OdometryConfig;
 pub use pyramid::{Pyramid, PyramidLevel};
 pub use rectify::Rectifier;
 pub use residual::AffineBrightness;
 pub use select::{select_pixels, PixelSelector, SelectedPixel};
+pub use system::{FrameResult, KeyframePose, System};
 pub use track::{
     motion_hypotheses, FlowIndicators, Tracker, TrackerScratch, TrackingPrior, TrackingQuality,
     TrackingReference, TrackingResult,

@@ -266,6 +266,23 @@ impl WarpModel {
         self.a_rel
     }
 
+    /// `K t` of the warp (the image of the translation), `f32`.
+    #[must_use]
+    #[inline]
+    pub fn kt(&self) -> [f32; 3] {
+        self.kt
+    }
+
+    /// The 2×2 upper-left block of `K R K⁻¹` (how the pattern's offsets rotate and scale).
+    #[must_use]
+    #[inline]
+    pub fn krki_2x2(&self) -> [[f32; 2]; 2] {
+        [
+            [self.krki[0][0], self.krki[0][1]],
+            [self.krki[1][0], self.krki[1][1]],
+        ]
+    }
+
     /// The brightness offset `b` of `I_t ≈ a_rel I_r + b`, intensity units.
     #[must_use]
     #[inline]

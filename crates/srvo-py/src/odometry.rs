@@ -1,0 +1,309 @@
+//! `Odometry`: the streaming monocular odometry of `vo-core` (`System`), one frame per call.
+//!
+//! Frames are `(H, W)` `uint8` or `float32` arrays (0–255 units; photometrically corrected
+//! values may exceed 255) of the rectified pinhole camera. The GIL is released while a frame
+//! is processed; results are small owned objects.
+
+use nalgebra::Isometry3;
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use vo_core::{OdometryConfig, Pinhole, System};
+
+use crate::arrays::{array_2d, borrow_2d, run_detached};
+use crate::camera::Camera;
+use crate::errors::to_py;
+
+fn pose_rows(pose: &Isometry3<f64>) -> [f64; 16] {
+    let m = pose.to_homogeneous();
+    std::array::from_fn(|i| m[(i / 4, i % 4)])
+}
+
+fn poses_array<'py>(py: Python<'py>, poses: &[Isometry3<f64>]) -> PyResult<Bound<'py, PyAny>> {
+    let data: Vec<f64> = poses.iter().flat_map(pose_rows).collect();
+    Ok(PyArray1::from_vec(py, data)
+        .reshape([poses.len(), 4, 4])?
+        .into_any())
+}
+
+/// Applies a config given as `None`, a preset name, or a dict (`"preset"` plus overrides).
+fn config_from(config: Option<&Bound<'_, PyAny>>) -> PyResult<OdometryConfig> {
+    let Some(obj) = config else {
+        return Ok(OdometryConfig::default());
+    };
+    if obj.is_none() {
+        return Ok(OdometryConfig::default());
+    }
+    if let Ok(name) = obj.extract::<String>() {
+        return to_py(OdometryConfig::preset(&name));
+    }
+    let Ok(dict) = obj.cast::<PyDict>() else {
+        return Err(PyValueError::new_err(
+            "config: expected None, a preset name ('default' or 'fast') or a dict",
+        ));
+    };
+    let mut c = match dict.get_item("preset")? {
+        Some(p) => to_py(OdometryConfig::preset(&p.extract::<String>()?))?,
+        None => OdometryConfig::default(),
+    };
+    for (key, value) in dict.iter() {
+        let key: String = key.extract()?;
+        let bad = |e: PyErr| PyValueError::new_err(format!("config[{key:?}]: {e}"));
+        match key.as_str() {
+            "preset" => {}
+            "active_points" => c.active_points = value.extract().map_err(bad)?,
+            "immature_points" => c.selection.target_points = value.extract().map_err(bad)?,
+            "min_keyframes" => c.min_keyframes = value.extract().map_err(bad)?,
+            "max_keyframes" => c.max_keyframes = value.extract().map_err(bad)?,
+            "ba_iterations" => c.ba_iterations = value.extract().map_err(bad)?,
+            "keyframe_weight" => c.keyframe_weight = value.extract().map_err(bad)?,
+            "huber" => c.huber = value.extract().map_err(bad)?,
+            "marginalization_weight" => {
+                c.marginalization_weight = value.extract().map_err(bad)?;
+            }
+            "optimize_affine" => c.tracker.optimize_affine = value.extract().map_err(bad)?,
+            "lost_rmse_factor" => c.lost_rmse_factor = value.extract().map_err(bad)?,
+            "init_snap_translation" => c.init_snap_translation = value.extract().map_err(bad)?,
+            "init_frames_after_snap" => c.init_frames_after_snap = value.extract().map_err(bad)?,
+            "max_frames_between_keyframes" => {
+                c.max_frames_between_keyframes = value.extract().map_err(bad)?;
+            }
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "config: unknown key {other:?}; known: preset, active_points, immature_points, \
+                     min_keyframes, max_keyframes, ba_iterations, keyframe_weight, huber, \
+                     optimize_affine, lost_rmse_factor, marginalization_weight, init_snap_translation, \
+                     init_frames_after_snap, max_frames_between_keyframes"
+                )))
+            }
+        }
+    }
+    to_py(c.validate())?;
+    Ok(c)
+}
+
+/// The result of one frame.
+#[pyclass(frozen, module = "srvo._srvo")]
+pub struct OdometryResult {
+    inner: vo_core::FrameResult,
+}
+
+#[pymethods]
+impl OdometryResult {
+    /// The 4×4 camera-to-world pose (float64), always finite.
+    #[getter]
+    fn pose<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        array_2d(py, pose_rows(&self.inner.world_from_cam).to_vec(), 4, 4)
+    }
+    /// `"initializing"`, `"tracking"` or `"lost"`.
+    #[getter]
+    fn status(&self) -> &'static str {
+        self.inner.status.name()
+    }
+    /// Active points in the window after this frame.
+    #[getter]
+    fn active_points(&self) -> usize {
+        self.inner.active_points
+    }
+    /// Whether the frame became a keyframe.
+    #[getter]
+    fn is_keyframe(&self) -> bool {
+        self.inner.is_keyframe
+    }
+    /// Wall-clock time of the call in Rust, milliseconds.
+    #[getter]
+    fn milliseconds(&self) -> f64 {
+        self.inner.milliseconds
+    }
+    /// Index of the frame in the stream.
+    #[getter]
+    fn index(&self) -> usize {
+        self.inner.index
+    }
+    /// Timestamp given with the frame, seconds.
+    #[getter]
+    fn timestamp(&self) -> f64 {
+        self.inner.timestamp
+    }
+    /// Final tracking RMSE (NaN when the frame was not tracked).
+    #[getter]
+    fn tracking_rmse(&self) -> f64 {
+        self.inner.tracking_rmse
+    }
+
+    fn __repr__(&self) -> String {
+        let t = self.inner.world_from_cam.translation.vector;
+        format!(
+            "OdometryResult(index={}, status='{}', keyframe={}, points={}, position=[{:.4}, {:.4}, {:.4}], ms={:.2})",
+            self.inner.index,
+            self.status(),
+            if self.inner.is_keyframe { "True" } else { "False" },
+            self.inner.active_points,
+            t.x,
+            t.y,
+            t.z,
+            self.inner.milliseconds
+        )
+    }
+}
+
+/// Monocular direct sparse odometry (DSO-class): feed rectified frames in order.
+#[pyclass(module = "srvo._srvo")]
+pub struct Odometry {
+    camera: Pinhole,
+    system: System,
+    scratch: Vec<f32>,
+}
+
+#[pymethods]
+impl Odometry {
+    #[new]
+    #[pyo3(signature = (camera, config = None))]
+    fn new(camera: &Camera, config: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+        if camera.inner.distortion != vo_core::Distortion::None {
+            return Err(PyValueError::new_err(
+                "camera: the odometry needs a rectified pinhole camera (distortion 'none'); \
+                 rectify the frames first (Sequence.rectified)",
+            ));
+        }
+        let pinhole = camera.inner.pinhole;
+        let config = config_from(config)?;
+        Ok(Self {
+            camera: pinhole,
+            system: to_py(System::new(pinhole, config))?,
+            scratch: Vec::new(),
+        })
+    }
+
+    /// Processes one frame: `image` (H, W) uint8 or float32, `timestamp` in seconds,
+    /// `exposure` in milliseconds when known (then for every frame).
+    #[pyo3(signature = (image, timestamp, exposure = None))]
+    fn track(
+        &mut self,
+        py: Python<'_>,
+        image: &Bound<'_, PyAny>,
+        timestamp: f64,
+        exposure: Option<f64>,
+    ) -> PyResult<OdometryResult> {
+        let (w, h) = (self.camera.width, self.camera.height);
+        let expected = "(H, W) uint8 or float32 image";
+        let shape_error = |shape: &[usize]| {
+            PyValueError::new_err(format!(
+                "image: expected shape ({h}, {w}) for the camera, got {shape:?}"
+            ))
+        };
+        let mut buffer = std::mem::take(&mut self.scratch);
+        buffer.clear();
+        if obj_is_u8(image) {
+            let a: PyReadonlyArray2<'_, u8> = borrow_2d::<u8>(image, "image", expected)?;
+            if a.shape() != [h, w] {
+                return Err(shape_error(a.shape()));
+            }
+            let s = a
+                .as_slice()
+                .map_err(|e| PyValueError::new_err(e.to_string()))?;
+            buffer.extend(s.iter().map(|&v| f32::from(v)));
+        } else {
+            let a: PyReadonlyArray2<'_, f32> = borrow_2d::<f32>(image, "image", expected)?;
+            if a.shape() != [h, w] {
+                return Err(shape_error(a.shape()));
+            }
+            let s = a
+                .as_slice()
+                .map_err(|e| PyValueError::new_err(e.to_string()))?;
+            if let Some(i) = s.iter().position(|v| !v.is_finite()) {
+                return Err(PyValueError::new_err(format!(
+                    "image: pixel ({}, {}) is {} (frames must be finite)",
+                    i % w,
+                    i / w,
+                    s[i]
+                )));
+            }
+            buffer.extend_from_slice(s);
+        }
+        let system = &mut self.system;
+        let result = run_detached(py, || system.track(&buffer, timestamp, exposure));
+        self.scratch = buffer;
+        Ok(OdometryResult {
+            inner: to_py(result)?,
+        })
+    }
+
+    /// Every tracked frame: `(indices (N,) int64, timestamps (N,) float64, poses (N, 4, 4))`,
+    /// camera-to-world through each frame's keyframe's latest estimate.
+    fn trajectory<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        let t = self.system.trajectory();
+        let idx: Vec<i64> = t
+            .iter()
+            .map(|(i, _, _)| i64::try_from(*i).unwrap_or(i64::MAX))
+            .collect();
+        let ts: Vec<f64> = t.iter().map(|(_, s, _)| *s).collect();
+        let poses: Vec<Isometry3<f64>> = t.iter().map(|(_, _, p)| *p).collect();
+        Ok((
+            PyArray1::from_vec(py, idx).into_any(),
+            PyArray1::from_vec(py, ts).into_any(),
+            poses_array(py, &poses)?,
+        ))
+    }
+
+    /// Keyframes: `(indices (K,) int64, timestamps (K,) float64, poses (K, 4, 4))`.
+    fn keyframes<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        let k = self.system.keyframes();
+        let idx: Vec<i64> = k
+            .iter()
+            .map(|p| i64::try_from(p.frame_index).unwrap_or(i64::MAX))
+            .collect();
+        let ts: Vec<f64> = k.iter().map(|p| p.timestamp).collect();
+        let poses: Vec<Isometry3<f64>> = k.iter().map(|p| p.world_from_cam).collect();
+        Ok((
+            PyArray1::from_vec(py, idx).into_any(),
+            PyArray1::from_vec(py, ts).into_any(),
+            poses_array(py, &poses)?,
+        ))
+    }
+
+    /// World coordinates of the map's points, `(N, 3)` float32.
+    fn points<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let p = self.system.points();
+        let n = p.len();
+        array_2d(py, p.into_iter().flatten().collect::<Vec<f32>>(), n, 3)
+    }
+
+    /// Forgets the map; the next frame starts a new initialisation.
+    fn reset(&mut self) {
+        self.system.reset();
+    }
+
+    /// Whether a map exists.
+    #[getter]
+    fn is_initialized(&self) -> bool {
+        self.system.is_initialized()
+    }
+
+    /// Frames processed since the last reset.
+    #[getter]
+    fn num_frames(&self) -> usize {
+        self.system.frames().len()
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Odometry(width={}, height={}, frames={}, keyframes={})",
+            self.camera.width,
+            self.camera.height,
+            self.system.frames().len(),
+            self.system.keyframes().len()
+        )
+    }
+}
+
+fn obj_is_u8(obj: &Bound<'_, PyAny>) -> bool {
+    obj.extract::<PyReadonlyArray2<'_, u8>>().is_ok()
+}

@@ -1,0 +1,234 @@
+//! One typed configuration of the whole odometry ([`OdometryConfig`]), with presets.
+//!
+//! `default` follows DSO's preset 0 (`util/settings.cpp`); `fast` follows its preset 2 at the
+//! input resolution (fewer points, a smaller window, fewer BA iterations). Intensities are in
+//! 0–255 units, pixels are level-0 pixels unless a field says otherwise. Nothing here is a
+//! global: a [`crate::system::System`] owns its copy.
+
+// `!(x > t)` is the NaN-safe test (a NaN fails it) used on every input-derived value;
+// index loops mirror the maths over fixed 8-pixel patterns and 8-DoF blocks.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+
+use crate::config::{SelectionConfig, TrackerConfig};
+use crate::error::{Result, VoError};
+
+/// Everything the odometry can be tuned by.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OdometryConfig {
+    /// The coarse (frame-to-keyframe) tracker.
+    pub tracker: TrackerConfig,
+    /// Pixel selection for new immature points on each keyframe. Its `target_points` is DSO's
+    /// `setting_desiredImmatureDensity` (1500; fast 600).
+    pub selection: SelectionConfig,
+    /// Active points wanted in the whole window (DSO `setting_desiredPointDensity`: 2000; fast 800).
+    pub active_points: usize,
+    /// Fewest keyframes kept when marginalising (DSO `setting_minFrames`: 5; fast 4).
+    pub min_keyframes: usize,
+    /// Window size (DSO `setting_maxFrames`: 7; fast 6).
+    pub max_keyframes: usize,
+    /// Gauss–Newton/LM iterations of the window per keyframe (DSO 6; fast 4).
+    pub ba_iterations: usize,
+    /// Huber threshold of the photometric residual (9).
+    pub huber: f32,
+    /// `c²` of the gradient weight `sqrt(c² / (c² + |∇I|²))` (50²).
+    pub gradient_weight_c2: f32,
+    /// Per-pixel energy bound of immature-point tracing (DSO `setting_outlierTH` = 12²; ×8 per
+    /// point).
+    pub trace_outlier_energy: f32,
+    /// Epipolar search length when the far end of the depth interval is unknown, as a fraction
+    /// of `width + height` (DSO `setting_maxPixSearch` = 0.027).
+    pub max_pixel_search: f32,
+    /// A traced point may be activated only with quality (second best / best energy) above this
+    /// (3).
+    pub min_trace_quality: f32,
+    /// ... and an uncertainty interval shorter than this along the epipolar line, pixels (8).
+    pub max_activation_interval: f32,
+    /// Traces shorter than this are skipped (interval already small), pixels (1.5).
+    pub trace_slack_interval: f32,
+    /// Fewest idepth Hessian of a point being activated (DSO `setting_minIdepthH_act` = 100).
+    pub min_idepth_hessian_activate: f64,
+    /// Fewest idepth Hessian of a point being marginalised rather than dropped (50).
+    pub min_idepth_hessian_marginalize: f64,
+    /// Weight of the marginalisation prior (DSO `setting_margWeightFac` = 0.25).
+    pub marginalization_weight: f64,
+    /// A keyframe leaves the window when fewer than this fraction of its points remain (0.05).
+    pub min_points_remaining: f64,
+    /// ... or its brightness differs from the newest by more than this in `|log a|` (0.7).
+    pub max_log_affine_in_window: f64,
+    /// Prior on each keyframe's `a` (Hessian weight toward 0). DSO: 10¹² with exposure times
+    /// (practically fixed), 0 without. Applied when exposures are known.
+    pub affine_prior_a: f64,
+    /// Prior on each keyframe's `b`, likewise (DSO 10⁸).
+    pub affine_prior_b: f64,
+    /// The same priors when no exposure times are known (0: free, DSO mode 1; small values
+    /// keep an untextured window from drifting).
+    pub affine_prior_a_uncalibrated: f64,
+    /// See [`OdometryConfig::affine_prior_a_uncalibrated`].
+    pub affine_prior_b_uncalibrated: f64,
+    /// Keyframe rule: `kfGlobalWeight` (1). Larger makes keyframes more frequent.
+    pub keyframe_weight: f64,
+    /// A keyframe is also made when the tracking RMSE exceeds this multiple of the first RMSE
+    /// tracked against the current keyframe (2).
+    pub keyframe_rmse_factor: f64,
+    /// Frames after which a keyframe is made regardless (0 = never). DSO has none.
+    pub max_frames_between_keyframes: usize,
+    /// Initialisation: weight of the regulariser pulling point inverse depths toward 1 and the
+    /// translation toward 0 before the snap.
+    pub init_regularizer: f64,
+    /// Initialisation: translation (in units of the mean depth) at which the regulariser is
+    /// released ("snap").
+    pub init_snap_translation: f64,
+    /// Initialisation: frames tracked after the snap before the hand-over to the window (5).
+    pub init_frames_after_snap: usize,
+    /// Initialisation: a try is abandoned (and restarted on the current frame) after this many
+    /// frames without a snap.
+    pub init_max_frames: usize,
+    /// Initialisation: RMSE above which the initial two-frame solution is rejected.
+    pub init_max_rmse: f64,
+    /// Tracking: a frame is lost when its RMSE exceeds this multiple of the last good frame's.
+    pub lost_rmse_factor: f64,
+}
+
+impl Default for OdometryConfig {
+    fn default() -> Self {
+        Self::preset_default()
+    }
+}
+
+impl OdometryConfig {
+    /// DSO's preset 0.
+    #[must_use]
+    pub fn preset_default() -> Self {
+        Self {
+            tracker: TrackerConfig::default(),
+            selection: SelectionConfig {
+                target_points: 1500,
+                ..SelectionConfig::default()
+            },
+            active_points: 2000,
+            min_keyframes: 5,
+            max_keyframes: 7,
+            ba_iterations: 6,
+            huber: 9.0,
+            gradient_weight_c2: 50.0 * 50.0,
+            trace_outlier_energy: 12.0 * 12.0,
+            max_pixel_search: 0.027,
+            min_trace_quality: 3.0,
+            max_activation_interval: 8.0,
+            trace_slack_interval: 1.5,
+            min_idepth_hessian_activate: 100.0,
+            min_idepth_hessian_marginalize: 50.0,
+            marginalization_weight: 0.25,
+            min_points_remaining: 0.05,
+            max_log_affine_in_window: 0.7,
+            affine_prior_a: 1e12,
+            affine_prior_b: 1e8,
+            affine_prior_a_uncalibrated: 0.0,
+            affine_prior_b_uncalibrated: 0.0,
+            keyframe_weight: 1.0,
+            keyframe_rmse_factor: 2.0,
+            max_frames_between_keyframes: 0,
+            init_regularizer: 150.0 * 150.0,
+            init_snap_translation: 0.02,
+            init_frames_after_snap: 5,
+            init_max_frames: 60,
+            init_max_rmse: 12.0,
+            lost_rmse_factor: 3.0,
+        }
+    }
+
+    /// DSO's preset 2 (its "fast" setting) at the input resolution.
+    #[must_use]
+    pub fn preset_fast() -> Self {
+        let d = Self::preset_default();
+        Self {
+            selection: SelectionConfig {
+                target_points: 600,
+                ..d.selection
+            },
+            active_points: 800,
+            min_keyframes: 4,
+            max_keyframes: 6,
+            ba_iterations: 4,
+            ..d
+        }
+    }
+
+    /// A preset by name (`"default"` or `"fast"`).
+    ///
+    /// # Errors
+    /// [`VoError::InvalidArgument`] for an unknown name.
+    pub fn preset(name: &str) -> Result<Self> {
+        match name {
+            "default" => Ok(Self::preset_default()),
+            "fast" => Ok(Self::preset_fast()),
+            other => Err(VoError::InvalidArgument(format!(
+                "unknown odometry preset {other:?}; expected \"default\" or \"fast\""
+            ))),
+        }
+    }
+
+    /// Checks every range.
+    ///
+    /// # Errors
+    /// [`VoError::InvalidArgument`] naming the offending field.
+    pub fn validate(&self) -> Result<()> {
+        self.tracker.validate()?;
+        self.selection.validate()?;
+        let bad = |what: &str| Err(VoError::InvalidArgument(format!("odometry config: {what}")));
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        let non_negative = |v: f64| v.is_finite() && v >= 0.0;
+        if self.active_points == 0 {
+            return bad("active_points must be positive");
+        }
+        if self.min_keyframes < 2 || self.max_keyframes < self.min_keyframes {
+            return bad("need 2 <= min_keyframes <= max_keyframes");
+        }
+        if self.max_keyframes > 16 {
+            return bad("max_keyframes must be at most 16");
+        }
+        if self.ba_iterations == 0 {
+            return bad("ba_iterations must be positive");
+        }
+        if ![
+            f64::from(self.huber),
+            f64::from(self.gradient_weight_c2),
+            f64::from(self.trace_outlier_energy),
+            f64::from(self.max_pixel_search),
+            f64::from(self.min_trace_quality),
+            f64::from(self.max_activation_interval),
+            f64::from(self.trace_slack_interval),
+            self.keyframe_weight,
+            self.keyframe_rmse_factor,
+            self.init_snap_translation,
+            self.init_max_rmse,
+            self.lost_rmse_factor,
+        ]
+        .into_iter()
+        .all(positive)
+        {
+            return bad("thresholds and weights must be finite and positive");
+        }
+        if ![
+            self.min_idepth_hessian_activate,
+            self.min_idepth_hessian_marginalize,
+            self.marginalization_weight,
+            self.min_points_remaining,
+            self.max_log_affine_in_window,
+            self.affine_prior_a,
+            self.affine_prior_b,
+            self.affine_prior_a_uncalibrated,
+            self.affine_prior_b_uncalibrated,
+            self.init_regularizer,
+        ]
+        .into_iter()
+        .all(non_negative)
+        {
+            return bad("priors and fractions must be finite and non-negative");
+        }
+        if self.init_max_frames < 2 {
+            return bad("init_max_frames must be at least 2");
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,395 @@
+//! Assembly of the window's Gauss–Newton system with the points eliminated (Schur complement)
+//! and the back-substitution of their inverse depths.
+//!
+//! Per (host, target) pair the relative 8×8 blocks of all its residuals are summed first and
+//! mapped to the absolute unknowns once ([`PairJacobian`]). Each point's inverse depth is a
+//! scalar block, so its Schur term is the rank-one `c cᵀ / h_dd` with `c` its cross-coupling to
+//! the keyframes. The reduced system has `8 N` unknowns (`N ≤ 16` keyframes): dense, solved by
+//! Cholesky on the Jacobi-scaled, damped matrix.
+
+// `!(x > t)` is the NaN-safe test (a NaN fails it) used on every input-derived value;
+// index loops mirror the maths over fixed 8-pixel patterns and 8-DoF blocks.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+
+use nalgebra::{DMatrix, DVector, Isometry3};
+
+use super::linearize::{linearize_residual, residual_energy, PairJacobian};
+use super::marginalize::FRAME_DOF;
+use crate::frame::FrameState;
+use crate::points::{ActivePoint, ResidualState};
+use crate::pyramid::PyramidLevel;
+use crate::residual::{AffineBrightness, Matrix8, Vector8, WarpModel};
+
+/// One keyframe of the problem: its level-0 image and exposure (its state is separate).
+#[derive(Debug, Clone, Copy)]
+pub struct ProblemFrame<'a> {
+    /// Level-0 image of the keyframe.
+    pub level: &'a PyramidLevel,
+    /// Exposure time, seconds.
+    pub exposure: f64,
+}
+
+/// Host→target models of every ordered pair of the window.
+#[derive(Debug, Clone)]
+pub struct PairModels {
+    n: usize,
+    warps: Vec<WarpModel>,
+    jacobians: Vec<PairJacobian>,
+}
+
+impl PairModels {
+    /// Models for `states` (window order) seen through the level-0 cameras of `frames`.
+    #[must_use]
+    pub fn new(frames: &[ProblemFrame<'_>], states: &[FrameState]) -> Self {
+        let n = states.len();
+        let mut warps = Vec::with_capacity(n * n);
+        let mut jacobians = Vec::with_capacity(n * n);
+        for h in 0..n {
+            for t in 0..n {
+                let t_th: Isometry3<f64> =
+                    states[t].cam_from_world * states[h].cam_from_world.inverse();
+                let (a, b) = AffineBrightness::transfer(
+                    states[h].affine,
+                    states[t].affine,
+                    frames[h].exposure,
+                    frames[t].exposure,
+                );
+                warps.push(WarpModel::new(frames[t].level.camera(), &t_th, a, b));
+                jacobians.push(PairJacobian::new(&t_th, a));
+            }
+        }
+        Self {
+            n,
+            warps,
+            jacobians,
+        }
+    }
+
+    /// The warp from keyframe `h` to `t` (window indices).
+    #[must_use]
+    pub fn warp(&self, h: usize, t: usize) -> &WarpModel {
+        &self.warps[h * self.n + t]
+    }
+
+    /// The relative-to-absolute Jacobian of pair `(h, t)`.
+    #[must_use]
+    pub fn jacobian(&self, h: usize, t: usize) -> &PairJacobian {
+        &self.jacobians[h * self.n + t]
+    }
+}
+
+/// The reduced system and what back-substitution needs.
+#[derive(Debug, Clone, Default)]
+pub struct Reduced {
+    /// Reduced Hessian over the keyframes (`8N × 8N`), points eliminated.
+    pub h: DMatrix<f64>,
+    /// Reduced gradient.
+    pub g: DVector<f64>,
+    /// `½ Σ` inlier energies plus the point priors' energies.
+    pub energy: f64,
+    /// Inlier residuals in the system.
+    pub num_inliers: usize,
+    /// Per point: `h_dd` (with prior).
+    pub h_dd: Vec<f64>,
+    /// Per point: `g_d` (with prior).
+    pub g_d: Vec<f64>,
+    /// Per point: its host's window index.
+    pub host: Vec<usize>,
+    /// Per point: the range of its inlier residuals in `res_target` / `res_h_yd`.
+    pub res_range: Vec<(u32, u32)>,
+    /// Target window index of each inlier residual.
+    pub res_target: Vec<u8>,
+    /// `h_yd` (relative) of each inlier residual.
+    pub res_h_yd: Vec<Vector8>,
+    /// Scratch: per (host, t1, t2) relative Schur blocks.
+    triples: Vec<Matrix8>,
+    /// Scratch: which triples were touched.
+    touched: Vec<bool>,
+    /// Scratch: per (host, t) relative Schur gradient terms.
+    pair_sg: Vec<Vector8>,
+}
+
+/// How residual states are treated while linearising.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StatePolicy<'a> {
+    /// Decide each residual's state: out of bounds, outlier above `thresholds[target]`, or
+    /// inlier.
+    Assign {
+        /// Energy threshold per keyframe (window order).
+        thresholds: &'a [f64],
+    },
+    /// Keep the states; an inlier that left the image counts `penalty` energy.
+    Keep {
+        /// Energy charged for an inlier that left the image.
+        penalty: f64,
+    },
+}
+
+/// Looks up the window index of every point's host and residual targets.
+#[must_use]
+pub fn window_index(ids: &[u64], id: u64) -> Option<usize> {
+    ids.iter().position(|&i| i == id)
+}
+
+/// Adds `a` into the `(r, c)` 8×8 block of `h`.
+fn add_block(h: &mut DMatrix<f64>, r: usize, c: usize, a: &Matrix8) {
+    for j in 0..FRAME_DOF {
+        for i in 0..FRAME_DOF {
+            h[(r * FRAME_DOF + i, c * FRAME_DOF + j)] += a[(i, j)];
+        }
+    }
+}
+
+/// Linearises every residual of `points` and eliminates the inverse depths.
+///
+/// `points` must only reference keyframes in `ids` (window order). The point Schur terms are
+/// summed per (host, target₁, target₂) in relative coordinates and mapped to the absolute
+/// blocks once per triple (DSO's `AccumulatedSCHessian`).
+#[allow(clippy::too_many_lines, clippy::too_many_arguments)]
+pub fn linearize_window(
+    ids: &[u64],
+    frames: &[ProblemFrame<'_>],
+    states: &[FrameState],
+    points: &mut [ActivePoint],
+    huber: f32,
+    policy: StatePolicy<'_>,
+    out: &mut Reduced,
+) {
+    let n = states.len();
+    let dim = n * FRAME_DOF;
+    let models = PairModels::new(frames, states);
+    let mut pair_h = vec![Matrix8::zeros(); n * n];
+    let mut pair_g = vec![Vector8::zeros(); n * n];
+    out.h = DMatrix::zeros(dim, dim);
+    out.g = DVector::zeros(dim);
+    out.energy = 0.0;
+    out.num_inliers = 0;
+    out.h_dd.clear();
+    out.g_d.clear();
+    out.host.clear();
+    out.res_range.clear();
+    out.res_target.clear();
+    out.res_h_yd.clear();
+    out.triples.clear();
+    out.triples.resize(n * n * n, Matrix8::zeros());
+    out.touched.clear();
+    out.touched.resize(n * n * n, false);
+    out.pair_sg.clear();
+    out.pair_sg.resize(n * n, Vector8::zeros());
+    for point in points.iter_mut() {
+        #[allow(clippy::cast_possible_truncation)]
+        let begin = out.res_target.len() as u32;
+        let Some(h) = window_index(ids, point.host) else {
+            out.h_dd.push(0.0);
+            out.g_d.push(0.0);
+            out.host.push(0);
+            out.res_range.push((begin, begin));
+            continue;
+        };
+        #[allow(clippy::cast_possible_truncation)]
+        let d = point.idepth as f32;
+        let mut h_dd = point.idepth_prior;
+        let mut g_d = point.idepth_prior * (point.idepth - point.idepth_prior_mean);
+        out.energy += 0.5 * point.idepth_prior * (point.idepth - point.idepth_prior_mean).powi(2);
+        let b_host = states[h].affine.b;
+        for res in &mut point.residuals {
+            let Some(t) = window_index(ids, res.target) else {
+                res.state = ResidualState::OutOfBounds;
+                continue;
+            };
+            if let StatePolicy::Keep { .. } = policy {
+                if res.state != ResidualState::Inlier {
+                    continue;
+                }
+            }
+            #[allow(clippy::cast_possible_truncation)]
+            let lin = linearize_residual(
+                &point.patch,
+                d,
+                frames[t].level,
+                models.warp(h, t),
+                b_host as f32,
+                huber,
+            );
+            let Some(lin) = lin else {
+                match policy {
+                    StatePolicy::Assign { .. } => res.state = ResidualState::OutOfBounds,
+                    StatePolicy::Keep { penalty } => out.energy += 0.5 * penalty,
+                }
+                continue;
+            };
+            #[allow(clippy::cast_possible_truncation)]
+            {
+                res.energy = lin.energy as f32;
+            }
+            if let StatePolicy::Assign { thresholds } = policy {
+                if lin.energy > thresholds[t] {
+                    res.state = ResidualState::Outlier;
+                    continue;
+                }
+                res.state = ResidualState::Inlier;
+            }
+            out.energy += 0.5 * lin.energy;
+            out.num_inliers += 1;
+            pair_h[h * n + t] += lin.h_yy;
+            pair_g[h * n + t] += lin.g_y;
+            h_dd += lin.h_dd;
+            g_d += lin.g_d;
+            #[allow(clippy::cast_possible_truncation)]
+            out.res_target.push(t as u8);
+            out.res_h_yd.push(lin.h_yd);
+        }
+        point.idepth_hessian = h_dd - point.idepth_prior;
+        #[allow(clippy::cast_possible_truncation)]
+        let end = out.res_target.len() as u32;
+        out.h_dd.push(h_dd);
+        out.g_d.push(g_d);
+        out.host.push(h);
+        out.res_range.push((begin, end));
+        if !(h_dd > 1e-12) || begin == end {
+            continue;
+        }
+        let inv = 1.0 / h_dd;
+        let (b, e) = (begin as usize, end as usize);
+        for i in b..e {
+            let ti = out.res_target[i] as usize;
+            let hi = out.res_h_yd[i] * inv;
+            out.pair_sg[h * n + ti] += hi * g_d;
+            for j in b..e {
+                let tj = out.res_target[j] as usize;
+                let k = (h * n + ti) * n + tj;
+                out.triples[k] += hi * out.res_h_yd[j].transpose();
+                out.touched[k] = true;
+            }
+        }
+    }
+    // Pairs → absolute blocks.
+    for h in 0..n {
+        for t in 0..n {
+            let hy = &pair_h[h * n + t];
+            if hy.iter().all(|v| *v == 0.0) {
+                continue;
+            }
+            let j = models.jacobian(h, t);
+            let gy = &pair_g[h * n + t];
+            let jh = &j.host;
+            let ga = jh.transpose() * gy;
+            for i in 0..FRAME_DOF {
+                out.g[h * FRAME_DOF + i] += ga[i];
+                out.g[t * FRAME_DOF + i] += gy[i];
+            }
+            add_block(&mut out.h, h, h, &(jh.transpose() * hy * jh));
+            let ht = jh.transpose() * hy;
+            add_block(&mut out.h, h, t, &ht);
+            add_block(&mut out.h, t, h, &ht.transpose());
+            add_block(&mut out.h, t, t, hy);
+        }
+    }
+    // Schur terms, per (host, t1, t2): c cᵀ / h_dd with c = J_hᵀ h_yd at the host, h_yd at t.
+    for h in 0..n {
+        for ti in 0..n {
+            let sg = out.pair_sg[h * n + ti];
+            if sg.iter().any(|v| *v != 0.0) {
+                let jh = &models.jacobian(h, ti).host;
+                let a = jh.transpose() * sg;
+                for i in 0..FRAME_DOF {
+                    out.g[h * FRAME_DOF + i] -= a[i];
+                    out.g[ti * FRAME_DOF + i] -= sg[i];
+                }
+            }
+            for tj in 0..n {
+                let k = (h * n + ti) * n + tj;
+                if !out.touched[k] {
+                    continue;
+                }
+                let m = out.triples[k];
+                let jhi = &models.jacobian(h, ti).host;
+                let jhj = &models.jacobian(h, tj).host;
+                add_block(&mut out.h, h, h, &(-(jhi.transpose() * m * jhj)));
+                add_block(&mut out.h, h, tj, &(-(jhi.transpose() * m)));
+                add_block(&mut out.h, ti, h, &(-(m * jhj)));
+                add_block(&mut out.h, ti, tj, &(-m));
+            }
+        }
+    }
+    // Exact symmetry (the float sums above are symmetric up to rounding).
+    let sym = (&out.h + out.h.transpose()) * 0.5;
+    out.h = sym;
+}
+
+/// Residual energy only (no system), for tests and diagnostics: `½ Σ` of the inliers.
+#[must_use]
+pub fn window_energy(
+    ids: &[u64],
+    frames: &[ProblemFrame<'_>],
+    states: &[FrameState],
+    points: &[ActivePoint],
+    huber: f32,
+) -> f64 {
+    let models = PairModels::new(frames, states);
+    let mut e = 0.0;
+    for point in points {
+        let Some(h) = window_index(ids, point.host) else {
+            continue;
+        };
+        for res in &point.residuals {
+            if res.state != ResidualState::Inlier {
+                continue;
+            }
+            let Some(t) = window_index(ids, res.target) else {
+                continue;
+            };
+            #[allow(clippy::cast_possible_truncation)]
+            if let Some(en) = residual_energy(
+                &point.patch,
+                point.idepth as f32,
+                frames[t].level,
+                models.warp(h, t),
+                huber,
+            ) {
+                e += 0.5 * en;
+            }
+        }
+    }
+    e
+}
+
+/// Solves `(S H S + λ I) y = −S g`, `δ = S y` with the Jacobi scaling `S = diag(1/√(H_ii+ε))`.
+/// `None` when even the damped system is not positive definite.
+#[must_use]
+pub fn solve_damped(h: &DMatrix<f64>, g: &DVector<f64>, lambda: f64) -> Option<DVector<f64>> {
+    let n = h.nrows();
+    let s: Vec<f64> = (0..n)
+        .map(|i| 1.0 / (h[(i, i)].max(0.0) + 1e-6).sqrt())
+        .collect();
+    let mut a = DMatrix::from_fn(n, n, |i, j| h[(i, j)] * s[i] * s[j]);
+    for i in 0..n {
+        a[(i, i)] += lambda + 1e-9;
+    }
+    let rhs = DVector::from_fn(n, |i, _| -g[i] * s[i]);
+    let y = a.cholesky()?.solve(&rhs);
+    let x = DVector::from_fn(n, |i, _| y[i] * s[i]);
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
+/// Back-substitutes the inverse-depth step of point `p`: `δd = −(g_d + cᵀ δx) / h_dd`, with
+/// `c` rebuilt from the point's residual blocks and the pair Jacobians of `models`.
+#[must_use]
+pub fn idepth_step(reduced: &Reduced, models: &PairModels, p: usize, dx: &DVector<f64>) -> f64 {
+    let h_dd = reduced.h_dd[p];
+    if !(h_dd > 1e-12) {
+        return 0.0;
+    }
+    let h = reduced.host[p];
+    let (b, e) = reduced.res_range[p];
+    let xh = Vector8::from_fn(|i, _| dx[h * FRAME_DOF + i]);
+    let mut dot = 0.0;
+    for i in b as usize..e as usize {
+        let t = reduced.res_target[i] as usize;
+        let xt = Vector8::from_fn(|k, _| dx[t * FRAME_DOF + k]);
+        let j = models.jacobian(h, t);
+        let y = j.host * xh + xt;
+        dot += reduced.res_h_yd[i].dot(&y);
+    }
+    -(reduced.g_d[p] + dot) / h_dd
+}

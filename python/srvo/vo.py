@@ -1,0 +1,255 @@
+"""Monocular odometry over a sequence folder: ``srvo vo`` and :func:`run_odometry`.
+
+Frames are read with the data layer (photometric calibration applied when the folder has
+``pcalib.txt`` / ``vignette.png``, rectified to the output pinhole camera, exposures from
+``times.txt``) and fed one by one to the Rust engine :class:`srvo._srvo.Odometry`. Outputs are
+written atomically (a temporary sibling renamed into place).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["PRESETS", "VoRun", "run_odometry", "trajectory_from_matrices", "write_ply"]
+
+#: Odometry presets: ``default`` (DSO preset 0) and ``fast`` (DSO preset 2's point budget).
+PRESETS = ("default", "fast")
+
+
+@dataclass
+class VoRun:
+    """What one odometry run produced.
+
+    Attributes:
+        trajectory: Camera-to-world pose of every tracked frame (a :class:`srvo.eval.Trajectory`).
+        keyframes: Keyframe poses (latest estimates).
+        points: ``(N, 3)`` float32 world points of the map.
+        statuses: Per input frame: ``"initializing"``, ``"tracking"`` or ``"lost"``.
+        milliseconds: Per input frame, wall-clock time in the engine.
+        summary: Counts, timings and (with ground truth) the Sim(3) ATE.
+    """
+
+    trajectory: Any
+    keyframes: Any
+    points: NDArray[np.float32]
+    statuses: list[str]
+    milliseconds: NDArray[np.float64]
+    summary: dict[str, Any] = field(default_factory=dict)
+
+
+def trajectory_from_matrices(timestamps: NDArray[np.float64], poses: NDArray[np.float64]) -> Any:
+    """A :class:`srvo.eval.Trajectory` from ``(N,)`` timestamps and ``(N, 4, 4)`` poses."""
+    from srvo.data.sequence import trajectory_from_poses
+    from srvo.eval import Trajectory
+
+    if len(timestamps) == 0:
+        return Trajectory(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 4)))
+    return trajectory_from_poses(timestamps, poses)
+
+
+@contextmanager
+def _atomic(path: Path) -> Iterator[Path]:
+    """Yields a temporary sibling of ``path``; renames it into place when the block succeeds."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        Path(tmp).replace(path)
+    finally:
+        if Path(tmp).exists():
+            Path(tmp).unlink()
+
+
+def write_ply(path: str | Path, points: NDArray[np.float32]) -> None:
+    """Writes ``(N, 3)`` points as an ASCII PLY point cloud (atomically)."""
+    pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+    with _atomic(Path(path)) as tmp, tmp.open("w") as f:
+        f.write(f"ply\nformat ascii 1.0\nelement vertex {len(pts)}\n")
+        f.write("property float x\nproperty float y\nproperty float z\nend_header\n")
+        np.savetxt(f, pts, fmt="%.6f")
+
+
+def _write_tum(path: Path, trajectory: Any) -> None:
+    from srvo.eval import write_tum
+
+    with _atomic(path) as tmp:
+        write_tum(tmp, trajectory)
+
+
+def run_odometry(
+    sequence: str | Path,
+    *,
+    preset: str = "default",
+    max_frames: int | None = None,
+    progress: bool = False,
+) -> VoRun:
+    """Runs the odometry over a sequence folder (TUM monoVO layout).
+
+    Args:
+        sequence: The folder.
+        preset: ``"default"`` or ``"fast"``.
+        max_frames: Process only the first ``max_frames`` frames.
+        progress: Print a progress line to stderr.
+
+    Returns:
+        The :class:`VoRun`; ``summary`` holds frames tracked, keyframes, lost frames, fps, ms
+        per frame and, when the folder has ground truth, ``ate_sim3_m`` and its percentage of
+        the trajectory length.
+
+    Raises:
+        ValueError: Unknown preset, a non-positive ``max_frames``, or a sequence too short to
+            initialise (fewer than 2 frames).
+    """
+    from srvo._srvo import Odometry
+    from srvo.data.sequence import Sequence
+
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; expected one of {', '.join(PRESETS)}")
+    if max_frames is not None and max_frames < 1:
+        raise ValueError(f"--max-frames must be positive, got {max_frames}")
+    seq = Sequence(sequence)
+    try:
+        n = len(seq) if max_frames is None else min(len(seq), max_frames)
+        if n < 2:
+            raise ValueError(f"{sequence}: {n} frame(s); monocular odometry needs at least 2")
+        camera = seq.rectifier.output
+        odometry = Odometry(camera, preset)
+        stamps = seq.timestamps_secs
+        exposures = seq.exposures_ms
+        statuses: list[str] = []
+        ms = np.zeros(n)
+        keyframes = 0
+        start = time.perf_counter()
+        for i in range(n):
+            image = seq.rectified(i)
+            exposure = None if exposures is None else float(exposures[i])
+            result = odometry.track(image, float(stamps[i]), exposure)
+            statuses.append(result.status)
+            ms[i] = result.milliseconds
+            keyframes += int(result.is_keyframe)
+            if progress and (i % 10 == 0 or i == n - 1):
+                print(
+                    f"\r  frame {i + 1}/{n} {result.status:<12} points {result.active_points:5d}",
+                    end="",
+                    file=sys.stderr,
+                    flush=True,
+                )
+        wall = time.perf_counter() - start
+        if progress:
+            print(file=sys.stderr)
+        _, t, poses = odometry.trajectory()
+        _, kt, kposes = odometry.keyframes()
+        run = VoRun(
+            trajectory=trajectory_from_matrices(t, poses),
+            keyframes=trajectory_from_matrices(kt, kposes),
+            points=odometry.points(),
+            statuses=statuses,
+            milliseconds=ms,
+        )
+        run.summary = {
+            "sequence": str(sequence),
+            "preset": preset,
+            "frames": n,
+            "tracked": statuses.count("tracking"),
+            "initializing": statuses.count("initializing"),
+            "lost": statuses.count("lost"),
+            "keyframes": keyframes,
+            "points": len(run.points),
+            "wall_seconds": wall,
+            "fps": n / wall if wall > 0 else float("inf"),
+            "ms_per_frame_mean": float(ms.mean()),
+            "ms_per_frame_max": float(ms.max()),
+        }
+        gt = seq.groundtruth
+        if gt is not None and len(run.trajectory) >= 3:
+            run.summary.update(_ate_summary(gt, run.trajectory))
+        return run
+    finally:
+        seq.close()
+
+
+def _ate_summary(gt: Any, est: Any) -> dict[str, Any]:
+    from srvo.eval import ate
+    from srvo.eval.errors import AlignmentError
+
+    try:
+        result = ate(gt, est, align_method="sim3", min_completeness=0.0)
+    except AlignmentError as error:
+        return {"ate_error": str(error)}
+    length = float(np.linalg.norm(np.diff(gt.positions, axis=0), axis=1).sum())
+    rmse = float(result.stats.rmse)
+    return {
+        "ate_sim3_m": rmse,
+        "ate_percent_of_length": 100.0 * rmse / length if length > 0 else float("nan"),
+        "trajectory_length_m": length,
+        "ate_pairs": int(result.pairs),
+        "completeness": float(result.completeness),
+    }
+
+
+def add_vo_subcommand(sub: Any) -> None:
+    """Adds ``srvo vo`` to the CLI's subparsers."""
+    import argparse
+
+    def positive(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+        if v < 1:
+            raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+        return v
+
+    p = sub.add_parser("vo", help="monocular odometry over a sequence folder")
+    p.add_argument("sequence", type=Path, help="sequence folder (TUM monoVO layout)")
+    p.add_argument("--out", type=Path, required=True, help="trajectory to write (TUM)")
+    p.add_argument("--preset", choices=PRESETS, default="default")
+    p.add_argument("--max-frames", type=positive, default=None)
+    p.add_argument("--keyframes-out", type=Path, default=None, help="keyframe poses (TUM)")
+    p.add_argument("--points-out", type=Path, default=None, help="map points (PLY)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=_run_vo)
+
+
+def _run_vo(args: Any) -> int:
+    run = run_odometry(
+        args.sequence,
+        preset=args.preset,
+        max_frames=args.max_frames,
+        progress=not args.json and sys.stderr.isatty(),
+    )
+    _write_tum(args.out, run.trajectory)
+    if args.keyframes_out is not None:
+        _write_tum(args.keyframes_out, run.keyframes)
+    if args.points_out is not None:
+        write_ply(args.points_out, run.points)
+    s = run.summary
+    if args.json:
+        print(json.dumps(s, indent=2, sort_keys=True))
+        return 0
+    line = (
+        f"{args.sequence}: {s['tracked']}/{s['frames']} frames tracked, "
+        f"{s['keyframes']} keyframes, {s['lost']} lost, {s['initializing']} initialising; "
+        f"{s['fps']:.1f} frames/s ({s['ms_per_frame_mean']:.1f} ms/frame)"
+    )
+    print(line)
+    if "ate_sim3_m" in s:
+        print(
+            f"  ATE (Sim(3)) {1000 * s['ate_sim3_m']:.1f} mm = {s['ate_percent_of_length']:.3f} % "
+            f"of {s['trajectory_length_m']:.2f} m over {s['ate_pairs']} frames"
+        )
+    print(f"  trajectory -> {args.out}")
+    return 0
