@@ -30,7 +30,12 @@ class ConvergenceError(SrvoError):
 
 @final
 class Camera:
-    """A camera: pinhole intrinsics in pixels (pixel-centre convention) plus a lens distortion."""
+    """A camera: pinhole intrinsics in pixels (pixel-centre convention) plus a lens distortion.
+
+    ``distortion`` is ``"none"``, ``"fov"`` (``omega``), ``"radtan"`` (``k1 k2 p1 p2``),
+    ``"plumb_bob"`` (``k1 k2 p1 p2 k3``, OpenCV's order), ``"rational"`` (``k1 k2 p1 p2 k3 k4 k5
+    k6``) or ``"equidistant"`` (``k1 k2 k3 k4``, OpenCV's fisheye model).
+    """
 
     def __new__(
         cls,

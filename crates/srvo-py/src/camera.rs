@@ -9,6 +9,10 @@ use crate::arrays::{array_2d, borrow_points, run_detached};
 use crate::errors::to_py;
 
 /// A camera: pinhole intrinsics in pixels (pixel-centre convention) plus a lens distortion.
+///
+/// `distortion` is `none`, `fov` (`omega`), `radtan` (`k1 k2 p1 p2`), `plumb_bob`
+/// (`k1 k2 p1 p2 k3`, OpenCV order), `rational` (`k1 k2 p1 p2 k3 k4 k5 k6`) or `equidistant`
+/// (`k1 k2 k3 k4`, OpenCV fisheye).
 #[pyclass(frozen, module = "srvo._srvo", eq)]
 #[derive(Clone, PartialEq)]
 pub struct Camera {
@@ -50,8 +54,21 @@ fn distortion_from(name: &str, params: &[f64]) -> PyResult<Distortion> {
                 k: [params[0], params[1], params[2], params[3]],
             })
         }
+        "plumb_bob" => {
+            need(5)?;
+            Ok(Distortion::PlumbBob {
+                k: [params[0], params[1], params[2], params[3], params[4]],
+            })
+        }
+        "rational" => {
+            need(8)?;
+            let mut k = [0.0; 8];
+            k.copy_from_slice(params);
+            Ok(Distortion::Rational { k })
+        }
         other => Err(PyValueError::new_err(format!(
-            "unknown distortion '{other}': expected none, fov, radtan or equidistant"
+            "unknown distortion '{other}': expected none, fov, radtan, plumb_bob, rational \
+             or equidistant"
         ))),
     }
 }
@@ -118,6 +135,8 @@ impl Camera {
             Distortion::Fov { .. } => "fov",
             Distortion::RadTan { .. } => "radtan",
             Distortion::Equidistant { .. } => "equidistant",
+            Distortion::PlumbBob { .. } => "plumb_bob",
+            Distortion::Rational { .. } => "rational",
         }
     }
 
@@ -129,6 +148,8 @@ impl Camera {
             Distortion::Fov { omega } => vec![omega],
             Distortion::RadTan { k1, k2, p1, p2 } => vec![k1, k2, p1, p2],
             Distortion::Equidistant { k } => k.to_vec(),
+            Distortion::PlumbBob { k } => k.to_vec(),
+            Distortion::Rational { k } => k.to_vec(),
         }
     }
 

@@ -1,5 +1,7 @@
 //! Camera models: a pinhole with DSO's pixel-centre convention, and the lens distortions of the
-//! TUM monoVO `camera.txt` format (FOV/ATAN, RadTan, equidistant / Kannala–Brandt).
+//! TUM monoVO `camera.txt` format (FOV/ATAN, RadTan, equidistant / Kannala–Brandt) plus OpenCV's
+//! full plumb-bob (`k1 k2 p1 p2 k3`) and rational (`k1 k2 p1 p2 k3 k4 k5 k6`) models, which the
+//! TUM RGB-D and EuRoC calibrations use.
 //!
 //! Every projection in srvo goes through this module: rectification tables, the renderer and the
 //! odometry all call the same functions, so a convention fixed here is fixed everywhere.
@@ -228,6 +230,32 @@ pub enum Distortion {
         /// The four polynomial coefficients.
         k: [f64; 4],
     },
+    /// OpenCV's plumb-bob model, `k1 k2 p1 p2 k3` in OpenCV's order: radial factor
+    /// `1 + k1 r² + k2 r⁴ + k3 r⁶` plus the tangential terms of [`Distortion::RadTan`].
+    PlumbBob {
+        /// `[k1, k2, p1, p2, k3]`, as `cv2.initUndistortRectifyMap` takes them.
+        k: [f64; 5],
+    },
+    /// OpenCV's rational model, `k1 k2 p1 p2 k3 k4 k5 k6` in OpenCV's order: radial factor
+    /// `(1 + k1 r² + k2 r⁴ + k3 r⁶) / (1 + k4 r² + k5 r⁴ + k6 r⁶)` plus the tangential terms.
+    Rational {
+        /// `[k1, k2, p1, p2, k3, k4, k5, k6]`, as OpenCV takes them.
+        k: [f64; 8],
+    },
+}
+
+/// OpenCV's distortion (`cv::projectPoints` without the thin-prism and tilt terms): the radial
+/// factor `(1 + k1 r² + k2 r⁴ + k3 r⁶) / (1 + k4 r² + k5 r⁴ + k6 r⁶)` and tangential `p1 p2`.
+#[inline]
+fn opencv_distort(xy: Vector2<f64>, k: &[f64; 8]) -> Vector2<f64> {
+    let [k1, k2, p1, p2, k3, k4, k5, k6] = *k;
+    let (x, y) = (xy.x, xy.y);
+    let r2 = x * x + y * y;
+    let radial = (1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1.0 + r2 * (k4 + r2 * (k5 + r2 * k6)));
+    Vector2::new(
+        x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x),
+        y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y,
+    )
 }
 
 impl Distortion {
@@ -248,6 +276,8 @@ impl Distortion {
             }
             Self::RadTan { k1, k2, p1, p2 } => vec![k1, k2, p1, p2],
             Self::Equidistant { k } => k.to_vec(),
+            Self::PlumbBob { k } => k.to_vec(),
+            Self::Rational { k } => k.to_vec(),
         };
         if values.iter().all(|v| v.is_finite()) {
             Ok(())
@@ -272,13 +302,7 @@ impl Distortion {
                 xy * ((r * 2.0 * (omega / 2.0).tan()).atan() / (omega * r))
             }
             Self::RadTan { k1, k2, p1, p2 } => {
-                let (x, y) = (xy.x, xy.y);
-                let r2 = x * x + y * y;
-                let radial = 1.0 + k1 * r2 + k2 * r2 * r2;
-                Vector2::new(
-                    x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x),
-                    y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y,
-                )
+                opencv_distort(xy, &[k1, k2, p1, p2, 0.0, 0.0, 0.0, 0.0])
             }
             Self::Equidistant { k } => {
                 let r = xy.norm();
@@ -288,6 +312,10 @@ impl Distortion {
                 let theta = r.atan();
                 xy * (equidistant_theta_d(&k, theta) / r)
             }
+            Self::PlumbBob { k } => {
+                opencv_distort(xy, &[k[0], k[1], k[2], k[3], k[4], 0.0, 0.0, 0.0])
+            }
+            Self::Rational { k } => opencv_distort(xy, &k),
         }
     }
 
@@ -479,6 +507,45 @@ mod tests {
         assert_relative_eq!(got, expected, epsilon = 1e-12);
     }
 
+    #[test]
+    fn opencv_models_match_the_formulas() {
+        let (x, y) = (0.31_f64, -0.22_f64);
+        let r2 = x * x + y * y;
+        let k = [0.2624, -0.9531, -0.0054, 0.0026, 1.1633];
+        let radial = 1.0 + k[0] * r2 + k[1] * r2 * r2 + k[4] * r2 * r2 * r2;
+        let expected = Vector2::new(
+            x * radial + 2.0 * k[2] * x * y + k[3] * (r2 + 2.0 * x * x),
+            y * radial + k[2] * (r2 + 2.0 * y * y) + 2.0 * k[3] * x * y,
+        );
+        let got = Distortion::PlumbBob { k }.distort(Vector2::new(x, y));
+        assert_relative_eq!(got, expected, epsilon = 1e-15);
+        // The rational model with k4..k6 = 0 is plumb-bob; with k3 = 0 plumb-bob is RadTan.
+        let rational = Distortion::Rational {
+            k: [k[0], k[1], k[2], k[3], k[4], 0.0, 0.0, 0.0],
+        };
+        assert_relative_eq!(
+            rational.distort(Vector2::new(x, y)),
+            expected,
+            epsilon = 1e-15
+        );
+        let k4 = 0.5;
+        let with_k4 = Distortion::Rational {
+            k: [k[0], k[1], k[2], k[3], k[4], k4, 0.0, 0.0],
+        }
+        .distort(Vector2::new(x, y));
+        let tangential_x = 2.0 * k[2] * x * y + k[3] * (r2 + 2.0 * x * x);
+        assert_relative_eq!(
+            with_k4.x,
+            x * radial / (1.0 + k4 * r2) + tangential_x,
+            epsilon = 1e-15
+        );
+        assert!(Distortion::PlumbBob {
+            k: [f64::NAN, 0.0, 0.0, 0.0, 0.0]
+        }
+        .validate()
+        .is_err());
+    }
+
     proptest! {
         #[test]
         fn fov_round_trip(x in -1.2f64..1.2, y in -1.2f64..1.2) {
@@ -491,6 +558,25 @@ mod tests {
         #[test]
         fn radtan_round_trip(x in -0.6f64..0.6, y in -0.5f64..0.5) {
             let d = Distortion::RadTan { k1: -0.28, k2: 0.07, p1: 1e-3, p2: -5e-4 };
+            let xy = Vector2::new(x, y);
+            let back = d.undistort(d.distort(xy)).unwrap();
+            prop_assert!((back - xy).norm() < 1e-9);
+        }
+
+        #[test]
+        fn plumb_bob_round_trip(x in -0.65f64..0.65, y in -0.5f64..0.5) {
+            // TUM RGB-D fr1's colour camera: k3 = 1.1633 (what RadTan cannot express).
+            let d = Distortion::PlumbBob { k: [0.2624, -0.9531, -0.0054, 0.0026, 1.1633] };
+            let xy = Vector2::new(x, y);
+            let back = d.undistort(d.distort(xy)).unwrap();
+            prop_assert!((back - xy).norm() < 1e-9);
+        }
+
+        #[test]
+        fn rational_round_trip(x in -0.8f64..0.8, y in -0.6f64..0.6) {
+            let d = Distortion::Rational {
+                k: [0.8, 0.3, 1e-3, -2e-3, 0.01, 1.1, 0.45, 0.03],
+            };
             let xy = Vector2::new(x, y);
             let back = d.undistort(d.distort(xy)).unwrap();
             prop_assert!((back - xy).norm() < 1e-9);

@@ -4,7 +4,9 @@ Four lines:
 
 1. the model and its parameters: ``FOV fx fy cx cy omega`` (or 5 numbers with no prefix: FOV when
    ``omega != 0``, pinhole when it is 0), ``Pinhole fx fy cx cy 0``, ``RadTan fx fy cx cy k1 k2 p1
-   p2`` (8 numbers, prefix optional), ``EquiDistant`` / ``KannalaBrandt fx fy cx cy k1 k2 k3 k4``;
+   p2`` (8 numbers, prefix optional), ``EquiDistant`` / ``KannalaBrandt fx fy cx cy k1 k2 k3 k4``,
+   and two OpenCV models DSO does not read: ``PlumbBob fx fy cx cy k1 k2 p1 p2 k3`` and
+   ``Rational fx fy cx cy k1 k2 p1 p2 k3 k4 k5 k6`` (OpenCV's coefficient order);
 2. ``width height`` of the raw images;
 3. the rectified output: ``crop``, ``full``, ``none`` or explicit ``fx fy cx cy 0``;
 4. ``width height`` of the rectified output.
@@ -24,7 +26,17 @@ from srvo.errors import SequenceFormatError
 
 __all__ = ["CameraCalibration", "read_camera_file", "write_camera_file"]
 
-_MODEL_PARAMS = {"fov": 5, "pinhole": 5, "radtan": 8, "equidistant": 8, "kannalabrandt": 8}
+_MODEL_PARAMS = {
+    "fov": 5,
+    "pinhole": 5,
+    "radtan": 8,
+    "equidistant": 8,
+    "kannalabrandt": 8,
+    "plumbbob": 9,
+    "rational": 12,
+}
+# camera.txt model name -> srvo._srvo.Camera distortion name, for the OpenCV models.
+_OPENCV_MODELS = {"plumbbob": "plumb_bob", "rational": "rational"}
 _OUTPUT_KEYWORDS = ("crop", "full", "none")
 
 
@@ -136,6 +148,10 @@ def read_camera_file(path: str | Path) -> CameraCalibration:
                 camera = Camera(width, height, fx, fy, cx, cy, distortion="fov", params=extra)
         elif model == "radtan":
             camera = Camera(width, height, fx, fy, cx, cy, distortion="radtan", params=extra)
+        elif model in _OPENCV_MODELS:
+            camera = Camera(
+                width, height, fx, fy, cx, cy, distortion=_OPENCV_MODELS[model], params=extra
+            )
         else:
             camera = Camera(width, height, fx, fy, cx, cy, distortion="equidistant", params=extra)
     except SequenceFormatError:
@@ -181,6 +197,9 @@ def write_camera_file(path: str | Path, calibration: CameraCalibration) -> None:
         first = f"FOV {k} {cam.params[0]!r}"
     elif cam.distortion == "radtan":
         first = "RadTan " + k + " " + " ".join(repr(p) for p in cam.params)
+    elif cam.distortion in ("plumb_bob", "rational"):
+        name = "PlumbBob" if cam.distortion == "plumb_bob" else "Rational"
+        first = f"{name} {k} " + " ".join(repr(p) for p in cam.params)
     else:
         first = "KannalaBrandt " + k + " " + " ".join(repr(p) for p in cam.params)
     out = calibration.output
