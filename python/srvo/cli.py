@@ -1,7 +1,8 @@
 """The ``srvo`` command line: one argparse subcommand per job, same names as the Python API.
 
-``srvo demo`` is the quick start's main job; ``srvo synth``, ``srvo degrade`` and ``srvo info``
-make and inspect sequences; ``srvo ate`` / ``srvo rpe`` score trajectories.
+``srvo demo`` is the quick start's main job; ``srvo synth``, ``srvo degrade``, ``srvo info`` and
+``srvo convert`` make, inspect and convert sequences (any layout: ``--format``); ``srvo ate`` /
+``srvo rpe`` score trajectories.
 """
 
 from __future__ import annotations
@@ -85,12 +86,14 @@ def _run_synth(args: argparse.Namespace) -> int:
 def _add_degrade(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     from srvo.data.camera_model import PRESETS
     from srvo.data.degrade import ASPECT_RULES
+    from srvo.data.layouts import add_layout_arguments
 
     p = sub.add_parser(
         "degrade", help="record a sequence through a low-cost camera model (default: the paper's)"
     )
-    p.add_argument("sequence", type=Path, help="source sequence folder")
+    p.add_argument("sequence", type=Path, metavar="SEQ", help="source sequence folder")
     p.add_argument("out", type=Path, help="sequence folder to write")
+    add_layout_arguments(p)
     p.add_argument("--size", type=parse_size, default=(320, 240), help="WxH (default 320x240)")
     p.add_argument(
         "--camera",
@@ -118,6 +121,7 @@ def _add_degrade(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
 
 def _run_degrade(args: argparse.Namespace) -> int:
     from srvo.data.degrade import DegradeConfig, degrade_sequence
+    from srvo.data.layouts import open_from_args
 
     w, h = args.size
     config = DegradeConfig(
@@ -130,7 +134,8 @@ def _run_degrade(args: argparse.Namespace) -> int:
         camera=args.camera,
         report_exposure={"preset": None, "report": True, "hide": False}[args.exposure],
     )
-    print(degrade_sequence(args.sequence, args.out, config, overwrite=args.overwrite))
+    seq = open_from_args(args)
+    print(degrade_sequence(seq, args.out, config, overwrite=args.overwrite))
     return 0
 
 
@@ -160,18 +165,24 @@ def _run_suite(args: argparse.Namespace) -> int:
 
 
 def _add_info(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    p = sub.add_parser("info", help="summarise a sequence folder")
-    p.add_argument("sequence", type=Path)
+    from srvo.data.layouts import add_layout_arguments
+
+    p = sub.add_parser("info", help="summarise a sequence folder (any layout)")
+    p.add_argument("sequence", type=Path, metavar="SEQ")
+    add_layout_arguments(p)
     p.set_defaults(func=_run_info)
 
 
 def _run_info(args: argparse.Namespace) -> int:
-    from srvo.data.sequence import Sequence
+    from srvo.data.layouts import associate_frames, open_from_args
 
-    seq = Sequence(args.sequence)
+    seq = open_from_args(args)
     cal = seq.calibration
     t = seq.timestamps_secs
-    print(f"{seq.root}: {len(seq)} frames from {seq.images.location.name}, {t[-1] - t[0]:.3f} s")
+    print(
+        f"{seq.root}: {seq.layout}, {len(seq)} frames from {seq.images.location.name}, "
+        f"{t[-1] - t[0]:.3f} s"
+    )
     print(f"  camera   {cal.camera}")
     print(f"  output   {cal.output} {cal.output_width}x{cal.output_height}")
     print(f"  exposure {'reported' if seq.exposures_ms is not None else 'not reported'}")
@@ -182,7 +193,42 @@ def _run_info(args: argparse.Namespace) -> int:
     )
     gt = seq.groundtruth
     print(f"  ground truth: {len(gt) if gt is not None else 0} poses")
+    if gt is not None:
+        print(f"  association: {associate_frames(t, gt)}")
     seq.close()
+    return 0
+
+
+def _add_convert(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    from srvo.data.layouts import add_layout_arguments
+
+    p = sub.add_parser(
+        "convert",
+        help="write any sequence layout as a TUM monoVO folder (what DSO reads)",
+        description="Write SEQ (TUM monoVO, TUM RGB-D, EuRoC MAV or KITTI odometry) as a TUM "
+        "monoVO folder OUT: grey PNG frames, times.txt, camera.txt, groundtruth.txt.",
+    )
+    p.add_argument("sequence", type=Path, metavar="SEQ")
+    p.add_argument("out", type=Path, metavar="OUT")
+    add_layout_arguments(p)
+    p.add_argument(
+        "--rectify",
+        action="store_true",
+        help="write frames rectified to the pinhole output (for DSO with OpenCV k3 models)",
+    )
+    p.add_argument("--overwrite", action="store_true")
+    p.set_defaults(func=_run_convert)
+
+
+def _run_convert(args: argparse.Namespace) -> int:
+    from srvo.data.layouts import open_from_args
+    from srvo.data.layouts.convert import convert_sequence
+
+    seq = open_from_args(args)
+    try:
+        print(convert_sequence(seq, args.out, rectify=args.rectify, overwrite=args.overwrite))
+    finally:
+        seq.close()
     return 0
 
 
@@ -239,6 +285,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_degrade(sub)
     _add_suite(sub)
     _add_info(sub)
+    _add_convert(sub)
     add_eval_subcommands(sub)
     add_sr_subcommands(sub)
     return parser

@@ -51,7 +51,11 @@ def test_k3_matters() -> None:
     with_k3 = Rectifier(Camera(*FR1, distortion="plumb_bob", params=FR1_DIST), "crop", 640, 480)
     out = with_k3.output
     map_x, map_y = cv2.initUndistortRectifyMap(
-        _k(with_k3.input), np.array([*FR1_DIST[:4], 0.0]), np.eye(3), _k(out), (640, 480),
+        _k(with_k3.input),
+        np.array([*FR1_DIST[:4], 0.0]),
+        np.eye(3),
+        _k(out),
+        (640, 480),
         cv2.CV_32FC1,
     )
     assert _max_error(with_k3.remap(), map_x, map_y) > 1.0

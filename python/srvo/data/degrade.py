@@ -20,7 +20,6 @@ bytes whatever order or subset of frames is processed.
 from __future__ import annotations
 
 import json
-import shutil
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -34,6 +33,7 @@ from srvo.data.camera_model.motion import camera_rays, image_velocity
 from srvo.data.camera_model.pipeline import CameraModel, CropResize, FrameContext
 from srvo.data.camera_model.presets import CameraModelConfig, preset
 from srvo.data.camera_model.sensor import salt_and_pepper
+from srvo.data.layouts import copy_groundtruth
 from srvo.data.photometric import PhotometricCalibration
 from srvo.data.sequence import Sequence, SequenceWriter
 
@@ -188,9 +188,14 @@ class _MotionSource:
 
 
 def degrade_sequence(
-    source: str | Path, out: str | Path, config: DegradeConfig, *, overwrite: bool = False
+    source: str | Path | Sequence,
+    out: str | Path,
+    config: DegradeConfig,
+    *,
+    overwrite: bool = False,
 ) -> DegradeSummary:
-    """Writes the degraded copy of sequence ``source`` to ``out``.
+    """Writes the degraded copy of sequence ``source`` (a TUM monoVO folder, or an open
+    sequence of any layout from :func:`srvo.data.open_sequence`) to ``out``.
 
     Raises:
         FileNotFoundError / SequenceFormatError: ``source`` is missing or malformed.
@@ -199,7 +204,7 @@ def degrade_sequence(
     """
     start = time.perf_counter()
     camera_config = config.camera_model_config()
-    seq = Sequence(source)
+    seq = source if isinstance(source, Sequence) else Sequence(source)
     cam = seq.calibration.camera
     plan = plan_resize(cam.width, cam.height, config.width, config.height, config.aspect)
     exposures = seq.exposures_ms
@@ -238,9 +243,7 @@ def degrade_sequence(
             ):
                 exposure_ms = float(exposures[i])  # the source's own exposure carries over
             writer.add(image, t, exposure_ms=exposure_ms if camera_config.report_exposure else None)
-    for name in ("groundtruth.txt", "groundtruthSync.txt"):
-        if (seq.root / name).exists():
-            shutil.copyfile(seq.root / name, Path(out) / name)
+    copy_groundtruth(seq, out)
     record = {
         "source": str(seq.root),
         **{k: v for k, v in asdict(config).items() if k != "camera"},

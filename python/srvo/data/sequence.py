@@ -78,6 +78,9 @@ class Sequence:
         >>> img = seq.rectified(0)              # float32, pinhole output, photometrically corrected
     """
 
+    layout: str = "tum-mono"
+    """The folder layout read (see :func:`srvo.data.open_sequence`)."""
+
     def __init__(self, root: str | Path) -> None:
         self.root = Path(root)
         if not self.root.is_dir():
@@ -120,6 +123,37 @@ class Sequence:
             self.groundtruth = self.groundtruth_sync.trajectory
         elif tum_path.exists():
             self.groundtruth = read_tum(tum_path)
+
+    @classmethod
+    def from_parts(
+        cls,
+        root: str | Path,
+        *,
+        layout: str,
+        images: ImageSource,
+        calibration: CameraCalibration,
+        times: FrameTimes,
+        groundtruth: Trajectory | None = None,
+    ) -> Sequence:
+        """A sequence assembled by a reader of another layout (:mod:`srvo.data.layouts`).
+
+        Raises:
+            SequenceFormatError: The timestamps and images disagree in number.
+        """
+        if len(times) != len(images):
+            raise SequenceFormatError(
+                root, f"{len(times)} timestamps for {len(images)} images in {images.location}"
+            )
+        seq = cls.__new__(cls)
+        seq.root = Path(root)
+        seq.layout = layout
+        seq.images = images
+        seq.calibration = calibration
+        seq.times = times
+        seq.photometric = PhotometricCalibration(None, None)
+        seq.groundtruth_sync = None
+        seq.groundtruth = groundtruth
+        return seq
 
     def __len__(self) -> int:
         return len(self.images)

@@ -190,6 +190,7 @@ def _run_export(args: argparse.Namespace) -> int:
 
 
 def _add_sr(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    from srvo.data.layouts import add_layout_arguments
     from srvo.sr.infer import METHODS
 
     p = sub.add_parser(
@@ -200,6 +201,7 @@ def _add_sr(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument("sequence", type=Path, metavar="SEQ")
     p.add_argument("out", type=Path, metavar="OUT")
+    add_layout_arguments(p)
     p.add_argument("--method", choices=METHODS, default="paper")
     p.add_argument("--size", type=_size, default=(704, 528), help="WxH (default 704x528)")
     p.add_argument("--model", type=Path, default=None, help="an exported .onnx file")
@@ -210,10 +212,11 @@ def _add_sr(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def _run_sr(args: argparse.Namespace) -> int:
+    from srvo.data.layouts import open_from_args
     from srvo.sr.sequence import super_resolve_sequence
 
     summary = super_resolve_sequence(
-        args.sequence,
+        open_from_args(args),
         args.out,
         method=args.method,
         size=args.size,

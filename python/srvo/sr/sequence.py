@@ -8,7 +8,6 @@ photometric calibration (vignette resampled) carried over.
 
 from __future__ import annotations
 
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,6 +17,7 @@ import numpy as np
 from srvo._srvo import Camera
 from srvo.data.camera_file import CameraCalibration
 from srvo.data.degrade import plan_resize
+from srvo.data.layouts import copy_groundtruth
 from srvo.data.photometric import PhotometricCalibration
 from srvo.data.sequence import Sequence, SequenceWriter
 from srvo.sr.infer import SuperResolver
@@ -59,7 +59,7 @@ def _calibration(cal: CameraCalibration, width: int, height: int) -> CameraCalib
 
 
 def super_resolve_sequence(
-    source: str | Path,
+    source: str | Path | Sequence,
     out: str | Path,
     *,
     method: str = "paper",
@@ -71,13 +71,16 @@ def super_resolve_sequence(
 ) -> SrSummary:
     """Writes ``source`` super-resolved to ``size`` as a new sequence ``out``.
 
+    ``source`` is a TUM monoVO folder or an open sequence of any layout
+    (:func:`srvo.data.open_sequence`).
+
     Raises:
         FileNotFoundError: ``source`` or the model is missing.
         FileExistsError: ``out`` exists and ``overwrite`` is false.
         ValueError: Bad method, model or sizes.
     """
     resolver = SuperResolver(method, size=size, model=model, threads=threads, spinning=spinning)
-    seq = Sequence(source)
+    seq = source if isinstance(source, Sequence) else Sequence(source)
     try:
         cam = seq.calibration.camera
         plan = plan_resize(cam.width, cam.height, *size, "stretch")
@@ -101,9 +104,7 @@ def super_resolve_sequence(
                     float(seq.timestamps_secs[i]),
                     exposure_ms=None if exposures is None else float(exposures[i]),
                 )
-        for name in ("groundtruth.txt", "groundtruthSync.txt"):
-            if (seq.root / name).exists():
-                shutil.copyfile(seq.root / name, Path(out) / name)
+        copy_groundtruth(seq, out)
         n = len(seq)
     finally:
         seq.close()
