@@ -487,3 +487,95 @@ def test_association_matches_evo(pinhole_rgbd: Sequence, tmp_path: Path) -> None
     )
     assert report.max_dt_secs <= 0.005 + 1e-9
     assert re.search(r"3 of 4 frames matched to \d+ poses", str(report))
+
+
+# ---------------------------------------------------------------------------------------------
+# The commands that take SEQ.
+
+# groundtruth.txt is TUM's format with %.9f values: a pose that passes through it again is exact
+# to the 9th decimal of its quaternion, which moves rotation-matrix entries by a few 1e-9.
+TUM_FILE_POSE_TOLERANCE = 1e-8
+
+
+def test_info_names_the_layout_and_reports_the_association(
+    kitti_original: Sequence,
+    euroc_original: tuple[str, Sequence],
+    pinhole_rgbd: Sequence,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from srvo.cli import main
+
+    model, euroc = euroc_original
+    rgbd = write_tum_rgbd(pinhole_rgbd, tmp_path / "rgbd_dataset_freiburg3_long_office")
+    for path, layout in (
+        (write_kitti(kitti_original, tmp_path / "dataset"), "kitti"),
+        (write_euroc(euroc, tmp_path / "MH_01", model), "euroc"),
+        (rgbd, "tum-rgbd"),
+    ):
+        assert main(["info", str(path)]) == 0
+        out = capsys.readouterr().out
+        assert f": {layout}, 4 frames" in out
+        assert "association: 4 of 4 frames matched to 4 poses" in out
+        assert main(["info", str(path), "--format", "tum-mono"]) == 1
+        assert "srvo info: error:" in capsys.readouterr().err
+    (rgbd / "rgb.txt").write_text("# timestamp filename\n1305031102.175304 rgb/a.png extra\n")
+    assert main(["info", str(rgbd)]) == 1
+    assert re.search(r"rgb.txt:2: expected 'timestamp filename', got 3", capsys.readouterr().err)
+
+
+def test_convert_writes_a_tum_mono_folder(
+    euroc_original: tuple[str, Sequence], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from srvo.cli import main
+
+    model, original = euroc_original
+    root = write_euroc(original, tmp_path / "MH_01", model)
+    out = tmp_path / "mono"
+    assert main(["convert", str(root), str(out)]) == 0
+    assert "4 frames from euroc as TUM monoVO" in capsys.readouterr().out
+    seq = open_sequence(out)
+    assert seq.layout == "tum-mono"
+    assert seq.calibration == original.calibration
+    assert seq.timestamps_secs.tolist() == original.timestamps_secs.tolist()
+    for i in range(len(seq)):
+        np.testing.assert_array_equal(seq.frame(i), original.frame(i))
+    assert seq.groundtruth is not None and original.groundtruth is not None
+    assert np.abs(poses(seq.groundtruth) - poses(original.groundtruth)).max() < (
+        TUM_FILE_POSE_TOLERANCE
+    )
+    assert main(["convert", str(root), str(out)]) == 1
+    assert "exists" in capsys.readouterr().err
+
+
+def test_convert_rectify_writes_pinhole_frames(fr1_original: Sequence, tmp_path: Path) -> None:
+    from srvo.cli import main
+
+    root = write_tum_rgbd(fr1_original, tmp_path / "recording")
+    out = tmp_path / "mono"
+    assert main(["convert", str(root), str(out), "--rectify"]) == 0
+    seq = Sequence(out)
+    assert seq.calibration.camera == fr1_original.rectifier.output
+    assert seq.calibration.output == "none"
+    expected = np.clip(np.rint(fr1_original.rectified(1, photometric=False)), 0, 255)
+    np.testing.assert_array_equal(seq.frame(1), expected.astype(np.uint8))
+    assert "Pinhole" in (out / "camera.txt").read_text()
+
+
+def test_degrade_and_sr_take_any_layout(kitti_original: Sequence, tmp_path: Path) -> None:
+    from srvo.cli import main
+
+    root = write_kitti(kitti_original, tmp_path / "dataset")
+    lr = tmp_path / "lr"
+    args = ["degrade", str(root), str(lr), "--format", "kitti", "--size", "80x60"]
+    assert main([*args, "--camera", "clean"]) == 0
+    degraded = Sequence(lr)
+    assert degraded.frame(0).shape == (60, 80)
+    assert degraded.groundtruth is not None and kitti_original.groundtruth is not None
+    assert np.abs(poses(degraded.groundtruth) - poses(kitti_original.groundtruth)).max() < (
+        TUM_FILE_POSE_TOLERANCE
+    )
+    hr = tmp_path / "hr"
+    assert main(["sr", str(root), str(hr), "--method", "bicubic", "--size", "320x240"]) == 0
+    assert Sequence(hr).frame(3).shape == (240, 320)
+    assert Sequence(hr).timestamps_secs.tolist() == kitti_original.timestamps_secs.tolist()
