@@ -320,6 +320,21 @@ mod tests {
     }
 
     #[test]
+    fn plumb_bob_crop_covers_only_valid_pixels() {
+        // TUM RGB-D fr1's colour camera: k3 = 1.1633.
+        let p = Pinhole::new(517.3, 516.5, 318.6, 255.3, 640, 480).unwrap();
+        let k = [0.2624, -0.9531, -0.0054, 0.0026, 1.1633];
+        let cam = CameraModel::new(p, Distortion::PlumbBob { k }).unwrap();
+        let r = Rectifier::new(cam, OutputCalibration::Crop, 640, 480).unwrap();
+        assert!(r
+            .remap()
+            .iter()
+            .all(|q| q[0] >= 0.0 && q[1] >= 0.0 && q[0] <= 639.0 && q[1] <= 479.0));
+        // The crop is tight: some output pixel samples within a pixel of the raw border.
+        assert!(r.remap().iter().any(|q| q[0] < 1.0 || q[1] < 1.0));
+    }
+
+    #[test]
     fn identity_for_undistorted_none() {
         let p = Pinhole::new(300.0, 300.0, 159.5, 119.5, 320, 240).unwrap();
         let cam = CameraModel::new(p, Distortion::None).unwrap();
