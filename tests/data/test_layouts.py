@@ -579,3 +579,60 @@ def test_degrade_and_sr_take_any_layout(kitti_original: Sequence, tmp_path: Path
     assert main(["sr", str(root), str(hr), "--method", "bicubic", "--size", "320x240"]) == 0
     assert Sequence(hr).frame(3).shape == (240, 320)
     assert Sequence(hr).timestamps_secs.tolist() == kitti_original.timestamps_secs.tolist()
+
+
+# ---------------------------------------------------------------------------------------------
+# The files as the datasets ship them.
+
+EUROC_CAM0_YAML = """%YAML:1.0
+# General sensor definitions.
+sensor_type: camera
+comment: VI-Sensor cam0 (MT9M034)
+
+# Sensor extrinsics wrt. the body-frame.
+T_BS:
+  cols: 4
+  rows: 4
+  data: [0.0148655429818, -0.999880929698, 0.00414029679422, -0.0216401454975,
+         0.999557249008, 0.0149672133247, 0.025715529948, -0.064676986768,
+        -0.0257744366974, 0.00375618835797, 0.999660727178, 0.00981073058949,
+         0.0, 0.0, 0.0, 1.0]
+
+# Camera specific definitions.
+rate_hz: 20
+resolution: [752, 480]
+camera_model: pinhole
+intrinsics: [458.654, 457.296, 367.215, 248.375] #fu, fv, cu, cv
+distortion_model: radial-tangential
+distortion_coefficients: [-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05]
+"""
+
+
+def test_euroc_cam0_sensor_yaml_as_shipped(tmp_path: Path) -> None:
+    from srvo.data.layouts.euroc import read_camera_yaml
+
+    path = tmp_path / "sensor.yaml"
+    path.write_text(EUROC_CAM0_YAML)
+    calibration, body_from_camera = read_camera_yaml(path)
+    cam = calibration.camera
+    assert (cam.width, cam.height, cam.fx, cam.cy) == (752, 480, 458.654, 248.375)
+    assert cam.distortion == "radtan"
+    assert cam.params == [-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05]
+    assert body_from_camera[0].tolist() == [
+        0.0148655429818,
+        -0.999880929698,
+        0.00414029679422,
+        -0.0216401454975,
+    ]
+    assert body_from_camera[2, 0] == -0.0257744366974
+    assert calibration.rectifier().output.distortion == "none"
+
+
+def test_nanosecond_stamps_keep_float64_precision() -> None:
+    from srvo.data.layouts.euroc import stamps_secs_from_ns
+
+    ns = [1403636579763555584, 1403636579813555456, 12_500_000_001]
+    got = stamps_secs_from_ns(ns)
+    # Correctly rounded: the double nearest to the exact decimal value.
+    assert got.tolist() == [_seconds_from_ns(n) for n in ns]
+    assert got[1] - got[0] == pytest.approx(0.05, abs=3e-7)  # float64 spacing at 1.4e9 s

@@ -36,6 +36,7 @@ __all__ = [
     "associate_frames",
     "copy_groundtruth",
     "detect_layout",
+    "open_from_args",
     "open_sequence",
 ]
 

@@ -57,10 +57,8 @@ def euroc_root(root: Path, camera: str = "cam0") -> Path | None:
 
 
 def stamps_secs_from_ns(ns: list[int]) -> NDArray[np.float64]:
-    """Nanosecond integers to float64 seconds, rounding once (whole seconds split off first)."""
-    whole = np.array([n // 1_000_000_000 for n in ns], dtype=np.float64)
-    frac = np.array([n % 1_000_000_000 for n in ns], dtype=np.float64) / 1e9
-    return whole + frac
+    """Nanosecond integers to float64 seconds, correctly rounded (Python's int / int is)."""
+    return np.array([n / 1_000_000_000 for n in ns], dtype=np.float64)
 
 
 def parse_sensor_yaml(path: Path) -> dict[str, tuple[int, str]]:
