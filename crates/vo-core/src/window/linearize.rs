@@ -347,19 +347,25 @@ mod tests {
         }
         // The inverse-depth column, pixel by pixel (the summed gradient cancels too much to be
         // a sharp test): the centre's geometric factor serves the whole pattern.
-        let rp = residuals(&patch, d + eps, &level, (&th, ah), (&tt, at));
-        let rm = residuals(&patch, d - eps, &level, (&th, ah), (&tt, at));
+        // A wider step than for the pose: the warp runs in f32 (pixel coordinates ~300 carry
+        // ~3e-5 px of rounding), so a 1e-4 step in d would be dominated by it.
+        let eps_d = 1e-3;
+        let rp = residuals(&patch, d + eps_d, &level, (&th, ah), (&tt, at));
+        let rm = residuals(&patch, d - eps_d, &level, (&th, ah), (&tt, at));
         let (_, grad, (cu, cv, cz)) =
             sample_pattern(&patch, d as f32, &level, &model, ah.b as f32).unwrap();
         let kt = model.kt();
         let gd = ((kt[0] - cu * kt[2]) / cz, (kt[1] - cv * kt[2]) / cz);
         for k in 0..8 {
-            let fd = (rp[k] - rm[k]) / (2.0 * eps);
+            let fd = (rp[k] - rm[k]) / (2.0 * eps_d);
             let an = f64::from(grad[k][0] * gd.0 + grad[k][1] * gd.1);
-            assert!(
-                (fd - an).abs() < 0.05 * an.abs().max(1.0),
-                "pixel {k}: fd {fd} vs {an}"
-            );
+            // Tolerances relative to |∇I|·|∂p'/∂d| (the derivative's scale: `an` itself may sit
+            // near a zero crossing): off-centre pixels reuse the centre's factor (DSO's
+            // approximation), and the interpolated central-difference gradient is not the exact
+            // slope of the bilinear image.
+            let scale = f64::from(grad[k][0].hypot(grad[k][1]) * gd.0.hypot(gd.1));
+            let tol = if k == PATTERN_CENTRE { 0.05 } else { 0.1 } * scale + 0.05;
+            assert!((fd - an).abs() < tol, "pixel {k}: fd {fd} vs {an}");
         }
     }
 

@@ -393,3 +393,195 @@ pub fn idepth_step(reduced: &Reduced, models: &PairModels, p: usize, dx: &DVecto
     }
     -(reduced.g_d[p] + dot) / h_dd
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::Pinhole;
+    use crate::geometry::exp_se3;
+    use crate::points::{HostPatch, PointResidual};
+    use crate::pyramid::Pyramid;
+    use nalgebra::Vector6;
+
+    fn level(phase: f32) -> PyramidLevel {
+        let cam = Pinhole::new(500.0, 500.0, 319.5, 239.5, 640, 480).unwrap();
+        let img: Vec<f32> = (0..640 * 480)
+            .map(|i| {
+                let (x, y) = ((i % 640) as f32, (i / 640) as f32);
+                128.0
+                    + 60.0 * (x * 0.05 + phase).sin() * (y * 0.04).cos()
+                    + 25.0 * (x * 0.021 - y * 0.033 + phase).sin()
+            })
+            .collect();
+        Pyramid::from_f32(&cam, &img)
+            .unwrap()
+            .into_levels()
+            .swap_remove(0)
+    }
+
+    /// The Schur-reduced system and back-substitution equal a plainly assembled dense f64
+    /// system over all frames and inverse depths, eliminated by dense linear algebra.
+    #[test]
+    fn schur_reduction_equals_the_dense_reference() {
+        let levels = [level(0.0), level(0.3), level(0.7)];
+        let frames: Vec<ProblemFrame<'_>> = levels
+            .iter()
+            .map(|l| ProblemFrame {
+                level: l,
+                exposure: 1.0,
+            })
+            .collect();
+        let states: Vec<FrameState> = (0..3)
+            .map(|k| FrameState {
+                cam_from_world: exp_se3(&Vector6::new(
+                    0.02 * f64::from(k),
+                    -0.01 * f64::from(k),
+                    0.005,
+                    0.003 * f64::from(k),
+                    0.0,
+                    -0.002,
+                )),
+                affine: AffineBrightness {
+                    a: 0.01 * f64::from(k),
+                    b: f64::from(k),
+                },
+            })
+            .collect();
+        let ids = [10u64, 11, 12];
+        let mut points = Vec::new();
+        for i in 0..40u64 {
+            let host = ids[(i % 3) as usize];
+            let u = 80.0 + (i * 53 % 480) as f32;
+            let v = 60.0 + (i * 37 % 360) as f32;
+            let host_level = &levels[(i % 3) as usize];
+            let patch = HostPatch::read(host_level, u, v, 2500.0).unwrap();
+            points.push(ActivePoint {
+                id: i,
+                host,
+                patch,
+                idepth: 0.5 + 0.02 * i as f64,
+                idepth_hessian: 0.0,
+                idepth_prior: if i % 4 == 0 { 10.0 } else { 0.0 },
+                idepth_prior_mean: 0.7,
+                residuals: ids
+                    .iter()
+                    .filter(|&&t| t != host)
+                    .map(|&t| PointResidual {
+                        target: t,
+                        state: ResidualState::Inlier,
+                        energy: 0.0,
+                    })
+                    .collect(),
+            });
+        }
+        let mut reduced = Reduced::default();
+        let thresholds = [f64::INFINITY; 3];
+        linearize_window(
+            &ids,
+            &frames,
+            &states,
+            &mut points,
+            9.0,
+            StatePolicy::Assign {
+                thresholds: &thresholds,
+            },
+            &mut reduced,
+        );
+        // Dense reference: unknowns [24 frame values, 40 inverse depths].
+        let nf = 24;
+        let np = points.len();
+        let mut h = DMatrix::<f64>::zeros(nf + np, nf + np);
+        let mut g = DVector::<f64>::zeros(nf + np);
+        let models = PairModels::new(&frames, &states);
+        for (p, point) in points.iter().enumerate() {
+            let hw = window_index(&ids, point.host).unwrap();
+            h[(nf + p, nf + p)] += point.idepth_prior;
+            g[nf + p] += point.idepth_prior * (point.idepth - point.idepth_prior_mean);
+            for res in &point.residuals {
+                if res.state != ResidualState::Inlier {
+                    continue;
+                }
+                let t = window_index(&ids, res.target).unwrap();
+                let lin = linearize_residual(
+                    &point.patch,
+                    point.idepth as f32,
+                    frames[t].level,
+                    models.warp(hw, t),
+                    states[hw].affine.b as f32,
+                    9.0,
+                )
+                .unwrap();
+                // A maps the 24 frame unknowns to the relative 8.
+                let mut a = DMatrix::<f64>::zeros(8, nf);
+                let j = models.jacobian(hw, t);
+                for r in 0..8 {
+                    for c in 0..8 {
+                        a[(r, hw * 8 + c)] += j.host[(r, c)];
+                        a[(r, t * 8 + c)] += j.target[(r, c)];
+                    }
+                }
+                let hyy = DMatrix::from_fn(8, 8, |r, c| lin.h_yy[(r, c)]);
+                let hyd = DVector::from_fn(8, |r, _| lin.h_yd[r]);
+                let gy = DVector::from_fn(8, |r, _| lin.g_y[r]);
+                let hff = a.transpose() * &hyy * &a;
+                let hfd = a.transpose() * &hyd;
+                let gf = a.transpose() * &gy;
+                for r in 0..nf {
+                    g[r] += gf[r];
+                    h[(r, nf + p)] += hfd[r];
+                    h[(nf + p, r)] += hfd[r];
+                    for c in 0..nf {
+                        h[(r, c)] += hff[(r, c)];
+                    }
+                }
+                h[(nf + p, nf + p)] += lin.h_dd;
+                g[nf + p] += lin.g_d;
+            }
+        }
+        let hff = h.view((0, 0), (nf, nf)).into_owned();
+        let hfd = h.view((0, nf), (nf, np)).into_owned();
+        let hdd_inv = DMatrix::from_fn(np, np, |r, c| {
+            if r == c && h[(nf + r, nf + r)] > 0.0 {
+                1.0 / h[(nf + r, nf + r)]
+            } else {
+                0.0
+            }
+        });
+        let gd = g.rows(nf, np).into_owned();
+        let h_red = &hff - &hfd * &hdd_inv * hfd.transpose();
+        let g_red = g.rows(0, nf).into_owned() - &hfd * &hdd_inv * &gd;
+        let scale = h_red.abs().max();
+        assert!(
+            (&h_red - &reduced.h).abs().max() <= 1e-9 * scale,
+            "reduced H differs by {}",
+            (&h_red - &reduced.h).abs().max()
+        );
+        assert!((&g_red - &reduced.g).abs().max() <= 1e-9 * g_red.abs().max().max(1.0));
+        // Full solve (damped identically on the frame block only through a gauge prior)
+        // against reduced solve + back-substitution.
+        let mut hfull = h.clone();
+        for i in 0..8 {
+            hfull[(i, i)] += 1e8; // hold the first frame (gauge)
+        }
+        let full = hfull.clone().lu().solve(&(-&g)).unwrap();
+        let mut hr = reduced.h.clone();
+        for i in 0..8 {
+            hr[(i, i)] += 1e8;
+        }
+        let dx = hr.lu().solve(&(-&reduced.g)).unwrap();
+        for r in 0..nf {
+            assert!(
+                (dx[r] - full[r]).abs() <= 1e-6 * (1.0 + full[r].abs()),
+                "frame {r}"
+            );
+        }
+        for p in 0..np {
+            let d = idepth_step(&reduced, &models, p, &dx);
+            assert!(
+                (d - full[nf + p]).abs() <= 1e-6 * (1.0 + full[nf + p].abs()),
+                "point {p}: {d} vs {}",
+                full[nf + p]
+            );
+        }
+    }
+}

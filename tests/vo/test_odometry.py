@@ -1,0 +1,158 @@
+"""The streaming odometry (`srvo.Odometry`, `srvo vo`) on a short rendered sequence."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from srvo._srvo import Camera, Odometry
+from srvo.cli import main
+from srvo.data import Sequence, SynthConfig, synthesize
+from srvo.vo import run_odometry
+
+FRAMES = 40
+
+
+@pytest.fixture(scope="module")
+def room(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("vo") / "room"
+    synthesize(root, SynthConfig(frames=FRAMES, width=640, height=480, scene="room", seed=1))
+    return root
+
+
+@pytest.fixture(scope="module")
+def run(room: Path) -> dict[str, object]:
+    result = run_odometry(room)
+    return {"run": result}
+
+
+def test_initialises_tracks_every_frame_and_stays_accurate(run: dict[str, object]) -> None:
+    r = run["run"]
+    s = r.summary  # type: ignore[attr-defined]
+    # The initialiser needs a few frames of parallax; every frame after it is tracked.
+    statuses = r.statuses  # type: ignore[attr-defined]
+    first = statuses.index("tracking")
+    assert first <= 15, statuses
+    assert all(st == "tracking" for st in statuses[first:]), statuses
+    assert s["lost"] == 0
+    assert s["keyframes"] >= 5
+    # Measured 0.2 mm = 0.03 % of the 0.67 m path on this render (2026-12-16); the bound
+    # leaves room for machine-dependent float rounding, not for a broken system (a scale
+    # that jumps between optimisations gave several percent, a diverged one tens).
+    assert s["ate_percent_of_length"] < 0.3, s
+    assert np.isfinite(r.trajectory.positions).all()  # type: ignore[attr-defined]
+
+
+def test_results_are_deterministic(room: Path, run: dict[str, object]) -> None:
+    again = run_odometry(room, max_frames=FRAMES)
+    first = run["run"]
+    np.testing.assert_array_equal(again.trajectory.positions, first.trajectory.positions)  # type: ignore[attr-defined]
+
+
+def _camera(seq: Sequence) -> Camera:
+    return seq.rectifier.output
+
+
+def test_a_black_or_noise_frame_is_lost_not_nan(room: Path) -> None:
+    seq = Sequence(room)
+    odo = Odometry(_camera(seq))
+    rng = np.random.default_rng(0)
+    stamps = seq.timestamps_secs
+    exposures = seq.exposures_ms
+    assert exposures is not None
+    statuses = []
+    for i in range(30):
+        image = seq.rectified(i)
+        if i == 20:
+            image = np.zeros_like(image)
+        if i == 24:
+            image = rng.uniform(0, 255, image.shape).astype(np.float32)
+        r = odo.track(image, float(stamps[i]), float(exposures[i]))
+        assert np.isfinite(r.pose).all()
+        statuses.append(r.status)
+    assert statuses[20] == "lost"
+    assert statuses[24] == "lost"
+    assert "tracking" in statuses[21:24]
+    assert statuses[-1] == "tracking"
+    _, _, poses = odo.trajectory()
+    assert np.isfinite(poses).all()
+
+
+def test_bad_frames_raise_value_error_naming_the_problem(room: Path) -> None:
+    seq = Sequence(room)
+    odo = Odometry(_camera(seq))
+    image = seq.rectified(0)
+    with pytest.raises(ValueError, match="shape"):
+        odo.track(image[:-2], 0.0)
+    with pytest.raises(ValueError, match="float32"):
+        odo.track(image.astype(np.float64), 0.0)
+    bad = image.copy()
+    bad[3, 5] = np.nan
+    with pytest.raises(ValueError, match=r"pixel \(5, 3\)"):
+        odo.track(bad, 0.0)
+    with pytest.raises(ValueError, match="timestamp"):
+        odo.track(image, float("nan"))
+    odo.track(image, 0.0, 10.0)
+    with pytest.raises(ValueError, match="exposure"):
+        odo.track(image, 0.1)
+    with pytest.raises(ValueError, match="preset"):
+        Odometry(_camera(seq), "slow")
+    with pytest.raises(ValueError, match="unknown key"):
+        Odometry(_camera(seq), {"points": 3})
+    distorted = Camera(640, 480, 500.0, 500.0, 319.5, 239.5, distortion="fov", params=[0.9])
+    with pytest.raises(ValueError, match="rectified"):
+        Odometry(distorted)
+
+
+def test_reset_starts_a_new_initialisation(room: Path) -> None:
+    seq = Sequence(room)
+    odo = Odometry(_camera(seq), "fast")
+    for i in range(15):
+        odo.track(seq.rectified(i), float(seq.timestamps_secs[i]))
+    odo.reset()
+    assert not odo.is_initialized
+    assert odo.num_frames == 0
+    r = odo.track(seq.rectified(15), float(seq.timestamps_secs[15]))
+    assert r.status == "initializing"
+
+
+def test_srvo_vo_writes_trajectory_keyframes_points(
+    room: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "traj.txt"
+    kf = tmp_path / "kf.txt"
+    ply = tmp_path / "points.ply"
+    code = main(
+        [
+            "vo",
+            str(room),
+            "--out",
+            str(out),
+            "--max-frames",
+            "25",
+            "--keyframes-out",
+            str(kf),
+            "--points-out",
+            str(ply),
+            "--json",
+        ]
+    )
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["frames"] == 25
+    assert summary["tracked"] + summary["initializing"] + summary["lost"] == 25
+    rows = [line for line in out.read_text().splitlines() if not line.startswith("#")]
+    assert len(rows) == summary["tracked"]
+    assert len(rows[0].split()) == 8
+    assert ply.read_text().startswith("ply\n")
+    assert kf.exists()
+    assert "ate_sim3_m" in summary
+
+
+def test_srvo_vo_rejects_bad_options(room: Path, tmp_path: Path) -> None:
+    with pytest.raises(SystemExit):
+        main(["vo", str(room), "--out", str(tmp_path / "t.txt"), "--max-frames", "0"])
+    assert main(["vo", str(tmp_path / "missing"), "--out", str(tmp_path / "t.txt")]) == 1
