@@ -29,7 +29,7 @@ s = dict(run.summary)
 gt = Sequence(sys.argv[1]).groundtruth
 if gt is not None and len(run.trajectory) > 2:
     try:
-        s["rpe_trans_m"] = float(rpe(gt, run.trajectory, delta_frames=1).trans_stats.rmse)
+        s["rpe_trans_m"] = float(rpe(gt, run.trajectory, delta_frames=1).trans.rmse)
     except Exception as error:  # reported, not hidden
         s["rpe_error"] = str(error)
 s["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
