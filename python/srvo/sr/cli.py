@@ -190,17 +190,22 @@ def _run_export(args: argparse.Namespace) -> int:
 
 
 def _add_sr(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    from srvo.sr.infer import METHODS
+    from srvo.sr.backends import BACKENDS
+    from srvo.sr.infer import METHODS, SR_PRECISIONS
 
     p = sub.add_parser(
         "sr",
         help="super-resolve and denoise every frame of a sequence",
         description="Write a copy of SEQ with every frame super-resolved to --size "
-        "(intrinsics scaled; times and ground truth carried over).",
+        "(intrinsics scaled; times and ground truth carried over). Classical methods serve "
+        "any size; --list shows which sizes each learned model serves.",
     )
-    p.add_argument("sequence", type=Path, metavar="SEQ")
-    p.add_argument("out", type=Path, metavar="OUT")
+    p.add_argument("sequence", type=Path, metavar="SEQ", nargs="?")
+    p.add_argument("out", type=Path, metavar="OUT", nargs="?")
+    p.add_argument("--list", action="store_true", help="list the methods and sizes, then exit")
     p.add_argument("--method", choices=METHODS, default="paper")
+    p.add_argument("--backend", choices=("auto", *BACKENDS), default="auto")
+    p.add_argument("--precision", choices=SR_PRECISIONS, default="auto")
     p.add_argument("--size", type=_size, default=(704, 528), help="WxH (default 704x528)")
     p.add_argument("--model", type=Path, default=None, help="an exported .onnx file")
     p.add_argument("--threads", type=int, default=1, help="onnxruntime intra-op threads")
@@ -210,6 +215,14 @@ def _add_sr(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def _run_sr(args: argparse.Namespace) -> int:
+    if args.list:
+        from srvo.sr.infer import list_models
+
+        for entry in list_models():
+            print(entry)
+        return 0
+    if args.sequence is None or args.out is None:
+        raise ValueError("srvo sr needs SEQ and OUT (or --list)")
     from srvo.sr.sequence import super_resolve_sequence
 
     summary = super_resolve_sequence(
@@ -221,6 +234,8 @@ def _run_sr(args: argparse.Namespace) -> int:
         threads=args.threads,
         spinning=args.spinning,
         overwrite=args.overwrite,
+        backend=args.backend,
+        precision=args.precision,
     )
     print(summary)
     return 0

@@ -14,6 +14,14 @@ patch pairs, which pass through a shuffle buffer.
 
 Clean HR and LR frames are cached in memory (the degradation's deterministic part); only the
 noise and the patch positions change between epochs.
+
+With ``PatchConfig.degradations`` set (an :class:`srvo.sr.augment.AugmentConfig`), every patch
+instead gets its own degradation drawn from the stream's seeded generator
+(:func:`srvo.sr.augment.draw_degradation`: reduction kernel, blur, sensor noise, JPEG,
+exposure/gamma, impulse density, flips/rotations): an HR crop with a margin of one scale block
+on each side is degraded as a whole and the aligned centres are cut, so kernels and blurs see
+real context. ``photos`` (e.g. :func:`srvo.sr.augment.package_photos`) join the frames as extra
+content, each visited ``photo_repeat`` times per epoch.
 """
 
 from __future__ import annotations
@@ -29,6 +37,7 @@ from torch.utils.data import IterableDataset, get_worker_info
 
 from srvo.data.degrade import salt_and_pepper
 from srvo.data.sequence import Sequence
+from srvo.sr.augment import AugmentConfig, degrade_patch, draw_degradation
 from srvo.sr.baselines import bicubic_upsample
 from srvo.sr.pairs import HR_SIZE, LR_SIZES, PAPER_NOISE, downscale, hr_frame, scale_of
 
@@ -49,6 +58,7 @@ class PatchConfig:
         noise_range: ``(low, high)``: draw the fraction uniformly per visit.
         augment: Random flips and transposes (the same on input and target).
         shuffle_buffer: Patches held for shuffling.
+        degradations: Per-patch random degradations (``None``: the paper's, per frame).
     """
 
     input_kind: str = "hr"
@@ -60,6 +70,7 @@ class PatchConfig:
     noise_range: tuple[float, float] | None = None
     augment: bool = True
     shuffle_buffer: int = 1024
+    degradations: AugmentConfig | None = None
 
     def validate(self) -> None:
         """Raises ``ValueError`` on inconsistent settings."""
@@ -82,6 +93,8 @@ class PatchConfig:
                 )
         for size in self.lr_sizes:
             scale_of(size, self.hr_size)
+        if self.degradations is not None:
+            self.degradations.validate()
         lo, hi = self.noise_range if self.noise_range is not None else (self.noise, self.noise)
         if not 0.0 <= lo <= hi <= 1.0:
             raise ValueError(f"noise must satisfy 0 <= low <= high <= 1, got {(lo, hi)}")
@@ -102,6 +115,8 @@ class PatchStream(IterableDataset[tuple[torch.Tensor, torch.Tensor]]):
         seed: Seeds frame order, noise, positions and augmentation.
         rank: This process's DistributedDataParallel rank.
         world_size: Number of ranks (each sees a disjoint share of the frames).
+        photos: Extra grey uint8 images (any size at least the HR patch plus margin).
+        photo_repeat: Visits of each photo per epoch.
     """
 
     def __init__(
@@ -112,10 +127,12 @@ class PatchStream(IterableDataset[tuple[torch.Tensor, torch.Tensor]]):
         seed: int = 0,
         rank: int = 0,
         world_size: int = 1,
+        photos: dict[str, NDArray[np.uint8]] | None = None,
+        photo_repeat: int = 4,
     ) -> None:
         super().__init__()
         config.validate()
-        if not sequences:
+        if not sequences and not photos:
             raise ValueError("no training sequences")
         self.config = config
         self.seed = seed
@@ -128,6 +145,11 @@ class PatchStream(IterableDataset[tuple[torch.Tensor, torch.Tensor]]):
             seq = Sequence(path)
             self._frames += [(s, i) for i in range(len(seq))]
             seq.close()
+        self._photos = [np.asarray(v, np.uint8) for _, v in sorted((photos or {}).items())]
+        if self._photos and config.degradations is None:
+            raise ValueError("photos need per-patch degradations (PatchConfig.degradations)")
+        for k in range(len(self._photos)):
+            self._frames += [(-1 - k, r) for r in range(photo_repeat)]
         self._cache = _Cache()
         self._open: dict[int, Sequence] = {}
 
@@ -145,6 +167,8 @@ class PatchStream(IterableDataset[tuple[torch.Tensor, torch.Tensor]]):
         self.epoch = epoch
 
     def _hr(self, s: int, i: int) -> NDArray[np.uint8]:
+        if s < 0:
+            return self._photos[-1 - s]
         key = (s, i)
         if key not in self._cache.hr:
             if s not in self._open:
@@ -158,10 +182,49 @@ class PatchStream(IterableDataset[tuple[torch.Tensor, torch.Tensor]]):
             self._cache.lr[key] = downscale(self._hr(s, i), size)
         return self._cache.lr[key]
 
+    def _degraded_pairs(
+        self, s: int, i: int, rng: np.random.Generator
+    ) -> Iterator[tuple[NDArray[np.float32], NDArray[np.float32]]]:
+        cfg = self.config
+        assert cfg.degradations is not None
+        size = cfg.lr_sizes[int(rng.integers(len(cfg.lr_sizes)))]
+        scale = scale_of(size, cfg.hr_size)
+        num, den = scale.numerator, scale.denominator
+        p = cfg.patch
+        # HR crop with one scale block of margin per side, a whole number of blocks for "lr"
+        blocks = -(-p // num) + 2
+        side = blocks * num
+        lside = blocks * den
+        frame = self._hr(s, i)
+        big_h, big_w = frame.shape
+        if big_h < side or big_w < side:
+            return
+        hr_all = frame.astype(np.float32) / np.float32(255.0)
+        for _ in range(cfg.patches_per_frame):
+            t, left = int(rng.integers(big_h - side + 1)), int(rng.integers(big_w - side + 1))
+            d = draw_degradation(cfg.degradations, rng)
+            lr8, target = degrade_patch(
+                hr_all[t : t + side, left : left + side], (lside, lside), d, rng
+            )
+            if cfg.input_kind == "hr":
+                up = bicubic_upsample(lr8, side, side)
+                o = (side - p) // 2
+                yield up[o : o + p, o : o + p], target[o : o + p, o : o + p]
+            else:
+                lp = p * den // num
+                lrf = lr8.astype(np.float32) / np.float32(255.0)
+                yield (
+                    lrf[den : den + lp, den : den + lp],
+                    target[num : num + p, num : num + p],
+                )
+
     def _pairs(
         self, s: int, i: int, rng: np.random.Generator
     ) -> Iterator[tuple[NDArray[np.float32], NDArray[np.float32]]]:
         cfg = self.config
+        if cfg.degradations is not None:
+            yield from self._degraded_pairs(s, i, rng)
+            return
         size = cfg.lr_sizes[int(rng.integers(len(cfg.lr_sizes)))]
         lo, hi = cfg.noise_range if cfg.noise_range is not None else (cfg.noise, cfg.noise)
         noise = float(rng.uniform(lo, hi)) if hi > lo else lo
@@ -217,7 +280,8 @@ class PatchStream(IterableDataset[tuple[torch.Tensor, torch.Tensor]]):
         def emit(
             pair: tuple[NDArray[np.float32], NDArray[np.float32]],
         ) -> tuple[torch.Tensor, torch.Tensor]:
-            a, b = self._augment(*pair, rng) if self.config.augment else pair
+            per_patch = self.config.degradations is not None  # oriented in degrade_patch
+            a, b = self._augment(*pair, rng) if self.config.augment and not per_patch else pair
             return (
                 torch.from_numpy(np.ascontiguousarray(a)[None]),
                 torch.from_numpy(np.ascontiguousarray(b)[None]),

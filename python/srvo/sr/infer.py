@@ -1,16 +1,24 @@
-"""Super-resolution at run time: onnxruntime + numpy + OpenCV, no torch.
+"""Super-resolution at run time: onnxruntime or OpenVINO + numpy + OpenCV, no torch.
 
 :class:`SuperResolver` turns uint8 (or float ``[0, 1]``) low-resolution frames into uint8
-frames at the target size, by a classical method (:data:`srvo.sr.baselines.CLASSICAL_METHODS`)
-or an ONNX model (an exported file, or the shipped weights by name: ``paper``, ``fast``). The
-onnxruntime session uses full graph optimisation, a configurable intra-op thread count and no
-spin-waiting (so it shares the CPU with odometry); the CUDA provider is used when present.
+frames at the target size, by a classical method (:data:`srvo.sr.baselines.CLASSICAL_METHODS`,
+any output size) or an ONNX model (an exported file, or the shipped weights by name: ``paper``,
+``fast``, ``rt``). Models run on a backend of :mod:`srvo.sr.backends` (``backend="auto"`` picks
+the fastest installed one) with a settable thread count and no spin-waiting by default (so SR
+shares the CPU with odometry).
 
 Models of input kind ``"hr"`` get the frame upsampled by :func:`srvo.sr.baselines.
-bicubic_upsample` (the bicubic of training); ``"lr"`` models get the frame itself and must scale
-its size to the target exactly. ``fast`` names one ``"lr"`` model per scale and picks by input
-size; ``paper`` is one model for every scale, or a per-scale fine-tuned copy where one is
-shipped (``paper_x11-3.onnx``).
+bicubic_upsample` (the bicubic of training) and serve any size; ``"lr"`` models get the frame
+itself and serve one rational scale, with input sides multiples of its denominator. ``fast`` and
+``rt`` name one ``"lr"`` model per scale and pick by input size; ``paper`` is one model for every
+scale, or a per-scale fine-tuned copy where one is shipped (``paper_x11-3.onnx``).
+:func:`list_models` (``srvo sr --list``) says which sizes each serves.
+
+Precision: ``"fp32"``; ``"int8"`` = the shipped ``*.int8.onnx`` QDQ file, which exists only
+where it lost < 0.05 dB PSNR against fp32 on held-out frames (the export gate); ``"bf16"`` =
+OpenVINO's bf16 hint, on CPUs with native bf16 only; ``"auto"`` = int8 where shipped and the
+CPU has int8 dot-product instructions (VNNI or AMX: without them int8 did not pay in
+``bench/results/sr_table1.md``), else fp32.
 """
 
 from __future__ import annotations
@@ -26,16 +34,26 @@ import numpy as np
 from numpy.typing import NDArray
 
 from srvo.errors import SrvoError
+from srvo.sr.backends import (
+    cpu_flags,
+    fastest_session,
+    open_session,
+    read_metadata,
+    resolve_backend,
+)
 from srvo.sr.baselines import CLASSICAL_METHODS, bicubic_upsample, classical_sr, to_uint8
 
 __all__ = [
     "LEARNED_METHODS",
     "METHODS",
     "WEIGHTS_DIR",
+    "ModelEntry",
     "ModelInfo",
     "ModelLoadError",
     "OnnxModel",
     "SuperResolver",
+    "int8_pays",
+    "list_models",
     "shipped_model",
 ]
 
@@ -46,11 +64,18 @@ WEIGHTS_DIR = Path(__file__).with_name("weights")
 _SHIPPED: dict[str, dict[Fraction | None, str]] = {
     "paper": {None: "paper.onnx", Fraction(11, 3): "paper_x11-3.onnx"},
     "fast": {Fraction(11, 5): "fast_x11-5.onnx", Fraction(11, 3): "fast_x11-3.onnx"},
+    "rt": {Fraction(11, 5): "rt_x11-5.onnx", Fraction(11, 3): "rt_x11-3.onnx"},
 }
-LEARNED_METHODS: tuple[str, ...] = tuple(_SHIPPED)
+LEARNED_METHODS: tuple[str, ...] = tuple(
+    name
+    for name, files in _SHIPPED.items()
+    if any((WEIGHTS_DIR / f).is_file() for f in files.values())
+)
 """Shipped learned methods (``--method`` names that need no ``--model``)."""
 METHODS: tuple[str, ...] = (*CLASSICAL_METHODS, *LEARNED_METHODS, "onnx")
 """Every ``--method``; ``onnx`` needs an explicit model file."""
+SR_PRECISIONS: tuple[str, ...] = ("auto", "fp32", "int8", "bf16")
+"""``SuperResolver(precision=...)`` values."""
 
 
 class ModelLoadError(SrvoError, ValueError):
@@ -75,12 +100,41 @@ class ModelInfo:
     kwargs: dict[str, Any]
     extra: dict[str, str]
 
+    def serves(self) -> str:
+        """Which sizes the model serves, in words."""
+        if self.scale is None:
+            return "any LR size to any output size (bicubic pre-upsampling)"
+        s = self.scale
+        return f"scale {s} only: input sides multiples of {s.denominator}, output = input × {s}"
 
-def shipped_model(method: str, lr_size: tuple[int, int] | None, size: tuple[int, int]) -> Path:
+
+def int8_pays() -> bool:
+    """Whether the CPU has int8 dot-product instructions (AVX512-VNNI, AVX-VNNI or AMX-INT8)."""
+    return bool({"avx512_vnni", "avx_vnni", "amx_int8"} & cpu_flags())
+
+
+def _int8_name(name: str) -> str:
+    return name.removesuffix(".onnx") + ".int8.onnx"
+
+
+def shipped_model(
+    method: str,
+    lr_size: tuple[int, int] | None,
+    size: tuple[int, int],
+    *,
+    precision: str = "fp32",
+) -> Path:
     """The shipped ONNX file for ``method`` at ``lr_size → size``.
 
+    Args:
+        method: A shipped method.
+        lr_size: Input ``(width, height)`` (``None``: any; only for scale-free models).
+        size: Output ``(width, height)``.
+        precision: ``"fp32"``, ``"int8"`` (the gated QDQ file; an error if none was shipped)
+            or ``"auto"`` (int8 where shipped and :func:`int8_pays`).
+
     Raises:
-        ValueError: Not a shipped method, or no shipped model for that scale.
+        ValueError: Not a shipped method, no shipped model for that scale, no int8 file.
         FileNotFoundError: The file is missing from the installation.
     """
     if method not in _SHIPPED:
@@ -102,41 +156,100 @@ def shipped_model(method: str, lr_size: tuple[int, int] | None, size: tuple[int,
         known = ", ".join(str(s) for s in table if s is not None)
         raise ValueError(
             f"no shipped {method!r} model for {lr_size[0]}x{lr_size[1]} -> "
-            f"{size[0]}x{size[1]} (scales available: {known})"
+            f"{size[0]}x{size[1]} (it serves scales {known} only; LR sides must be multiples "
+            "of the denominator)"
         )
+    if precision in ("int8", "auto"):
+        quantised = WEIGHTS_DIR / _int8_name(name)
+        if quantised.is_file() and (precision == "int8" or int8_pays()):
+            return quantised
+        if precision == "int8":
+            raise ValueError(f"no int8 {method!r} model passed the 0.05 dB gate for {name}")
     path = WEIGHTS_DIR / name
     if not path.is_file():
         raise FileNotFoundError(f"shipped model missing: {path}")
     return path
 
 
-def _session_options(threads: int, spinning: bool) -> Any:
-    import onnxruntime as ort
+@dataclass(frozen=True)
+class ModelEntry:
+    """One row of :func:`list_models`.
 
-    so = ort.SessionOptions()
-    so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    so.intra_op_num_threads = threads
-    so.inter_op_num_threads = 1
-    so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
-    flag = "1" if spinning else "0"
-    so.add_session_config_entry("session.intra_op.allow_spinning", flag)
-    so.add_session_config_entry("session.inter_op.allow_spinning", flag)
-    so.log_severity_level = 3
-    return so
+    Attributes:
+        method: ``--method`` name.
+        kind: ``"classical"`` or ``"learned"``.
+        serves: Sizes served, in words.
+        files: Shipped files (``name (precision)``), empty for classical methods.
+    """
+
+    method: str
+    kind: str
+    serves: str
+    files: tuple[str, ...] = ()
+
+    def __str__(self) -> str:
+        files = f"  [{', '.join(self.files)}]" if self.files else ""
+        return f"{self.method:16s} {self.kind:9s} {self.serves}{files}"
+
+
+def _fraction_text(s: Fraction) -> str:
+    for w, h in ((320, 240), (192, 144)):
+        if Fraction(704, w) == s and Fraction(528, h) == s:
+            return f"×{s} ({w}x{h} → 704x528)"
+    return f"×{s}"
+
+
+def list_models() -> list[ModelEntry]:
+    """Every method with the sizes it serves (what ``srvo sr --list`` prints)."""
+    rows = [
+        ModelEntry(m, "classical", "any input size to any output size") for m in CLASSICAL_METHODS
+    ]
+    for method in LEARNED_METHODS:
+        table = _SHIPPED[method]
+        files, scales = [], []
+        for scale, name in table.items():
+            if not (WEIGHTS_DIR / name).is_file():
+                continue
+            files.append(f"{name} (fp32)")
+            if (WEIGHTS_DIR / _int8_name(name)).is_file():
+                files.append(f"{_int8_name(name)} (int8)")
+            if scale is not None:
+                scales.append(scale)
+        if None in table and (WEIGHTS_DIR / table[None]).is_file():
+            tuned = ", ".join(_fraction_text(s) for s in scales)
+            serves = "any input size to any output size (bicubic pre-upsampling)"
+            if tuned:
+                serves += f"; fine-tuned copy for {tuned}"
+        else:
+            parts = [
+                f"{_fraction_text(s)} with input sides multiples of {s.denominator}" for s in scales
+            ]
+            serves = "only " + "; ".join(parts)
+        rows.append(ModelEntry(method, "learned", serves, tuple(files)))
+    rows.append(ModelEntry("onnx", "learned", "what the --model file's srvo.scale says"))
+    return rows
 
 
 class OnnxModel:
-    """One exported SR model in an onnxruntime session.
+    """One exported SR model on an inference backend.
 
     Args:
         path: The ``.onnx`` file.
         threads: Intra-op threads (the physical cores you can spare).
-        spinning: Let idle worker threads spin-wait (faster alone, wasteful when sharing).
-        providers: Execution providers (default: CUDA when available, then CPU).
+        spinning: Let idle worker threads spin-wait (onnxruntime; faster alone, wasteful when
+            sharing).
+        providers: onnxruntime execution providers (default: CUDA when usable, then CPU).
+        backend: ``"onnxruntime"``, ``"openvino"`` or ``"auto"``: with ``output_size``
+            given, the fastest installed backend measured at the model's input shape
+            (:func:`srvo.sr.backends.fastest_session`), else onnxruntime.
+        precision: ``"fp32"`` or ``"bf16"`` (OpenVINO on bf16 hardware).
+        output_size: ``(width, height)`` the model will produce (what ``"auto"`` times).
 
     Raises:
         FileNotFoundError: No such file.
         ModelLoadError: The file is not a readable ONNX model with one ``(1, 1, h, w)`` input.
+        ImportError: The backend is not installed.
+        ValueError: Unknown backend or precision.
     """
 
     def __init__(
@@ -146,27 +259,22 @@ class OnnxModel:
         threads: int = 1,
         spinning: bool = False,
         providers: list[str] | None = None,
+        backend: str = "onnxruntime",
+        precision: str = "fp32",
+        output_size: tuple[int, int] | None = None,
     ) -> None:
-        import onnxruntime as ort
-
         self.path = Path(path)
         if not self.path.is_file():
             raise FileNotFoundError(f"no such model file: {self.path}")
-        if providers is None:
-            available = ort.get_available_providers()
-            providers = [p for p in ("CUDAExecutionProvider",) if p in available]
-            providers.append("CPUExecutionProvider")
+        if threads < 1:
+            raise ValueError(f"threads must be at least 1, got {threads}")
+        name = resolve_backend(backend)  # "auto" -> the fallback, refined below
         try:
-            self.session = ort.InferenceSession(
-                str(self.path), _session_options(threads, spinning), providers=providers
-            )
+            meta, self.input_name, shape = read_metadata(self.path)
         except Exception as error:  # onnxruntime raises its own unrelated types
             raise ModelLoadError(f"{self.path}: not a loadable ONNX model ({error})") from error
-        inputs = self.session.get_inputs()
-        if len(inputs) != 1 or len(inputs[0].shape) != 4:
+        if len(shape) != 4:
             raise ModelLoadError(f"{self.path}: expected one (1, 1, h, w) input")
-        self.input_name = inputs[0].name
-        meta = dict(self.session.get_modelmeta().custom_metadata_map)
         kind = meta.get("srvo.input_kind", "hr")
         if kind not in ("hr", "lr"):
             raise ModelLoadError(f"{self.path}: unknown srvo.input_kind {kind!r}")
@@ -181,6 +289,60 @@ class OnnxModel:
             json.loads(meta.get("srvo.kwargs", "{}")),
             meta,
         )
+        self.timings: dict[str, float] = {}
+        """Seconds per run of each backend that ``"auto"`` measured (empty otherwise)."""
+        self.session: Any
+        try:
+            probe = self.probe_shape(output_size) if output_size is not None else None
+            if backend == "auto" and probe is not None and providers is None:
+                self.session, self.timings = fastest_session(
+                    self.path, probe, threads=threads, spinning=spinning, precision=precision
+                )
+                name = self.session.backend
+            elif name == "onnxruntime" and providers is not None:
+                from srvo.sr.backends import OnnxruntimeSession
+
+                if precision != "fp32":
+                    raise ValueError(f"precision {precision!r} needs backend='openvino'")
+                self.session = OnnxruntimeSession(
+                    self.path, threads=threads, spinning=spinning, providers=providers
+                )
+            else:
+                self.session = open_session(
+                    self.path,
+                    backend=name,
+                    threads=threads,
+                    spinning=spinning,
+                    precision=precision,
+                )
+        except ValueError:
+            raise
+        except Exception as error:  # backends raise their own unrelated types
+            raise ModelLoadError(f"{self.path}: {name} cannot load it ({error})") from error
+        self.backend: str = name
+        self.precision = "int8" if meta.get("srvo.precision") == "int8-qdq" else precision
+
+    def input_shape(self, size: tuple[int, int]) -> tuple[int, int, int, int] | None:
+        """The network input shape for output ``(width, height)`` (``None``: none gives it)."""
+        width, height = size
+        if self.info.input_kind == "hr":
+            return (1, 1, height, width)
+        scale = self.info.scale
+        assert scale is not None
+        w, h = Fraction(width) / scale, Fraction(height) / scale
+        if w.denominator != 1 or h.denominator != 1:
+            return None
+        return (1, 1, int(h), int(w))
+
+    def probe_shape(self, size: tuple[int, int]) -> tuple[int, int, int, int] | None:
+        """What ``"auto"`` times: the input for ``size`` at half its sides (a quarter of the
+        work; both backends scale alike), kept a multiple of the scale's denominator."""
+        shape = self.input_shape(size)
+        if shape is None:
+            return None
+        step = self.info.scale.denominator if self.info.scale is not None else 1
+        h, w = (max(step, shape[k] // 2 // step * step) for k in (2, 3))
+        return (1, 1, h, w)
 
     def __call__(self, lr: NDArray[np.float32], size: tuple[int, int]) -> NDArray[np.float32]:
         """Runs the model on a float32 ``[0, 1]`` LR frame; float32 ``size`` out (unclipped).
@@ -198,11 +360,11 @@ class OnnxModel:
             num, den = scale.numerator, scale.denominator
             if h % den or w % den or (w * num // den, h * num // den) != (width, height):
                 raise ValueError(
-                    f"{self.path.name} scales by {scale} (sides must be multiples of {den}): "
-                    f"a {w}x{h} input cannot give {width}x{height}"
+                    f"{self.path.name} serves scale {scale} only (sides must be multiples of "
+                    f"{den}): a {w}x{h} input cannot give {width}x{height}"
                 )
             x = lr
-        out = self.session.run(None, {self.input_name: np.ascontiguousarray(x[None, None])})[0]
+        out = self.session.run(np.ascontiguousarray(x[None, None], dtype=np.float32))
         result: NDArray[np.float32] = np.asarray(out, np.float32)[0, 0]
         if result.shape != (height, width):
             raise ValueError(
@@ -228,14 +390,19 @@ class SuperResolver:
 
     Args:
         method: One of :data:`METHODS`.
-        size: Output ``(width, height)``.
+        size: Output ``(width, height)``; any size for the classical methods and ``paper``,
+            the model's scale times the input for ``fast``/``rt`` (see :func:`list_models`).
         model: An exported ``.onnx`` file (required for ``"onnx"``; overrides the shipped
-            weights of ``paper``/``fast``).
-        threads: onnxruntime intra-op threads.
-        spinning: Allow spin-waiting threads.
+            weights of a learned method).
+        threads: Backend threads.
+        spinning: Allow spin-waiting threads (onnxruntime).
+        backend: ``"auto"`` (the fastest installed), ``"onnxruntime"`` or ``"openvino"``.
+        precision: One of :data:`SR_PRECISIONS` (see the module docstring); ``"auto"`` and
+            ``"int8"`` choose among shipped files, so an explicit ``model`` runs as it is.
 
     Raises:
-        ValueError: Unknown method or bad size.
+        ValueError: Unknown method, backend or precision, or a bad size.
+        ImportError: The backend is not installed.
         FileNotFoundError / ModelLoadError: See :class:`OnnxModel`.
     """
 
@@ -247,6 +414,8 @@ class SuperResolver:
         model: str | Path | None = None,
         threads: int = 1,
         spinning: bool = False,
+        backend: str = "auto",
+        precision: str = "auto",
     ) -> None:
         if method not in METHODS:
             raise ValueError(f"unknown SR method {method!r}; expected one of {METHODS}")
@@ -256,27 +425,49 @@ class SuperResolver:
             raise ValueError(f"{method!r} is classical and takes no model file")
         if method == "onnx" and model is None:
             raise ValueError("method 'onnx' needs a model file")
+        if precision not in SR_PRECISIONS:
+            raise ValueError(f"unknown precision {precision!r}; expected one of {SR_PRECISIONS}")
+        if threads < 1:
+            raise ValueError(f"threads must be at least 1, got {threads}")
         self.method = method
         self.size = size
         self.threads = threads
         self.spinning = spinning
+        self.precision = precision
+        if method not in CLASSICAL_METHODS and backend != "auto":
+            resolve_backend(backend)  # fail early: unknown or not installed
+        self.backend = backend
         self._model_path = Path(model) if model is not None else None
         self._models: dict[Path, OnnxModel] = {}
         if self._model_path is not None:
             self._load(self._model_path)  # fail early on a bad file
         elif method == "paper":
-            self._load(shipped_model("paper", None, size))  # fail early if not installed
+            self._load(shipped_model("paper", None, size, precision=self._file_precision))
+
+    @property
+    def _file_precision(self) -> str:
+        return self.precision if self.precision in ("auto", "int8") else "fp32"
 
     def _load(self, path: Path) -> OnnxModel:
         if path not in self._models:
-            self._models[path] = OnnxModel(path, threads=self.threads, spinning=self.spinning)
+            compute = "bf16" if self.precision == "bf16" else "fp32"
+            self._models[path] = OnnxModel(
+                path,
+                threads=self.threads,
+                spinning=self.spinning,
+                backend=self.backend,
+                precision=compute,
+                output_size=self.size,
+            )
         return self._models[path]
 
     def model_for(self, lr_size: tuple[int, int]) -> OnnxModel | None:
         """The ONNX model used for ``lr_size`` inputs (``None`` for classical methods)."""
         if self.method in CLASSICAL_METHODS:
             return None
-        path = self._model_path or shipped_model(self.method, lr_size, self.size)
+        path = self._model_path or shipped_model(
+            self.method, lr_size, self.size, precision=self._file_precision
+        )
         return self._load(path)
 
     def __call__(self, frame: NDArray[Any]) -> NDArray[np.uint8]:

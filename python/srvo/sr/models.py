@@ -32,6 +32,7 @@ __all__ = [
     "MODEL_NAMES",
     "SRCNN",
     "VDSR",
+    "BlockNet",
     "LRNet",
     "PaperNet",
     "PaperUnshuffle",
@@ -364,12 +365,107 @@ class LRNet(SRModel):
         return out
 
 
+def _block_bicubic_weight(num: int, den: int) -> Tensor:
+    """The exact ``num/den`` bicubic (a = −0.75, clamped borders) as a 3×3 conv on the block grid.
+
+    Input: the frame padded by one block (replicate) and pixel-unshuffled by ``den``
+    (``den²`` channels, one per pixel of a block); output: ``num²`` channels, one per output
+    pixel of the block, which pixel-shuffle by ``num`` to the resized frame.
+    """
+    taps = torch.zeros(num, 3, den, dtype=torch.float64)  # [output phase, block tap, pixel]
+    for j in range(num):
+        centre = (j + 0.5) * den / num - 0.5
+        base = math.floor(centre)
+        for t in range(-1, 3):
+            offset = base + t  # LR pixel relative to the block start, in [-2, den + 1]
+            taps[j, offset // den + 1, offset % den] += _keys_cubic(centre - offset)
+    weight = torch.einsum("akc,bld->abcdkl", taps, taps)  # (jy, jx, iy, ix, ky, kx)
+    return weight.reshape(num * num, den * den, 3, 3).float()
+
+
+class BlockNet(SRModel):
+    """Real-time model ``rt``: the whole network on the ``den × den`` block grid, no resize.
+
+    An exact ``num/den`` scale maps every ``den × den`` block of input pixels to a
+    ``num × num`` block of output pixels, so the frame is pixel-unshuffled by ``den`` (320×240
+    at 11/5 and 192×144 at 11/3 both become a 64×48 grid), a small residual stack of 3×3
+    convolutions runs on that grid (the LR body at the lowest resolution: 1/25 or 1/9 of the
+    LR pixels, with wide, efficient convolutions), a convolution predicts the ``num²`` output
+    pixels of each block and a pixel shuffle by ``num`` lays them out. The global skip is the
+    exact bicubic upsampling of the switching-median-cleaned frame, itself a fixed 3×3
+    convolution on the same grid (:func:`_block_bicubic_weight`), so the graph is only
+    median, pad, SpaceToDepth, Conv and DepthToSpace.
+
+    Args:
+        scale: ``"num/den"`` (``"11/5"`` or ``"11/3"``).
+        features: Filters per convolution.
+        layers: 3×3 convolutions between the head and the output convolution.
+        denoise: Put the switching median in front (and feed its mask).
+        slope: Negative slope of the activations (0: ReLU; a leaky one cannot die).
+    """
+
+    arch = "block"
+    input_kind = "lr"
+
+    def __init__(
+        self,
+        scale: str | float = "11/5",
+        features: int = 48,
+        layers: int = 3,
+        denoise: bool = True,
+        slope: float = 0.0,
+    ) -> None:
+        frac = Fraction(str(scale)).limit_denominator(64)
+        super().__init__(
+            scale=f"{frac.numerator}/{frac.denominator}",
+            features=features,
+            layers=layers,
+            denoise=denoise,
+            slope=slope,
+        )
+        self.slope = slope
+        self.scale = frac
+        self.num, self.den, self.denoise = frac.numerator, frac.denominator, denoise
+        cin = self.den * self.den * (2 if denoise else 1)
+        self.head = nn.Conv2d(cin, features, 3)  # valid: the padding block is consumed here
+        body: list[nn.Module] = []
+        for _ in range(layers):
+            body += [_conv(features, features), nn.LeakyReLU(slope, inplace=True)]
+        self.body = nn.Sequential(*body)
+        self.up = _conv(features, self.num * self.num)
+        self.skip_weight: Tensor
+        self.register_buffer("skip_weight", _block_bicubic_weight(self.num, self.den))
+        nn.init.zeros_(self.up.weight)
+        if self.up.bias is not None:
+            nn.init.zeros_(self.up.bias)
+
+    def output_size(self, h: int, w: int) -> tuple[int, int]:
+        """The output ``(H, W)`` for an ``h × w`` input."""
+        return h * self.num // self.den, w * self.num // self.den
+
+    def forward(self, x: Tensor) -> Tensor:
+        """Super-resolves a low-resolution frame (sides multiples of ``den``) by ``num/den``."""
+        d = self.den
+        if self.denoise:
+            clean, mask = switching_median(x)
+            planes = torch.cat([clean, mask], dim=1)
+        else:
+            clean = planes = x
+        padded = F.pad(planes, (d, d, d, d), mode="replicate")
+        blocks = F.pixel_unshuffle(padded, d)  # (N, d²·c, h/d + 2, w/d + 2)
+        skip = F.conv2d(blocks[:, : d * d], self.skip_weight)
+        feat = F.leaky_relu(self.head(blocks), self.slope)
+        out = skip + self.up(self.body(feat) + feat)
+        return F.pixel_shuffle(out, self.num)
+
+
 _REGISTRY: dict[str, Callable[..., SRModel]] = {
     "srcnn": SRCNN,
     "vdsr": VDSR,
     "paper": PaperNet,
     "paper_unshuffle": PaperUnshuffle,
     "lr": LRNet,
+    "block": BlockNet,
 }
 MODEL_NAMES: tuple[str, ...] = tuple(_REGISTRY)
 """Names :func:`build_model` accepts."""
@@ -411,7 +507,7 @@ def macs_per_output_pixel(model: SRModel, lr_size: tuple[int, int] = (320, 240))
     handles = [m.register_forward_hook(hook) for m in model.modules() if isinstance(m, nn.Conv2d)]
     try:
         if model.input_kind == "lr":
-            assert isinstance(model, LRNet)
+            assert isinstance(model, LRNet | BlockNet)
             x = torch.zeros(1, 1, lr_size[1], lr_size[0])
         else:
             x = torch.zeros(1, 1, 44, 44)

@@ -8,7 +8,10 @@ to 8 bits, plus the data layer's salt-and-pepper noise
 camera preset of ``srvo degrade``. Evaluation noise comes from ``default_rng([seed, index])``.
 
 The split is by sequence, never by frame: sequences are sorted by folder name and every
-``holdout_every``-th one (1-based: 5, 10, …, as the paper) is held out.
+``holdout_every``-th one (1-based: 5, 10, …, as the paper) is held out for testing;
+:func:`split_train_val_test` also sets the one before each test sequence (4, 9, …) aside for
+validation (checkpoint selection), so no sequence is in two splits and test sequences are
+never looked at while training.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ __all__ = [
     "LR_SIZES",
     "PAPER_NOISE",
     "FramePair",
+    "Split",
     "degrade_lr",
     "downscale",
     "find_sequences",
@@ -36,6 +40,7 @@ __all__ = [
     "iter_test_pairs",
     "scale_of",
     "split_sequences",
+    "split_train_val_test",
 ]
 
 HR_SIZE = (704, 528)
@@ -90,6 +95,47 @@ def split_sequences(sequences: list[Path], holdout_every: int = 5) -> tuple[list
         test = [ordered[-1]]
     train = [s for s in ordered if s not in test]
     return train, test
+
+
+@dataclass(frozen=True)
+class Split:
+    """Sequences split three ways by :func:`split_train_val_test` (disjoint, each sorted).
+
+    Attributes:
+        train: Sequences to train on.
+        val: Sequences for checkpoint selection (may be empty: then the last epoch is kept).
+        test: Held-out sequences, only for the final evaluation.
+    """
+
+    train: list[Path]
+    val: list[Path]
+    test: list[Path]
+
+    def to_dict(self) -> dict[str, list[str]]:
+        """Folder names per split (for checkpoints and model cards)."""
+        return {k: [p.name for p in getattr(self, k)] for k in ("train", "val", "test")}
+
+
+def split_train_val_test(sequences: list[Path], holdout_every: int = 5) -> Split:
+    """Splits by sequence into train, validation and test; see the module docstring.
+
+    Test sequences are those of :func:`split_sequences`. Validation: the sequence just before
+    each test sequence (1-based ``i % holdout_every == holdout_every - 1``). With fewer
+    sequences than that needs, the last non-test sequence validates if at least one other is
+    left to train on; otherwise there is no validation split.
+
+    Raises:
+        ValueError: ``holdout_every`` below 3 (train, val and test need a sequence each).
+    """
+    if holdout_every < 3:
+        raise ValueError(f"holdout_every must be at least 3, got {holdout_every}")
+    rest, test = split_sequences(sequences, holdout_every)
+    val = [s for i, s in enumerate(sorted(sequences), 1) if i % holdout_every == holdout_every - 1]
+    val = [s for s in val if s not in test]
+    if not val and len(rest) >= 2:
+        val = [rest[-1]]
+    train = [s for s in rest if s not in val]
+    return Split(train, val, test)
 
 
 def hr_frame(seq: Sequence, index: int, hr_size: tuple[int, int] = HR_SIZE) -> NDArray[np.uint8]:

@@ -68,6 +68,8 @@ def super_resolve_sequence(
     threads: int = 1,
     spinning: bool = False,
     overwrite: bool = False,
+    backend: str = "auto",
+    precision: str = "auto",
 ) -> SrSummary:
     """Writes ``source`` super-resolved to ``size`` as a new sequence ``out``.
 
@@ -76,7 +78,15 @@ def super_resolve_sequence(
         FileExistsError: ``out`` exists and ``overwrite`` is false.
         ValueError: Bad method, model or sizes.
     """
-    resolver = SuperResolver(method, size=size, model=model, threads=threads, spinning=spinning)
+    resolver = SuperResolver(
+        method,
+        size=size,
+        model=model,
+        threads=threads,
+        spinning=spinning,
+        backend=backend,
+        precision=precision,
+    )
     seq = Sequence(source)
     try:
         cam = seq.calibration.camera

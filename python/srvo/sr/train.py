@@ -3,11 +3,14 @@
 The defaults are the paper's (§4.1.1): 44×44 patches, Adam with lr 1e-4 divided by 10 every
 10 epochs, L2 loss, batch 32 / 4 / 8 for SRCNN / VDSR / the proposed network (8 for ours).
 An epoch is one pass over the training frames with ``patches_per_frame`` fresh patch pairs
-each (see :mod:`srvo.sr.dataset`). The split is by sequence (every fifth held out).
+each (see :mod:`srvo.sr.dataset`). The split is by sequence into train, validation and test
+(:func:`srvo.sr.pairs.split_train_val_test`: every fifth sequence is test, the one before it
+validation); training never reads a test sequence.
 
-Each epoch ends with a validation on held-out frames (full frames, fp32, clipped and rounded,
-PSNR with ``shave = ceil(scale)``), and rank 0 writes ``last.pt`` (and ``best.pt`` when
-validation PSNR improved) plus ``history.json`` to the run folder. ``resume`` continues from a
+Each epoch ends with a validation on the validation sequences (full frames, fp32, clipped and
+rounded, PSNR with ``shave = ceil(scale)``), and rank 0 writes ``last.pt`` (and ``best.pt`` when
+validation PSNR improved; until a validation happens, every epoch) plus ``history.json`` and
+``split.json`` to the run folder. ``resume`` continues from a
 ``last.pt`` with the optimiser, scheduler and epoch counter. Under ``torchrun`` the model is
 wrapped in :class:`~torch.nn.parallel.DistributedDataParallel`; each rank trains on its own
 share of the frames.
@@ -42,7 +45,7 @@ from srvo.sr.pairs import (
     find_sequences,
     iter_test_pairs,
     scale_of,
-    split_sequences,
+    split_train_val_test,
 )
 
 __all__ = [
@@ -202,7 +205,7 @@ def parse_model_args(items: list[str]) -> dict[str, Any]:
 
 def _build(config: TrainConfig) -> SRModel:
     kwargs = dict(config.model_kwargs)
-    if config.model == "lr" and "scale" not in kwargs:
+    if config.model in ("lr", "block") and "scale" not in kwargs:
         if len(config.lr_sizes) != 1:
             raise ValueError(f"an 'lr' model needs exactly one LR size, got {config.lr_sizes}")
         s = scale_of(config.lr_sizes[0], config.hr_size)
@@ -335,7 +338,8 @@ def _train(
     if config.threads:
         torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
-    train_seqs, test_seqs = split_sequences(find_sequences(config.data), config.holdout_every)
+    split = split_train_val_test(find_sequences(config.data), config.holdout_every)
+    train_seqs, val_seqs = split.train, split.val  # the test sequences stay unseen
     if not train_seqs:
         raise ValueError(f"{config.data}: no training sequence left after the split")
     model = _build(config).to(info.device)
@@ -363,6 +367,7 @@ def _train(
         logger.info("resumed %s at epoch %d", resume, start_epoch)
     if info.is_main:
         out.mkdir(parents=True, exist_ok=True)
+        (out / "split.json").write_text(json.dumps(split.to_dict(), indent=1) + "\n")
     patch_cfg = PatchConfig(
         input_kind=model.input_kind,
         lr_sizes=tuple(config.lr_sizes),
@@ -427,7 +432,7 @@ def _train(
         lr_now = float(opt.param_groups[0]["lr"])
         sched.step()
         due = (epoch + 1) % max(1, config.val_every) == 0 or epoch + 1 == config.epochs
-        val = _validate(model, test_seqs, config) if info.is_main and due else math.nan
+        val = _validate(model, val_seqs, config) if info.is_main and due else math.nan
         row = {
             "epoch": float(epoch + 1),
             "loss": mean_loss,
