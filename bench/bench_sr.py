@@ -1,191 +1,363 @@
-"""SR benchmark: the paper's Table 1 on held-out synthetic sequences, plus the issue's targets.
+"""SR benchmark: every method on every backend, PSNR/SSIM and ms/frame at 1 and 2 threads.
 
-Run: ``python bench/bench_sr.py DATA`` where DATA is the folder of training sequences the
-shipped weights were trained on (see ``python/srvo/sr/weights/MODEL_CARD.md``; every fifth
-sequence is held out). For 320×240 → 704×528 and 192×144 → 704×528 it measures PSNR, SSIM and
-ms per frame (onnxruntime, fp32 and int8 where shipped, ``--threads`` intra-op threads) for
-noisy bicubic, switching median + bicubic / Lanczos, the ``paper`` network and our fast model,
-and checks the "done when" targets. ``--torch`` adds the PyTorch timing of the paper network
-at 704×528 (fp32, and bf16 channels-last) for scale. Results go to ``bench/results/sr_*.md``
-and ``.csv``.
+Run: ``python bench/bench_sr.py DATA`` where DATA is the folder of sequences the shipped weights
+were trained on (``python/srvo/sr/weights/MODEL_CARD.md``); the test sequences (every fifth,
+:func:`srvo.sr.pairs.split_train_val_test`) are the held-out renders. For 320×240 → 704×528 and
+192×144 → 704×528, on the same frames in one run: the classical baselines, and each shipped
+learned model (fp32 and int8 files) on each installed backend (onnxruntime, OpenVINO). PSNR and
+SSIM come from the run at the largest thread count; ms/frame is the median over
+``--timing-frames`` frames at each thread count (one warm-up per size). The issue's targets are
+checked as PASS/FAIL lines, as ratios to ``paper`` in the same run. Results go to
+``bench/results/NAME.md`` and ``.csv``.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import datetime as dt
 import os
-import platform
 import shlex
 import statistics
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
-from srvo.sr.infer import WEIGHTS_DIR
-from srvo.sr.metrics import default_shave
-from srvo.sr.pairs import LR_SIZES, find_sequences, iter_test_pairs, scale_of, split_sequences
-from srvo.sr.table1 import MethodSpec, Row, default_methods, evaluate, markdown, write_csv
+import numpy as np
+
+from srvo.sr.backends import available_backends, cpu_flags
+from srvo.sr.infer import WEIGHTS_DIR, OnnxModel, SuperResolver
+from srvo.sr.metrics import default_shave, psnr, ssim
+from srvo.sr.pairs import (
+    HR_SIZE,
+    LR_SIZES,
+    FramePair,
+    find_sequences,
+    iter_test_pairs,
+    scale_of,
+    split_train_val_test,
+)
 
 RESULTS = Path(__file__).resolve().parent / "results"
-PAPER_GAIN_DB = 4.4  # the paper's proposed-minus-bicubic PSNR at 320×240 (34.41 − 30.00)
+INT8_GATE_DB = 0.05
+RT_SPEEDUP = {(320, 240): 60.0, (192, 144): 100.0}  # ≥ this many times less than paper
+PAPER_MS = 300.0  # the paper network through the best backend, per frame
 
 
-def _pick(rows: list[Row], size: tuple[int, int], prefix: str, precision: str) -> Row | None:
-    for r in rows:
-        if r.lr_size == size and r.label.startswith(prefix) and r.precision == precision:
-            return r
-    return None
+@dataclass(frozen=True)
+class Entry:
+    """One learned model row: label, precision and the file for each LR size it serves."""
+
+    label: str
+    precision: str
+    files: dict[tuple[int, int], Path]
 
 
-def checks(rows: list[Row]) -> list[str]:
-    """The issue's "done when" targets, one line each, PASS/FAIL with the numbers."""
+@dataclass
+class Row:
+    """One measured row."""
+
+    size: tuple[int, int]
+    label: str
+    backend: str
+    precision: str
+    psnr: float
+    ssim: float
+    ms: dict[int, float]
+
+
+def shipped_entries() -> list[Entry]:
+    """The shipped models, fp32 and int8 where present."""
+    stems = {
+        "paper": {(320, 240): "paper", (192, 144): "paper_x11-3"},
+        "fast": {(320, 240): "fast_x11-5", (192, 144): "fast_x11-3"},
+        "rt": {(320, 240): "rt_x11-5", (192, 144): "rt_x11-3"},
+    }
     out = []
-    for size in ((320, 240), (192, 144)):
-        tag = f"{size[0]}×{size[1]}"
-        bic = _pick(rows, size, "bicubic", "-")
-        med = _pick(rows, size, "switching median + bicubic", "-")
-        paper = _pick(rows, size, "paper", "fp32")
-        fast = _pick(rows, size, "fast", "fp32")
-        if bic is None or med is None or paper is None or fast is None:
-            out.append(f"- {tag}: missing rows, no check")
-            continue
-        gain = paper.psnr - bic.psnr
-        if size == (320, 240):
-            ok = gain >= PAPER_GAIN_DB
-            out.append(
-                f"- {tag}: paper gain over noisy bicubic {gain:+.2f} dB "
-                f"(target ≥ +{PAPER_GAIN_DB}): {'PASS' if ok else 'FAIL'}"
-            )
-        else:
-            out.append(f"- {tag}: paper gain over noisy bicubic {gain:+.2f} dB (no target)")
-        ok = fast.psnr >= paper.psnr
-        out.append(
-            f"- {tag}: fast PSNR {fast.psnr:.2f} vs paper {paper.psnr:.2f} dB "
-            f"(target ≥): {'PASS' if ok else 'FAIL'}"
-        )
-        ratio = paper.ms / fast.ms
-        out.append(
-            f"- {tag}: fast {fast.ms:.1f} ms vs paper {paper.ms:.1f} ms per frame = "
-            f"{ratio:.1f}× less (target ≥ 5×): {'PASS' if ratio >= 5 else 'FAIL'}"
-        )
-        for r in (paper, fast):
-            margin = r.psnr - med.psnr
-            out.append(
-                f"- {tag}: {r.label} beats switching median + bicubic by {margin:+.2f} dB "
-                f"(target ≥ +1): {'PASS' if margin >= 1 else 'FAIL'}"
-            )
+    for label, files in stems.items():
+        for precision, suffix in (("fp32", ".onnx"), ("int8", ".int8.onnx")):
+            found = {s: WEIGHTS_DIR / f"{st}{suffix}" for s, st in files.items()}
+            found = {s: p for s, p in found.items() if p.is_file()}
+            if found:
+                out.append(Entry(label, precision, found))
     return out
 
 
-def ungated_paper_int8(data: Path, out: Path) -> tuple[MethodSpec, str]:
-    """int8 QDQ of the shipped paper model kept whatever the gate says (for its timing)."""
-    from srvo.sr.quantize import quantize_int8
-
-    train, test = split_sequences(find_sequences(data))
-    size = (320, 240)
-    calib = [p.lr for p in iter_test_pairs(train, size, seed=7, frames_per_sequence=2)][:16]
-    check = [(p.lr, p.hr) for p in iter_test_pairs(test, size, frames_per_sequence=3)]
-    report = quantize_int8(
-        WEIGHTS_DIR / "paper.onnx",
-        out,
-        calib,
-        check,
-        shave=default_shave(scale_of(size)),
-        exclude_first_last=True,
-        keep_failed=True,
-    )
-    verdict = "passes" if report.kept else "fails"
-    line = (
-        f"- paper int8 QDQ (first/last conv fp32, MinMax): {report.psnr_int8:.3f} dB vs fp32 "
-        f"{report.psnr_fp32:.3f} dB at 320×240 ({-report.loss_db:+.3f} dB): {verdict} the "
-        "0.05 dB gate, so it is not shipped; timed below for reference."
-    )
-    spec = MethodSpec(
-        "paper (Eq. 5-6), int8 not shipped",
-        "onnx",
-        tuple((s, out) for s in ((320, 240), (192, 144))),
-        "int8",
-    )
-    return spec, line
+def extra_entry(item: str) -> Entry:
+    """``LABEL=FILE.onnx[,FILE2.onnx]``: each file serves the LR size its scale gives."""
+    label, sep, files = item.partition("=")
+    if not sep:
+        raise ValueError(f"--model must be LABEL=FILE.onnx[,FILE.onnx], got {item!r}")
+    found: dict[tuple[int, int], Path] = {}
+    precision = "fp32"
+    for name in files.split(","):
+        info = OnnxModel(name).info
+        if info.extra.get("srvo.precision") == "int8-qdq":
+            precision = "int8"
+        for size in LR_SIZES:
+            if info.scale is None or scale_of(size) == info.scale:
+                found[size] = Path(name)
+    return Entry(label, precision, found)
 
 
-def torch_timing(repeats: int = 3) -> list[str]:
-    """PyTorch ms per 704×528 frame of the paper network (fp32; bf16 channels-last)."""
-    import torch
+def _time(resolver: SuperResolver, frames: list[FramePair]) -> float:
+    resolver(frames[0].lr)  # warm-up (and, for OpenVINO, compilation at this shape)
+    times = []
+    for pair in frames:
+        t0 = time.perf_counter()
+        resolver(pair.lr)
+        times.append(time.perf_counter() - t0)
+    return 1e3 * statistics.median(times)
 
-    from srvo.sr.models import PaperNet
 
-    torch.set_num_threads(1)
-    net = PaperNet().eval()
-    x = torch.rand(1, 1, 528, 704)
-    lines = []
-    for name in ("fp32", "bf16 channels-last"):
-        model, inp = net, x
-        if name != "fp32":
-            model = net.to(memory_format=torch.channels_last)
-            inp = x.to(memory_format=torch.channels_last)
-        times = []
-        with torch.no_grad(), torch.autocast("cpu", torch.bfloat16, enabled=name != "fp32"):
-            model(inp)
-            for _ in range(repeats):
-                t0 = time.perf_counter()
-                model(inp)
-                times.append(time.perf_counter() - t0)
-        lines.append(f"- PyTorch paper net, {name}: {1e3 * statistics.median(times):.0f} ms")
-    return lines
+def measure(
+    label: str,
+    method: str,
+    model: Path | None,
+    backend: str,
+    precision: str,
+    size: tuple[int, int],
+    pairs: list[FramePair],
+    threads: list[int],
+    timing_frames: int,
+) -> Row:
+    """Scores one method on one backend: quality at ``max(threads)``, time at each count."""
+    shave = default_shave(scale_of(size, HR_SIZE))
+    ms: dict[int, float] = {}
+    ps, ss = [], []
+    for n in sorted(threads, reverse=True):
+        kwargs = {} if method != "onnx" else {"backend": backend, "precision": "fp32"}
+        resolver = SuperResolver(method, size=HR_SIZE, model=model, threads=n, **kwargs)
+        ms[n] = _time(resolver, pairs[:timing_frames])
+        if not ps:
+            for pair in pairs:
+                out = resolver(pair.lr)
+                ps.append(psnr(out, pair.hr, shave=shave))
+                ss.append(ssim(out, pair.hr, shave=shave))
+    row = Row(size, label, backend, precision, float(np.mean(ps)), float(np.mean(ss)), ms)
+    print(f"{size} {label} {backend} {precision}: {row.psnr:.2f} dB {ms}", flush=True)
+    return row
+
+
+def _best(rows: list[Row], size: tuple[int, int], label: str, precision: str) -> Row | None:
+    """The fastest backend's row at 2 threads (or the largest count measured)."""
+    found = [r for r in rows if r.size == size and r.label == label and r.precision == precision]
+    if not found:
+        return None
+    n = max(found[0].ms)
+    return min(found, key=lambda r: r.ms[n])
+
+
+def _pf(ok: bool) -> str:
+    return "PASS" if ok else "FAIL"
+
+
+def checks(rows: list[Row], threads: int) -> list[str]:
+    """The issue's targets as PASS/FAIL lines (ratios to ``paper`` in this run)."""
+    out = []
+    for size in LR_SIZES:
+        tag = f"{size[0]}×{size[1]}"
+        med = next(
+            (r for r in rows if r.size == size and r.label.startswith("switching median + b")), None
+        )
+        paper = _best(rows, size, "paper", "fp32")
+        if paper is None or med is None:
+            out.append(f"- {tag}: no paper/median row, no checks")
+            continue
+        out.append(
+            f"- {tag}: paper through its best backend ({paper.backend}) {paper.ms[threads]:.0f} ms "
+            f"per frame at {threads} threads (target ≤ {PAPER_MS:.0f} ms): "
+            f"{_pf(paper.ms[threads] <= PAPER_MS)}"
+        )
+        for label in ("rt", "fast"):
+            for precision in ("fp32", "int8"):
+                r = _best(rows, size, label, precision)
+                if r is None:
+                    continue
+                ratio = paper.ms[threads] / r.ms[threads]
+                need = RT_SPEEDUP[size]
+                out.append(
+                    f"- {tag}: {label} {precision} ({r.backend}) {r.psnr:.2f} dB vs paper "
+                    f"{paper.psnr:.2f} dB (target ≥): {_pf(r.psnr >= paper.psnr)}; "
+                    f"{r.ms[threads]:.1f} ms = 1/{ratio:.0f} of paper's {paper.ms[threads]:.0f} ms "
+                    f"at {threads} threads (target ≤ 1/{need:.0f}): {_pf(ratio >= need)}"
+                )
+        for label, need in (("paper", 1.0), ("fast", 2.5), ("rt", 1.0)):
+            r = _best(rows, size, label, "fp32")
+            if r is not None:
+                margin = r.psnr - med.psnr
+                out.append(
+                    f"- {tag}: {label} beats switching median + bicubic by {margin:+.2f} dB "
+                    f"(target ≥ +{need:.1f}): {_pf(margin >= need)}"
+                )
+        for r in rows:  # int8 files and backends against the fp32 file on the same backend
+            if r.size != size or r.precision != "int8":
+                continue
+            ref = next(
+                (
+                    q
+                    for q in rows
+                    if q.size == size
+                    and q.label == r.label
+                    and q.backend == r.backend
+                    and q.precision == "fp32"
+                ),
+                None,
+            )
+            if ref is not None:
+                loss = ref.psnr - r.psnr
+                speed = ref.ms[threads] / r.ms[threads]
+                out.append(
+                    f"- {tag}: {r.label} int8 on {r.backend} loses {loss:+.3f} dB vs fp32 "
+                    f"(gate < {INT8_GATE_DB}): {_pf(loss < INT8_GATE_DB)}; {speed:.2f}× the fp32 "
+                    "speed"
+                )
+    return out
+
+
+def _cpu() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.partition(":")[2].strip()
+    except OSError:
+        pass
+    return "unknown CPU"
+
+
+def markdown(rows: list[Row], threads: list[int], note: str) -> str:
+    lines = [note, ""]
+    for size in LR_SIZES:
+        block = [r for r in rows if r.size == size]
+        if not block:
+            continue
+        heads = " | ".join(f"ms @{n}t" for n in threads)
+        lines += [
+            f"### {size[0]}×{size[1]} → 704×528 ({FRAMES[size]} held-out frames)",
+            "",
+            f"| method | backend | precision | PSNR (dB) | SSIM | {heads} |",
+            "|---|---|---|---|---|" + "---|" * len(threads),
+        ]
+        for r in block:
+            times = " | ".join(f"{r.ms[n]:.1f}" for n in threads)
+            cells = f"{r.label} | {r.backend} | {r.precision} | {r.psnr:.2f} | {r.ssim:.4f}"
+            lines.append(f"| {cells} | {times} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+FRAMES: dict[tuple[int, int], int] = {}
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
-    parser.add_argument("data", type=Path, help="folder of sequences (every fifth held out)")
-    parser.add_argument("--frames-per-sequence", type=int, default=10)
-    parser.add_argument("--threads", type=int, default=1)
-    parser.add_argument("--torch", action="store_true", help="also time the paper net in torch")
+    parser.add_argument("data", type=Path, help="folder of sequences (every fifth is test)")
+    parser.add_argument("--frames-per-sequence", type=int, default=3)
+    parser.add_argument("--timing-frames", type=int, default=3)
+    parser.add_argument("--threads", default="1,2", help="comma-separated thread counts")
+    parser.add_argument("--backends", default=",".join(available_backends()))
     parser.add_argument("--name", default="sr_table1", help="results file stem")
     parser.add_argument(
-        "--model", action="append", default=[], metavar="LABEL=FILE.onnx", help="extra rows"
-    )
-    parser.add_argument(
-        "--paper-int8", action="store_true", help="also time an ungated int8 paper model"
+        "--model", action="append", default=[], metavar="LABEL=FILE.onnx[,FILE]", help="extra rows"
     )
     args = parser.parse_args()
-    _, test = split_sequences(find_sequences(args.data))
-    specs = default_methods()
-    for item in args.model:
-        label, _, file = item.partition("=")
-        specs.append(MethodSpec(label, "onnx", tuple((s, Path(file)) for s in LR_SIZES)))
-    extra_lines: list[str] = []
-    if args.paper_int8:
-        import tempfile
+    threads = sorted(int(t) for t in args.threads.split(","))
+    backends = [b for b in args.backends.split(",") if b]
+    split = split_train_val_test(find_sequences(args.data))
+    entries = shipped_entries() + [extra_entry(m) for m in args.model]
+    load_before = os.getloadavg()
+    t_start = time.perf_counter()
+    rows: list[Row] = []
+    for size in LR_SIZES:
+        pairs = list(
+            iter_test_pairs(split.test, size, frames_per_sequence=args.frames_per_sequence)
+        )
+        FRAMES[size] = len(pairs)
+        for method, label in (
+            ("bicubic", "bicubic (noisy)"),
+            ("median_bicubic", "switching median + bicubic"),
+            ("median_lanczos", "switching median + Lanczos"),
+        ):
+            rows.append(
+                measure(label, method, None, "-", "-", size, pairs, threads, args.timing_frames)
+            )
+        for entry in entries:
+            model = entry.files.get(size)
+            if model is None:
+                continue
+            for backend in backends:
+                rows.append(
+                    measure(
+                        entry.label,
+                        "onnx",
+                        model,
+                        backend,
+                        entry.precision,
+                        size,
+                        pairs,
+                        threads,
+                        args.timing_frames,
+                    )
+                )
+    minutes = (time.perf_counter() - t_start) / 60
+    load_after = os.getloadavg()
+    flags = sorted(
+        {"avx2", "avx512f", "avx512_vnni", "avx_vnni", "avx512_bf16", "amx_bf16", "amx_int8"}
+        & cpu_flags()
+    )
+    import onnxruntime
 
-        tmp = Path(tempfile.mkdtemp()) / "paper.int8.onnx"
-        spec, line = ungated_paper_int8(args.data, tmp)
-        specs.append(spec)
-        extra_lines.append(line)
-    rows = evaluate(
-        specs,
-        test,
-        frames_per_sequence=args.frames_per_sequence,
-        threads=args.threads,
-    )
-    RESULTS.mkdir(exist_ok=True)
+    versions = f"onnxruntime {onnxruntime.__version__}"
+    if "openvino" in backends:
+        import openvino
+
+        versions += f", OpenVINO {openvino.__version__}"
     note = (
-        f"# SR benchmark ({dt.date.today().isoformat()})\n\n"
-        f"`python bench/bench_sr.py {shlex.join(sys.argv[1:])}` on {platform.node()} "
-        f"({os.cpu_count()} CPUs, shared with other work: read timings as ratios). Held-out "
-        f"sequences: {', '.join(p.name for p in test)}. PSNR/SSIM: Wang 2004 SSIM, uint8 "
-        "outputs, shave ceil(scale). ms: median wall time of one SuperResolver call "
-        "(uint8 in, uint8 out, onnxruntime CPU EP, no spinning)."
+        f"# SR benchmark ({dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M UTC')})\n\n"
+        f"`python bench/bench_sr.py {shlex.join(sys.argv[1:])}`, one run ({minutes:.1f} min).\n\n"
+        f"- CPU: {_cpu()}, {os.cpu_count()} logical CPUs; flags: {', '.join(flags)} "
+        "(no VNNI, no bf16, no AMX here); shared with other work: load average "
+        f"{load_before[0]:.1f} at the start, {load_after[0]:.1f} at the end, so read timings "
+        "as ratios within this run.\n"
+        f"- {versions}; no spinning; OpenVINO: latency hint, 1 stream, no pinning.\n"
+        f"- Held-out test sequences: {', '.join(p.name for p in split.test)} (validation: "
+        f"{', '.join(p.name for p in split.val)}). Paper degradation: antialiased bicubic, "
+        "8 bits, 0.4 % salt-and-pepper (`default_rng([0, frame])`).\n"
+        "- PSNR/SSIM (Wang 2004) on uint8 outputs, shave ceil(scale), at the largest thread "
+        f"count; ms = median wall time of one SuperResolver call (uint8 in, uint8 out) over "
+        f"{args.timing_frames} frames after a warm-up."
     )
-    text = markdown(rows, note=note)
-    text += "\n## Targets\n\n" + "\n".join(checks(rows)) + "\n"
-    if extra_lines:
-        text += "\n## int8\n\n" + "\n".join(extra_lines) + "\n"
-    if args.torch:
-        text += "\n## PyTorch reference (1 thread)\n\n" + "\n".join(torch_timing()) + "\n"
+    text = markdown(rows, threads, note)
+    text += f"\n## Targets ({max(threads)} threads, best backend per model)\n\n"
+    text += "\n".join(checks(rows, max(threads))) + "\n"
+    RESULTS.mkdir(exist_ok=True)
     (RESULTS / f"{args.name}.md").write_text(text)
-    write_csv(rows, RESULTS / f"{args.name}.csv")
+    with (RESULTS / f"{args.name}.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(
+            [
+                "lr_size",
+                "method",
+                "backend",
+                "precision",
+                "psnr_db",
+                "ssim",
+                *[f"ms_{n}t" for n in threads],
+            ]
+        )
+        for r in rows:
+            w.writerow(
+                [
+                    f"{r.size[0]}x{r.size[1]}",
+                    r.label,
+                    r.backend,
+                    r.precision,
+                    f"{r.psnr:.4f}",
+                    f"{r.ssim:.5f}",
+                    *[f"{r.ms[n]:.2f}" for n in threads],
+                ]
+            )
     print(text)
     return 0
 

@@ -79,3 +79,13 @@ def test_export_int8_command(
     assert "q.int8.onnx: int8" in text
     assert (tmp_path / "q.int8.onnx").exists() == text.rstrip().endswith("kept")
     assert main(["export", str(result.last), str(out), "--int8"]) == 1  # no --data
+
+
+def test_sr_list(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["sr", "--list"]) == 0
+    out = capsys.readouterr().out
+    lines = {line.split()[0]: line for line in out.splitlines()}
+    assert "any input size to any output size" in lines["median_lanczos"]
+    assert "only ×11/5 (320x240 → 704x528) with input sides multiples of 5" in lines["fast"]
+    assert main(["sr"]) == 1  # neither --list nor SEQ OUT
+    assert "needs SEQ and OUT" in capsys.readouterr().err

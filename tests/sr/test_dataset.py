@@ -158,3 +158,51 @@ def test_degrade_lr_matches_the_data_layer(hr_frame: np.ndarray) -> None:
 def test_bad_patch_config(kwargs: dict[str, object], message: str) -> None:
     with pytest.raises(ValueError, match=message):
         PatchConfig(**kwargs).validate()  # type: ignore[arg-type]
+
+
+def test_per_patch_degradations_are_aligned_and_deterministic(sr_data: Path) -> None:
+    from srvo.sr.augment import AugmentConfig, package_photos
+
+    plain = AugmentConfig(
+        blur_prob=0,
+        noise_prob=0,
+        jpeg_prob=0,
+        photometric_prob=0,
+        impulse_max=0,
+        kernels=("bicubic_aa",),
+        orient=False,
+    )
+    cfg = PatchConfig(
+        input_kind="lr",
+        lr_sizes=((320, 240),),
+        patch=44,
+        patches_per_frame=2,
+        degradations=plain,
+        shuffle_buffer=4,
+    )
+    stream = PatchStream([sr_data / "seq_01"], cfg, seed=3)
+    for x, y in list(stream)[:6]:
+        assert x.shape == (1, 20, 20) and y.shape == (1, 44, 44)
+        # with only the antialiased bicubic, the LR patch is the target's own reduction
+        ref = downscale(np.rint(y[0].numpy() * 255).astype(np.uint8), (20, 20))
+        assert float(np.abs(x[0].numpy() * 255 - ref).mean()) < 2.0  # crop margin, rounding
+    full = PatchConfig(
+        input_kind="lr",
+        lr_sizes=((320, 240),),
+        patch=44,
+        patches_per_frame=2,
+        degradations=AugmentConfig(),
+        shuffle_buffer=4,
+    )
+    photos = dict(list(package_photos().items())[:2])
+    a = PatchStream([sr_data / "seq_01"], full, seed=5, photos=photos, photo_repeat=1)
+    b = PatchStream([sr_data / "seq_01"], full, seed=5, photos=photos, photo_repeat=1)
+    assert a.frames == 6 + 2
+    pa, pb = list(a), list(b)
+    assert len(pa) == len(pb) == 16
+    for (xa, ya), (xb, yb) in zip(pa, pb, strict=True):
+        assert torch.equal(xa, xb) and torch.equal(ya, yb)
+    a.set_epoch(1)
+    assert not torch.equal(next(iter(a))[0], pa[0][0])  # a new epoch draws anew
+    with pytest.raises(ValueError, match="per-patch degradations"):
+        PatchStream([sr_data / "seq_01"], PatchConfig(), photos=photos)

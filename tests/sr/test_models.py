@@ -46,7 +46,7 @@ def test_paper_residual_block_scales_the_identity() -> None:
 @pytest.mark.parametrize("name", MODEL_NAMES)
 def test_hr_models_keep_size_and_lr_models_scale_exactly(name: str) -> None:
     for lr_size in ((320, 240), (192, 144)):
-        if name == "lr":
+        if name in ("lr", "block"):
             scale = "11/5" if lr_size == (320, 240) else "11/3"
             model = build_model(name, scale=scale, features=8, layers=1)
             x = torch.rand(1, 1, lr_size[1], lr_size[0])
@@ -55,7 +55,7 @@ def test_hr_models_keep_size_and_lr_models_scale_exactly(name: str) -> None:
             x = torch.rand(1, 1, 528 // 4, 704 // 4)  # any (even) size
         with torch.no_grad():
             y = model(x)
-        expected = (528, 704) if name == "lr" else tuple(x.shape[-2:])
+        expected = (528, 704) if name in ("lr", "block") else tuple(x.shape[-2:])
         assert tuple(y.shape[-2:]) == expected
 
 
@@ -107,3 +107,31 @@ def test_rational_bicubic_is_torch_bicubic(p: int, q: int, h: int, w: int) -> No
     )
     assert ours.shape == ref.shape
     torch.testing.assert_close(ours, ref, atol=1e-7, rtol=0)
+
+
+@pytest.mark.parametrize(("scale", "lr_hw"), [("11/5", (240, 320)), ("11/3", (144, 192))])
+def test_block_net_starts_as_exact_bicubic(scale: str, lr_hw: tuple[int, int]) -> None:
+    from srvo.sr.models import BlockNet
+
+    net = BlockNet(scale=scale, features=8, layers=1, slope=0.1).eval()
+    x = torch.rand(1, 1, *lr_hw) * 0.9 + 0.05  # no 0/1 pixels: the median changes nothing
+    with torch.no_grad():
+        y = net(x)
+    assert y.shape[-2:] == (528, 704) == net.output_size(*lr_hw)
+    ref = torch.nn.functional.interpolate(x, size=(528, 704), mode="bicubic", align_corners=False)
+    assert float((y - ref).abs().max()) < 1e-4  # the skip is the exact bicubic, borders included
+    with torch.no_grad():  # a learned residual changes the output
+        net.up.bias.fill_(0.01)
+        assert float((net(x) - ref).abs().mean()) > 0.005
+    assert macs_per_output_pixel(net, (lr_hw[1], lr_hw[0])) < 1_000  # ≪ the paper's 259,200
+
+
+def test_block_net_removes_impulses_through_the_skip() -> None:
+    from srvo.sr.models import BlockNet
+
+    net = BlockNet(scale="11/5", features=8, layers=1).eval()
+    x = torch.full((1, 1, 40, 40), 0.5)
+    x[0, 0, 10, 10], x[0, 0, 20, 30] = 0.0, 1.0
+    with torch.no_grad():
+        y = net(x)
+    assert float((y - 0.5).abs().max()) < 1e-5  # the switching median cleaned both impulses

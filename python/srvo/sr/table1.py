@@ -77,6 +77,7 @@ def default_methods(weights: Path = WEIGHTS_DIR) -> list[MethodSpec]:
     for name, label, files in (
         ("paper", "paper (Eq. 5-6)", {(320, 240): "paper", (192, 144): _paper_11_3(weights)}),
         ("fast", "fast (ours: LR body)", {(320, 240): "fast_x11-5", (192, 144): "fast_x11-3"}),
+        ("rt", "rt (ours: block-grid body)", {(320, 240): "rt_x11-5", (192, 144): "rt_x11-3"}),
     ):
         fp32 = tuple((s, weights / f"{stem}.onnx") for s, stem in files.items())
         if all(p.is_file() for _, p in fp32):
