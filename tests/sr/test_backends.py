@@ -124,17 +124,16 @@ def test_bf16_only_where_the_cpu_has_it(exported: dict[str, Path]) -> None:
             open_session(exported["lr"], backend="openvino", precision="bf16")
 
 
-def test_fast_default_precision_follows_the_cpu(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_fast_uses_the_gated_int8_file_by_default() -> None:
     from srvo.sr import infer
 
-    monkeypatch.setattr(infer, "int8_pays", lambda: True)
-    assert infer.shipped_model("fast", (320, 240), (704, 528), precision="auto").name == (
-        "fast_x11-5.int8.onnx"
-    )
-    monkeypatch.setattr(infer, "int8_pays", lambda: False)
-    assert infer.shipped_model("fast", (320, 240), (704, 528), precision="auto").name == (
-        "fast_x11-5.onnx"
-    )
+    auto = SuperResolver("fast").model_for((320, 240))
+    assert auto is not None and auto.path.name == "fast_x11-5.int8.onnx"
+    assert auto.precision == "int8"
+    fp32 = SuperResolver("fast", precision="fp32").model_for((192, 144))
+    assert fp32 is not None and fp32.path.name == "fast_x11-3.onnx"
+    paper = SuperResolver("paper", precision="auto").model_for((320, 240))
+    assert paper is not None and paper.path.name == "paper.onnx"  # its int8 failed the gate
     with pytest.raises(ValueError, match="no int8 'paper' model passed"):
         infer.shipped_model("paper", None, (704, 528), precision="int8")
 

@@ -16,9 +16,9 @@ scale, or a per-scale fine-tuned copy where one is shipped (``paper_x11-3.onnx``
 
 Precision: ``"fp32"``; ``"int8"`` = the shipped ``*.int8.onnx`` QDQ file, which exists only
 where it lost < 0.05 dB PSNR against fp32 on held-out frames (the export gate); ``"bf16"`` =
-OpenVINO's bf16 hint, on CPUs with native bf16 only; ``"auto"`` = int8 where shipped and the
-CPU has int8 dot-product instructions (VNNI or AMX: without them int8 did not pay in
-``bench/results/sr_table1.md``), else fp32.
+OpenVINO's bf16 hint, on CPUs with native bf16 only; ``"auto"`` = the best shipped variant
+that passed the gate: int8 where shipped (faster than fp32 in most cells of
+``bench/results/sr_table1.md``, a CPU without VNNI, and 1.8× on an AMX one), else fp32.
 """
 
 from __future__ import annotations
@@ -35,7 +35,6 @@ from numpy.typing import NDArray
 
 from srvo.errors import SrvoError
 from srvo.sr.backends import (
-    cpu_flags,
     fastest_session,
     open_session,
     read_metadata,
@@ -52,7 +51,6 @@ __all__ = [
     "ModelLoadError",
     "OnnxModel",
     "SuperResolver",
-    "int8_pays",
     "list_models",
     "shipped_model",
 ]
@@ -108,11 +106,6 @@ class ModelInfo:
         return f"scale {s} only: input sides multiples of {s.denominator}, output = input × {s}"
 
 
-def int8_pays() -> bool:
-    """Whether the CPU has int8 dot-product instructions (AVX512-VNNI, AVX-VNNI or AMX-INT8)."""
-    return bool({"avx512_vnni", "avx_vnni", "amx_int8"} & cpu_flags())
-
-
 def _int8_name(name: str) -> str:
     return name.removesuffix(".onnx") + ".int8.onnx"
 
@@ -131,7 +124,7 @@ def shipped_model(
         lr_size: Input ``(width, height)`` (``None``: any; only for scale-free models).
         size: Output ``(width, height)``.
         precision: ``"fp32"``, ``"int8"`` (the gated QDQ file; an error if none was shipped)
-            or ``"auto"`` (int8 where shipped and :func:`int8_pays`).
+            or ``"auto"`` (int8 where shipped, else fp32).
 
     Raises:
         ValueError: Not a shipped method, no shipped model for that scale, no int8 file.
@@ -161,7 +154,7 @@ def shipped_model(
         )
     if precision in ("int8", "auto"):
         quantised = WEIGHTS_DIR / _int8_name(name)
-        if quantised.is_file() and (precision == "int8" or int8_pays()):
+        if quantised.is_file():
             return quantised
         if precision == "int8":
             raise ValueError(f"no int8 {method!r} model passed the 0.05 dB gate for {name}")
