@@ -18,12 +18,13 @@ def rng() -> np.random.Generator:
 
 @pytest.fixture(scope="session")
 def sr_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Two 704×528 sequences (room: 6 frames, corridor: 3); the second is the held-out one."""
+    """Three 704×528 sequences (room: 6 frames, corridor: 3, open: 2): train, validation, test."""
     root = tmp_path_factory.mktemp("sr_data")
     synthesize(root / "seq_01", SynthConfig(frames=6, width=704, height=528, scene="room", seed=3))
     synthesize(
         root / "seq_02", SynthConfig(frames=3, width=704, height=528, scene="corridor", seed=4)
     )
+    synthesize(root / "seq_03", SynthConfig(frames=2, width=704, height=528, scene="open", seed=5))
     return root
 
 

@@ -40,7 +40,7 @@ def test_scale_of_is_exact() -> None:
 
 
 def test_find_sequences(sr_data: Path, tmp_path: Path) -> None:
-    assert [p.name for p in find_sequences(sr_data)] == ["seq_01", "seq_02"]
+    assert [p.name for p in find_sequences(sr_data)] == ["seq_01", "seq_02", "seq_03"]
     assert find_sequences(sr_data / "seq_01") == [sr_data / "seq_01"]
     with pytest.raises(FileNotFoundError):
         find_sequences(tmp_path)

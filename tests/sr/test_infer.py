@@ -46,7 +46,9 @@ def test_hr_model_serves_both_scales(exported: dict[str, Path], sr_data: Path) -
 
 def test_wrong_input_size_for_a_fixed_scale_model(exported: dict[str, Path]) -> None:
     sr = SuperResolver("onnx", model=exported["lr"])
-    with pytest.raises(ValueError, match=r"scales by 11/5 .*: a 192x144 input cannot give 704x528"):
+    with pytest.raises(
+        ValueError, match=r"serves scale 11/5 only .*: a 192x144 input cannot give 704x528"
+    ):
         sr(np.zeros((144, 192), np.uint8))
 
 

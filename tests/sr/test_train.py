@@ -44,6 +44,8 @@ def test_lr_training_writes_history_and_checkpoints(tiny_runs: dict) -> None:
     assert ckpt["arch"] == "lr" and ckpt["epoch"] == 2
     assert ckpt["config"]["lr_sizes"] == [[320, 240]]
     assert ckpt["kwargs"]["scale"] == "11/5"
+    split = json.loads((Path(config.out) / "split.json").read_text())
+    assert split == {"train": ["seq_01"], "val": ["seq_02"], "test": ["seq_03"]}
 
 
 def test_paper_training_runs_both_scales(tiny_runs: dict, sr_data: Path) -> None:
