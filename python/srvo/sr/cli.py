@@ -190,6 +190,7 @@ def _run_export(args: argparse.Namespace) -> int:
 
 
 def _add_sr(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    from srvo.data.layouts import add_layout_arguments
     from srvo.sr.backends import BACKENDS
     from srvo.sr.infer import METHODS, SR_PRECISIONS
 
@@ -203,6 +204,7 @@ def _add_sr(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("sequence", type=Path, metavar="SEQ", nargs="?")
     p.add_argument("out", type=Path, metavar="OUT", nargs="?")
     p.add_argument("--list", action="store_true", help="list the methods and sizes, then exit")
+    add_layout_arguments(p)
     p.add_argument("--method", choices=METHODS, default="paper")
     p.add_argument("--backend", choices=("auto", *BACKENDS), default="auto")
     p.add_argument("--precision", choices=SR_PRECISIONS, default="auto")
@@ -223,10 +225,11 @@ def _run_sr(args: argparse.Namespace) -> int:
         return 0
     if args.sequence is None or args.out is None:
         raise ValueError("srvo sr needs SEQ and OUT (or --list)")
+    from srvo.data.layouts import open_from_args
     from srvo.sr.sequence import super_resolve_sequence
 
     summary = super_resolve_sequence(
-        args.sequence,
+        open_from_args(args),
         args.out,
         method=args.method,
         size=args.size,
