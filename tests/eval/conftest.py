@@ -14,7 +14,8 @@ from numpy.typing import NDArray
 from srvo.eval import Trajectory
 from srvo.eval.align import quaternions_xyzw_from_rotation_matrices
 
-TRAJECTORY_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "trajectories"
+# Copied into the repository (see fixtures/trajectories/README.md for source and licence).
+TRAJECTORY_DIR = Path(__file__).resolve().parent / "fixtures" / "trajectories"
 
 Float64Array = NDArray[np.float64]
 
@@ -110,7 +111,7 @@ def pair_factory() -> Callable[..., SyntheticPair]:
 
 @pytest.fixture(scope="session")
 def trajectory_dir() -> Path:
-    """The shared reference trajectories (``shared/`` beside the repository root)."""
+    """The reference trajectories shipped with the tests (``tests/eval/fixtures/trajectories``)."""
     if not TRAJECTORY_DIR.is_dir():
         pytest.fail(f"reference trajectories not found at {TRAJECTORY_DIR}")
     return TRAJECTORY_DIR

@@ -27,7 +27,7 @@ from srvo.eval import (
 from srvo.eval.align import quaternions_xyzw_from_rotation_matrices
 from srvo.eval.trajectory import rotation_matrices_from_quaternions_xyzw
 
-# Rows 1-2 of shared/data/trajectories/README.md (evo 1.38.1, evo_ape tum GT EST -as / -a).
+# Rows 1-2 of tests/eval/fixtures/trajectories/README.md (evo 1.38.1, evo_ape tum GT EST -as / -a).
 REFERENCE_ROWS = [
     pytest.param(
         "freiburg1_xyz-groundtruth.txt",
