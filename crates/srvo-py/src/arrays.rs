@@ -5,6 +5,8 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyAnyMethods;
 
+use crate::errors::SrvoError;
+
 /// Describes an object's dtype and shape for an error message ("float64 array of shape (3, 4)").
 fn describe(obj: &Bound<'_, PyAny>) -> String {
     let dtype = obj
@@ -75,10 +77,26 @@ pub fn array_2d<'py, T: numpy::Element>(
 }
 
 /// Runs `f` with the GIL released (any call that may take over about a millisecond goes here).
-pub fn run_detached<T, F>(py: Python<'_>, f: F) -> T
+///
+/// A panic inside `f` (a bug: library code returns errors) is caught here and raised as
+/// `srvo.SrvoError` naming it, so no `PanicException` ever reaches Python.
+///
+/// # Errors
+/// `SrvoError` when `f` panicked.
+pub fn run_detached<T, F>(py: Python<'_>, f: F) -> PyResult<T>
 where
     F: Send + FnOnce() -> T,
     T: Send,
 {
-    py.detach(f)
+    py.detach(|| std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)))
+        .map_err(|payload| {
+            let message = payload
+                .downcast_ref::<&str>()
+                .map(|s| (*s).to_owned())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown panic".to_owned());
+            SrvoError::new_err(format!(
+                "internal error in the engine (a bug, please report it): {message}"
+            ))
+        })
 }

@@ -177,7 +177,7 @@ impl Camera {
                         .map_or([f64::NAN; 2], |uv| [uv.x, uv.y])
                 })
                 .collect()
-        });
+        })?;
         array_2d(py, out, view.nrows(), 2)
     }
 
@@ -197,7 +197,7 @@ impl Camera {
                     [uv.x, uv.y]
                 })
                 .collect()
-        });
+        })?;
         array_2d(py, out, view.nrows(), 2)
     }
 
@@ -217,7 +217,7 @@ impl Camera {
                         .map_or([f64::NAN; 2], |xy| [xy.x, xy.y])
                 })
                 .collect()
-        });
+        })?;
         array_2d(py, out, view.nrows(), 2)
     }
 

@@ -67,6 +67,7 @@ fn vo_to_pyerr(e: &VoError) -> PyErr {
         | VoError::SizeMismatch { .. }
         | VoError::BadBuffer { .. }
         | VoError::InvalidArgument(_)
+        | VoError::ImageTooLarge { .. }
         | VoError::TooFewPyramidLevels { .. }
         | VoError::NonFinite { .. } => PyValueError::new_err(e.to_string()),
         // The engine ran but the data could not support it (blank images, lost points).

@@ -110,7 +110,7 @@ impl Rectifier {
             &raw
         };
         let out = self.inner.output();
-        let result = run_detached(py, || self.inner.rectify(slice));
+        let result = run_detached(py, || self.inner.rectify(slice))?;
         array_2d(py, to_py(result)?, out.height, out.width)
     }
 }

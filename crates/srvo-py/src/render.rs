@@ -175,7 +175,7 @@ impl Renderer {
         }
         let rows: Vec<f64> = arr.as_array().iter().copied().collect();
         let pose = isometry_from_rows(&rows[..12], "world_from_camera")?;
-        let frame = run_detached(py, || self.inner.render(&scene.inner, &pose));
+        let frame = run_detached(py, || self.inner.render(&scene.inner, &pose))?;
         let (w, h) = (frame.width, frame.height);
         Ok((
             array_2d(py, frame.intensity, h, w)?,

@@ -58,13 +58,13 @@ fn pyramid_of(py: Python<'_>, view: &ImageView<'_>, camera: &Pinhole) -> PyResul
             let data = a
                 .as_slice()
                 .map_err(|e| PyValueError::new_err(e.to_string()))?;
-            run_detached(py, || Pyramid::from_u8(camera, data))
+            run_detached(py, || Pyramid::from_u8(camera, data))?
         }
         ImageView::F32(a) => {
             let data = a
                 .as_slice()
                 .map_err(|e| PyValueError::new_err(e.to_string()))?;
-            run_detached(py, || Pyramid::from_f32(camera, data))
+            run_detached(py, || Pyramid::from_f32(camera, data))?
         }
     };
     to_py(result)
@@ -163,7 +163,7 @@ pub fn select_pixels<'py>(
     };
     let selected = to_py(run_detached(py, || {
         vo_core::select_pixels(&pyramid, &config)
-    }))?;
+    })?)?;
     let n = selected.len();
     let coords: Vec<f64> = selected
         .iter()
@@ -378,7 +378,7 @@ impl Tracker {
         let result = run_detached(py, || {
             let reference = TrackingReference::new(&reference_pyramid, &point_pairs, depths_slice)?;
             tracker.track(&reference, &target_pyramid, &guesses, &prior)
-        });
+        })?;
         Ok(TrackingResult {
             inner: to_py(result)?,
             width: camera.width,

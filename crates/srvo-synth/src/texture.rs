@@ -25,7 +25,7 @@ impl Texture {
     /// buffer or non-finite values.
     pub fn new(width: usize, height: usize, data: Vec<f32>) -> Result<Self> {
         let bad = |reason: String| SynthError::InvalidTexture { index: 0, reason };
-        if width == 0 || height == 0 || data.len() != width * height {
+        if width == 0 || height == 0 || width.checked_mul(height) != Some(data.len()) {
             return Err(bad(format!(
                 "{} values for a {width}x{height} texture",
                 data.len()

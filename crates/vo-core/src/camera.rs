@@ -42,7 +42,7 @@ impl Pinhole {
     ///
     /// # Errors
     /// [`VoError::InvalidCamera`] for non-finite values, non-positive focal lengths or an empty
-    /// image.
+    /// image; [`VoError::ImageTooLarge`] for a size over [`crate::limits`].
     pub fn new(fx: f64, fy: f64, cx: f64, cy: f64, width: usize, height: usize) -> Result<Self> {
         if ![fx, fy, cx, cy].iter().all(|v| v.is_finite()) {
             return Err(VoError::InvalidCamera(format!(
@@ -59,6 +59,8 @@ impl Pinhole {
                 "empty image size {width}x{height}"
             )));
         }
+        // Every buffer sized by a camera (remap tables, pyramids, renders) is checked here.
+        crate::limits::check_image_size(width, height)?;
         Ok(Self {
             fx,
             fy,

@@ -32,6 +32,20 @@ pub enum VoError {
         /// Declared height.
         height: usize,
     },
+    /// An image size is empty or over the limits of [`crate::limits`] (checked before any
+    /// buffer is allocated).
+    #[error(
+        "image size {width}x{height} is empty or over the limit ({max_side} a side, \
+         {max_pixels} pixels)",
+        max_side = crate::limits::MAX_IMAGE_SIDE,
+        max_pixels = crate::limits::MAX_IMAGE_PIXELS
+    )]
+    ImageTooLarge {
+        /// Requested width.
+        width: usize,
+        /// Requested height.
+        height: usize,
+    },
     /// An argument is outside its documented range.
     #[error("invalid argument: {0}")]
     InvalidArgument(String),

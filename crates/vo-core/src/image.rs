@@ -19,7 +19,7 @@ impl<T: Copy> Image<T> {
     /// # Errors
     /// [`VoError::BadBuffer`] when the length does not match.
     pub fn from_vec(width: usize, height: usize, data: Vec<T>) -> Result<Self> {
-        if data.len() != width * height || width == 0 || height == 0 {
+        if width.checked_mul(height) != Some(data.len()) || width == 0 || height == 0 {
             return Err(VoError::BadBuffer {
                 len: data.len(),
                 width,

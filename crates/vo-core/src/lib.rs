@@ -18,6 +18,7 @@ pub mod config;
 pub mod error;
 pub mod geometry;
 pub mod image;
+pub mod limits;
 pub mod pyramid;
 pub mod rectify;
 pub mod residual;
