@@ -12,22 +12,11 @@ import sys
 from collections.abc import Sequence as Seq
 from pathlib import Path
 
-__all__ = ["main", "parse_size"]
+from srvo.cliutil import float_range, int_range, parse_size, positive_float
+
+__all__ = ["main", "parse_size"]  # parse_size: re-exported from srvo.cliutil
 
 logger = logging.getLogger(__name__)
-
-
-def parse_size(text: str) -> tuple[int, int]:
-    """Parses ``WxH`` (e.g. ``640x480``)."""
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected WIDTHxHEIGHT such as 640x480, got {text!r}"
-        ) from None
-    if w < 1 or h < 1:
-        raise argparse.ArgumentTypeError(f"size must be positive, got {text!r}")
-    return w, h
 
 
 def _add_synth(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -38,20 +27,27 @@ def _add_synth(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     p.add_argument("out", type=Path, help="sequence folder to write")
     scene = p.add_argument_group("scene")
     scene.add_argument("--scene", choices=SCENES, default="room")
-    scene.add_argument("--frames", type=int, default=100)
-    scene.add_argument("--seed", type=int, default=0)
-    scene.add_argument("--fps", type=float, default=30.0)
-    scene.add_argument("--speed", type=float, default=None, help="mean camera speed, m/s")
+    scene.add_argument("--frames", type=int_range(1, 100_000), default=100)
+    scene.add_argument("--seed", type=int_range(0), default=0)
+    scene.add_argument("--fps", type=float_range(0, 1000, low_open=True), default=30.0)
+    scene.add_argument(
+        "--speed",
+        type=float_range(0, 100, low_open=True),
+        default=None,
+        help="mean camera speed, m/s",
+    )
     cam = p.add_argument_group("camera")
     cam.add_argument("--size", type=parse_size, default=(640, 480), help="WxH (default 640x480)")
     cam.add_argument("--lens", choices=LENSES, default="pinhole")
-    cam.add_argument("--exposure-ms", type=float, default=10.0)
+    cam.add_argument("--exposure-ms", type=positive_float, default=10.0)
     cam.add_argument(
-        "--exposure-stops", type=float, default=0.0, help="amplitude of exposure drift"
+        "--exposure-stops", type=float_range(0, 10), default=0.0, help="amplitude of exposure drift"
     )
-    cam.add_argument("--vignette", type=float, default=0.0, help="v in 1 - v*r^2")
     cam.add_argument(
-        "--blur-samples", type=int, default=1, help="sub-frame renders for motion blur"
+        "--vignette", type=float_range(0, 1, high_open=True), default=0.0, help="v in 1 - v*r^2"
+    )
+    cam.add_argument(
+        "--blur-samples", type=int_range(1, 64), default=1, help="sub-frame renders for motion blur"
     )
     out = p.add_argument_group("output")
     out.add_argument("--format", choices=("png", "jpg"), default="png")
@@ -99,9 +95,12 @@ def _add_degrade(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
         help="camera-model preset (default paper)",
     )
     p.add_argument(
-        "--noise", type=float, default=None, help="salt-and-pepper fraction (default: the preset's)"
+        "--noise",
+        type=float_range(0, 1),
+        default=None,
+        help="salt-and-pepper fraction (default: the preset's)",
     )
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int_range(0), default=0)
     p.add_argument("--aspect", choices=ASPECT_RULES, default="crop")
     p.add_argument(
         "--no-antialias", action="store_true", help="plain OpenCV cubic when downscaling"
@@ -140,7 +139,12 @@ def _add_suite(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     p = sub.add_parser("suite", help="render and record a named benchmark suite")
     p.add_argument("name", choices=tuple(SUITES))
     p.add_argument("out", type=Path, help="folder for the suite")
-    p.add_argument("--frames", type=int, default=None, help="override every sequence's length")
+    p.add_argument(
+        "--frames",
+        type=int_range(1, 100_000),
+        default=None,
+        help="override every sequence's length",
+    )
     p.add_argument("--overwrite", action="store_true")
     p.set_defaults(func=_run_suite)
 
@@ -193,7 +197,7 @@ def _add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument(
         "--out", type=Path, default=Path("out/demo"), help="folder for the demo's sequences"
     )
-    p.add_argument("--frames", type=int, default=90)
+    p.add_argument("--frames", type=int_range(1, 10_000), default=90)
     p.set_defaults(func=_run_demo)
 
 
@@ -233,6 +237,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"srvo {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="log progress")
+    parser.add_argument(
+        "--debug", action="store_true", help="show the traceback of an error, not one line"
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     _add_demo(sub)
     _add_synth(sub)
@@ -245,13 +252,29 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Seq[str] | None = None) -> int:
-    """Runs the CLI; returns the process exit code (errors print one line, exit code 1)."""
+    """Runs the CLI; returns the process exit code.
+
+    A bad option is exit code 2 (argparse); a user error (a bad or missing file, an existing
+    output, a bad value) prints one line ``srvo CMD: error: ...`` and is exit code 1 (with
+    ``--debug``, the traceback instead); Ctrl-C is exit code 130. Outputs are atomic, so none of
+    these leaves a half-written folder behind.
+    """
+    from srvo.errors import OutputExistsError, SrvoError
+
     args = _parser().parse_args(argv)
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING, format="%(name)s: %(message)s"
     )
     try:
         return int(args.func(args))
-    except (FileNotFoundError, FileExistsError, ValueError) as error:
-        print(f"srvo {args.command}: error: {error}", file=sys.stderr)
+    except KeyboardInterrupt:
+        if args.debug:
+            raise
+        print(f"srvo {args.command}: interrupted; no output was left half-written", file=sys.stderr)
+        return 130
+    except (SrvoError, OSError, ValueError, ImportError) as error:
+        if args.debug:
+            raise
+        message = error.cli_message() if isinstance(error, OutputExistsError) else str(error)
+        print(f"srvo {args.command}: error: {message}", file=sys.stderr)
         return 1

@@ -13,7 +13,7 @@ from srvo._srvo import Camera
 from srvo.data.camera_file import CameraCalibration
 from srvo.data.photometric import PhotometricCalibration
 from srvo.data.sequence import Sequence, SequenceWriter
-from srvo.errors import SequenceFormatError
+from srvo.errors import SequenceFormatError, UnsafeOutputError
 
 
 def make(
@@ -64,9 +64,14 @@ def test_writer_refuses_existing_folders_and_bad_frames(
 ) -> None:
     root, _, _ = make(tmp_path, rng)
     cal = Sequence(root).calibration
-    with pytest.raises(FileExistsError):
+    with pytest.raises(FileExistsError, match="overwrite=True"):
         SequenceWriter(root, cal)
-    w = SequenceWriter(root, cal, overwrite=True)
+    # Without srvo's marker (a folder srvo did not write), overwrite must not delete it.
+    (root / ".srvo-output").unlink()
+    with pytest.raises(UnsafeOutputError, match="not written by srvo"):
+        SequenceWriter(root, cal, overwrite=True)
+    assert (root / "times.txt").is_file()
+    w = SequenceWriter(tmp_path / "fresh", cal)
     with pytest.raises(ValueError, match=r"expected \(24, 32\) uint8 frame"):
         w.add(np.zeros((24, 31), np.uint8), 0.0)
     w.add(np.zeros((24, 32), np.uint8), 1.0)

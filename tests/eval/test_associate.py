@@ -33,7 +33,10 @@ def _trajectory(stamps: list[float] | np.ndarray) -> Trajectory:
 def test_reference_pair_counts(
     trajectory_dir: Path, gt_name: str, est_name: str, pairs: int
 ) -> None:
-    association = associate(read_tum(trajectory_dir / gt_name), read_tum(trajectory_dir / est_name))
+    association = associate(
+        read_tum(trajectory_dir / gt_name, duplicate_timestamps="first"),
+        read_tum(trajectory_dir / est_name, duplicate_timestamps="first"),
+    )
     assert association.pairs == pairs
     assert association.max_diff_secs == 0.01
 

@@ -52,7 +52,11 @@ def test_ate_text_and_plot(
     plot = tmp_path / "ate.png"
     files = _files(trajectory_dir, "fr2_desk_groundtruth.txt", "fr2_desk_ORB_kf_mono.txt")
     options = ["--plot", str(plot), "--max-diff", "0.01", "--min-completeness", "0"]
-    args = _parse(["ate", *files, *options])
+    # The TUM fr2/desk ground truth repeats one timestamp: refused unless asked to keep the first.
+    refused = _parse(["ate", *files, *options])
+    assert refused.func(refused) == 1
+    assert "does not increase" in capsys.readouterr().err
+    args = _parse(["ate", *files, *options, "--duplicate-timestamps", "first"])
     assert args.func(args) == 0
     out = capsys.readouterr().out
     assert "rmse  0.007729 m" in out

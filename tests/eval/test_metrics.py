@@ -78,8 +78,8 @@ REFERENCE_ROWS = [
 def test_reference_numbers(
     trajectory_dir: Path, gt_name: str, est_name: str, expected: dict[str, Any]
 ) -> None:
-    gt = read_tum(trajectory_dir / gt_name)
-    est = read_tum(trajectory_dir / est_name)
+    gt = read_tum(trajectory_dir / gt_name, duplicate_timestamps="first")
+    est = read_tum(trajectory_dir / est_name, duplicate_timestamps="first")
     sim3 = ate(gt, est, align_method="sim3")
     se3 = ate(gt, est, align_method="se3")
     paper = ate(gt, est, align_method="paper")
@@ -175,8 +175,8 @@ def test_rpe_matches_evo(
 def test_rpe_on_reference_matches_evo(trajectory_dir: Path) -> None:
     sync = pytest.importorskip("evo.core.sync")
     metrics = pytest.importorskip("evo.core.metrics")
-    gt = read_tum(trajectory_dir / "freiburg1_xyz-groundtruth.txt")
-    est = read_tum(trajectory_dir / "freiburg1_xyz-ORB_kf_mono.txt")
+    gt = read_tum(trajectory_dir / "freiburg1_xyz-groundtruth.txt", duplicate_timestamps="first")
+    est = read_tum(trajectory_dir / "freiburg1_xyz-ORB_kf_mono.txt", duplicate_timestamps="first")
     ref_e, est_e = sync.associate_trajectories(_to_evo(gt), _to_evo(est))
     est_e.align(ref_e, correct_scale=True)
     trans = metrics.RPE(metrics.PoseRelation.translation_part)

@@ -16,8 +16,8 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 @pytest.fixture(scope="module")
 def reference_result(trajectory_dir: Path) -> AteResult:
-    gt = read_tum(trajectory_dir / "fr2_desk_groundtruth.txt")
-    est = read_tum(trajectory_dir / "fr2_desk_ORB_kf_mono.txt")
+    gt = read_tum(trajectory_dir / "fr2_desk_groundtruth.txt", duplicate_timestamps="first")
+    est = read_tum(trajectory_dir / "fr2_desk_ORB_kf_mono.txt", duplicate_timestamps="first")
     return ate(gt, est, align_method="sim3")
 
 

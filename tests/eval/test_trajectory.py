@@ -25,6 +25,8 @@ REFERENCE_FILES = {
     "fr2_desk_groundtruth.txt": ("0d8e0119a4e9592b", 20957),
     "fr2_desk_ORB_kf_mono.txt": ("bf5550abc204be56", 157),
 }
+# Rows that repeat the previous timestamp (TUM's fr2/desk mocap, 4-decimal stamps): line numbers.
+REPEATED_STAMPS = {"fr2_desk_groundtruth.txt": [10863]}
 
 GOOD_ROW = "1.0 0.1 0.2 0.3 0.0 0.0 0.0 1.0"
 
@@ -34,8 +36,13 @@ def test_reads_reference_files(trajectory_dir: Path, name: str) -> None:
     path = trajectory_dir / name
     sha_prefix, poses = REFERENCE_FILES[name]
     assert hashlib.sha256(path.read_bytes()).hexdigest().startswith(sha_prefix)
-    traj = read_tum(path)
-    assert len(traj) == poses
+    repeated = REPEATED_STAMPS.get(name, [])
+    if repeated:
+        with pytest.raises(TrajectoryFormatError, match=rf":{repeated[0]}: timestamp .* increase"):
+            read_tum(path)
+    traj = read_tum(path, duplicate_timestamps="first")
+    assert len(traj) == poses - len(repeated)
+    assert np.all(np.diff(traj.timestamps_secs) > 0)
     np.testing.assert_allclose(np.linalg.norm(traj.quaternions_xyzw, axis=1), 1.0, atol=1e-12)
 
 
@@ -90,7 +97,8 @@ def test_round_trip_with_evo(tmp_path: Path, pair_factory: Callable[..., Any]) -
 def test_reader_accepts_comments_commas_tabs_and_normalises(tmp_path: Path) -> None:
     path = tmp_path / "mixed.txt"
     path.write_text(
-        "# a comment\n\n1.0,0,0,0,0,0,0,2\n2.0\t1\t2\t3\t0\t0\t3\t4\n  3.0 1 1 1 0 0 0 1  \n"
+        "# a comment\n\n1.0,0,0,0,0,0,0,1.0004\n"
+        "2.0\t1\t2\t3\t0\t0\t0.6\t0.8\n  3.0 1 1 1 0 0 0 1  \n"
     )
     traj = read_tum(path)
     np.testing.assert_array_equal(traj.timestamps_secs, [1.0, 2.0, 3.0])

@@ -32,9 +32,9 @@ def test_superresolver_uint8_and_float(exported: dict[str, Path], sr_data: Path)
         sr = SuperResolver("onnx", model=exported[name], size=(704, 528), threads=1)
         out = sr(pair.lr)
         assert out.shape == (528, 704) and out.dtype == np.uint8
-        from_float = sr(pair.lr.astype(np.float32) / 255)
+        from_float = sr(pair.lr.astype(np.float32))  # float frames use the 0-255 scale
         np.testing.assert_array_equal(out, from_float)
-        np.testing.assert_array_equal(sr(pair.lr.astype(np.float64) / 255), out)
+        np.testing.assert_array_equal(sr(pair.lr.astype(np.float64)), out)
 
 
 def test_hr_model_serves_both_scales(exported: dict[str, Path], sr_data: Path) -> None:

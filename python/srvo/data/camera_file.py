@@ -20,7 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from srvo._srvo import Camera, Rectifier
-from srvo.errors import SequenceFormatError
+from srvo.errors import SequenceFormatError, read_text_lines
+from srvo.limits import check_image_size
 
 __all__ = ["CameraCalibration", "read_camera_file", "write_camera_file"]
 
@@ -73,11 +74,25 @@ def _size(path: Path, line_no: int, line: str) -> tuple[int, int]:
         raise SequenceFormatError(
             path, f"expected positive integer sizes, got {line.strip()!r}", line=line_no
         )
+    try:
+        check_image_size(int(w), int(h), "size")
+    except ValueError as error:
+        raise SequenceFormatError(path, str(error), line=line_no) from None
     return int(w), int(h)
 
 
-def _absolute(k: list[float], width: int, height: int) -> tuple[float, float, float, float]:
+def _absolute(
+    path: Path, line_no: int, k: list[float], width: int, height: int
+) -> tuple[float, float, float, float]:
     fx, fy, cx, cy = k
+    if not (fx > 0 and fy > 0):
+        raise SequenceFormatError(
+            path, f"focal lengths must be positive, got {fx} {fy}", line=line_no
+        )
+    if cx < 0 or cy < 0:
+        raise SequenceFormatError(
+            path, f"principal point must not be negative, got cx={cx} cy={cy}", line=line_no
+        )
     if cx < 1 and cy < 1:
         return fx * width, fy * height, cx * width - 0.5, cy * height - 0.5
     return fx, fy, cx, cy
@@ -94,7 +109,7 @@ def read_camera_file(path: str | Path) -> CameraCalibration:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"camera file not found: {path}")
-    lines = [ln for ln in path.read_text().splitlines()]
+    lines = [ln for ln in read_text_lines(path)]
     if len(lines) < 4:
         raise SequenceFormatError(
             path, f"expected 4 lines (model, size, output, output size), got {len(lines)}"
@@ -122,7 +137,7 @@ def read_camera_file(path: str | Path) -> CameraCalibration:
         )
     values = _numbers(path, 1, tokens, f"{need} numbers")
     width, height = _size(path, 2, lines[1])
-    fx, fy, cx, cy = _absolute(values[:4], width, height)
+    fx, fy, cx, cy = _absolute(path, 1, values[:4], width, height)
     extra = values[4:]
     try:
         if model in ("fov", "pinhole"):
@@ -156,7 +171,7 @@ def read_camera_file(path: str | Path) -> CameraCalibration:
             )
     elif len(out_tokens) == 5:
         k = _numbers(path, 3, out_tokens, "'crop', 'full', 'none' or 5 values 'fx fy cx cy 0'")
-        ofx, ofy, ocx, ocy = _absolute(k[:4], out_width, out_height)
+        ofx, ofy, ocx, ocy = _absolute(path, 3, k[:4], out_width, out_height)
         try:
             output = Camera(out_width, out_height, ofx, ofy, ocx, ocy)
         except ValueError as e:

@@ -36,6 +36,8 @@ from srvo.data.camera_model.presets import CameraModelConfig, preset
 from srvo.data.camera_model.sensor import salt_and_pepper
 from srvo.data.photometric import PhotometricCalibration
 from srvo.data.sequence import Sequence, SequenceWriter
+from srvo.limits import check_image_size
+from srvo.outputs import check_output
 
 __all__ = [
     "ASPECT_RULES",
@@ -192,13 +194,19 @@ def degrade_sequence(
 ) -> DegradeSummary:
     """Writes the degraded copy of sequence ``source`` to ``out``.
 
+    The folder appears complete or not at all (see :mod:`srvo.outputs`); frame names and ids
+    are the source's.
+
     Raises:
         FileNotFoundError / SequenceFormatError: ``source`` is missing or malformed.
-        FileExistsError: ``out`` exists and ``overwrite`` is false.
+        OutputExistsError: ``out`` exists and ``overwrite`` is false.
+        UnsafeOutputError: ``out`` is, contains or is inside ``source``, or is not srvo's.
         ValueError: Invalid settings, or a motion stage without depth and poses.
     """
     start = time.perf_counter()
     camera_config = config.camera_model_config()
+    check_image_size(config.width, config.height, "degrade size")
+    check_output(out, inputs=[source], overwrite=overwrite)  # before reading anything
     seq = Sequence(source)
     cam = seq.calibration.camera
     plan = plan_resize(cam.width, cam.height, config.width, config.height, config.aspect)
@@ -226,6 +234,7 @@ def degrade_sequence(
         _output_calibration(plan, seq.calibration),
         photometric=photometric,
         overwrite=overwrite,
+        inputs=[seq.root],
     ) as writer:
         for i in range(len(seq)):
             t = float(seq.timestamps_secs[i])
@@ -237,17 +246,23 @@ def degrade_sequence(
                 and not model.config.gain_jitter
             ):
                 exposure_ms = float(exposures[i])  # the source's own exposure carries over
-            writer.add(image, t, exposure_ms=exposure_ms if camera_config.report_exposure else None)
-    for name in ("groundtruth.txt", "groundtruthSync.txt"):
-        if (seq.root / name).exists():
-            shutil.copyfile(seq.root / name, Path(out) / name)
-    record = {
-        "source": str(seq.root),
-        **{k: v for k, v in asdict(config).items() if k != "camera"},
-        "camera": asdict(camera_config),
-        "crop": asdict(plan),
-    }
-    (Path(out) / "degrade.json").write_text(json.dumps(record, indent=2) + "\n")
+            writer.add(
+                image,
+                t,
+                exposure_ms=exposure_ms if camera_config.report_exposure else None,
+                frame_id=int(seq.times.ids[i]),
+                name=Path(seq.images.names[i]).stem,
+            )
+        for name in ("groundtruth.txt", "groundtruthSync.txt"):
+            if (seq.root / name).exists():
+                shutil.copyfile(seq.root / name, writer.path(name))
+        record = {
+            "source": str(seq.root),
+            **{k: v for k, v in asdict(config).items() if k != "camera"},
+            "camera": asdict(camera_config),
+            "crop": asdict(plan),
+        }
+        writer.path("degrade.json").write_text(json.dumps(record, indent=2) + "\n")
     seq.close()
     return DegradeSummary(
         Path(out), len(seq), config.width, config.height, camera_config, time.perf_counter() - start

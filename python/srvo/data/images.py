@@ -1,14 +1,20 @@
 """Lazy access to the frames of a sequence: an ``images/`` folder or an ``images.zip``.
 
-Entries are sorted by name (as DSO does), PNG or JPEG, grey or colour; colour is converted to
+Entries are sorted in natural order (``2.png`` before ``10.png``; digits compare as numbers), and
+names that differ only in zero padding (``1.png`` and ``01.png``) are refused as ambiguous. PNG or
+JPEG, grey or colour; colour is converted to
 grey with OpenCV's BT.601 weights and 16-bit images are scaled to 8 bits. Nothing is decoded
 until a frame is asked for, so a long sequence never sits in memory.
 """
 
 from __future__ import annotations
 
+import itertools
+import re
+import struct
 import threading
 import zipfile
+from collections.abc import Iterable
 from pathlib import Path
 
 import cv2
@@ -16,11 +22,40 @@ import numpy as np
 from numpy.typing import NDArray
 
 from srvo.errors import SequenceFormatError
+from srvo.limits import check_image_size
 
-__all__ = ["IMAGE_SUFFIXES", "ImageSource", "decode_gray"]
+__all__ = ["IMAGE_SUFFIXES", "ImageSource", "decode_gray", "natural_sort"]
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 """File suffixes taken as frames."""
+
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_DIGITS = re.compile(r"(\d+)")
+
+
+def _natural_key(name: str) -> tuple[tuple[int, int | str], ...]:
+    parts = _DIGITS.split(name)
+    return tuple((1, int(p)) if i % 2 else (0, p) for i, p in enumerate(parts))
+
+
+def natural_sort(names: Iterable[str], where: str | Path = "images") -> list[str]:
+    """Sorts frame names so that digit runs compare as numbers (``2.png < 10.png``).
+
+    Raises:
+        SequenceFormatError: Two names have the same order (``1.png`` / ``01.png``).
+
+    Examples:
+        >>> natural_sort(["10.png", "2.png", "0.png"])
+        ['0.png', '2.png', '10.png']
+    """
+    ordered = sorted(names, key=lambda n: (_natural_key(n), n))
+    for a, b in itertools.pairwise(ordered):
+        if _natural_key(a) == _natural_key(b):
+            raise SequenceFormatError(
+                where, f"frame names {a!r} and {b!r} are ambiguous (same number, different padding)"
+            )
+    return ordered
 
 
 def decode_gray(data: bytes, name: str | Path) -> NDArray[np.uint8]:
@@ -29,6 +64,12 @@ def decode_gray(data: bytes, name: str | Path) -> NDArray[np.uint8]:
     Raises:
         SequenceFormatError: The bytes are not a readable image.
     """
+    if data[:8] == _PNG_SIGNATURE and len(data) >= 24 and data[12:16] == b"IHDR":
+        width, height = struct.unpack(">II", data[16:24])  # checked before decoding allocates
+        try:
+            check_image_size(width, height, "PNG header")
+        except ValueError as error:
+            raise SequenceFormatError(name, str(error)) from None
     buffer = np.frombuffer(data, dtype=np.uint8)
     image = cv2.imdecode(buffer, cv2.IMREAD_UNCHANGED) if buffer.size else None
     if image is None:
@@ -60,16 +101,18 @@ class ImageSource:
         self._lock = threading.Lock()
         if folder.is_dir():
             self.location = folder
-            self._files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-            self.names = [p.name for p in self._files]
+            names = [p.name for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES]
+            self.names = natural_sort(names, folder)
+            self._files = [folder / n for n in self.names]
         elif archive.is_file():
             self.location = archive
             try:
                 self._zip = zipfile.ZipFile(archive)
             except zipfile.BadZipFile:
                 raise SequenceFormatError(archive, "not a valid zip archive") from None
-            self.names = sorted(
-                n for n in self._zip.namelist() if Path(n).suffix.lower() in IMAGE_SUFFIXES
+            self.names = natural_sort(
+                (n for n in self._zip.namelist() if Path(n).suffix.lower() in IMAGE_SUFFIXES),
+                archive,
             )
             self._files = []
         else:
@@ -92,7 +135,13 @@ class ImageSource:
             path = self._files[index]
             return decode_gray(path.read_bytes(), path)
         with self._lock:
-            data = self._zip.read(self.names[index])
+            try:
+                data = self._zip.read(self.names[index])
+            except (zipfile.BadZipFile, NotImplementedError, RuntimeError, EOFError, OSError) as e:
+                # corrupt member (CRC), unsupported compression (Deflate64), encryption
+                raise SequenceFormatError(
+                    self.path_of(index), f"cannot read from zip: {e}"
+                ) from None
         return decode_gray(data, self.path_of(index))
 
     def close(self) -> None:

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from srvo.errors import SequenceFormatError
+from srvo.errors import SequenceFormatError, read_text_lines
 
 __all__ = [
     "PhotometricCalibration",
@@ -38,7 +38,7 @@ def read_pcalib(path: str | Path) -> NDArray[np.float32]:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"photometric calibration not found: {path}")
-    lines = [ln for ln in path.read_text().splitlines() if ln.strip()]
+    lines = [ln for ln in read_text_lines(path) if ln.strip()]
     tokens = lines[0].split() if lines else []
     if len(tokens) != _RESPONSE_SIZE:
         raise SequenceFormatError(
@@ -80,6 +80,13 @@ def read_vignette(path: str | Path) -> NDArray[np.float32]:
     v = image.astype(np.float32)
     if v.max() <= 0:
         raise SequenceFormatError(path, "vignette is zero everywhere")
+    if v.min() <= 0:
+        y, x = (int(i) for i in np.argwhere(v <= 0)[0])
+        raise SequenceFormatError(
+            path,
+            f"vignette is zero at {int((v <= 0).sum())} pixels (first at x={x}, y={y}); "
+            "it must be positive everywhere (frames are divided by it)",
+        )
     normalised: NDArray[np.float32] = v / v.max()
     return normalised
 

@@ -15,8 +15,8 @@ SEQ/
 
 from __future__ import annotations
 
-import shutil
-from collections.abc import Iterator
+import math
+from collections.abc import Iterable, Iterator
 from functools import cached_property
 from pathlib import Path
 from types import TracebackType
@@ -45,6 +45,7 @@ from srvo.eval.trajectory import (
     read_tum,
     write_tum,
 )
+from srvo.outputs import AtomicDir
 
 __all__ = ["Sequence", "SequenceWriter", "trajectory_from_poses"]
 
@@ -189,14 +190,24 @@ class Sequence:
 
 
 class SequenceWriter:
-    """Writes a sequence folder frame by frame; :meth:`close` writes the per-sequence files.
+    """Writes a sequence folder frame by frame, atomically (see :mod:`srvo.outputs`).
+
+    Everything goes into a hidden temporary sibling of ``root`` (:attr:`staging`); :meth:`close`
+    (a clean exit of the ``with`` block) writes the per-sequence files and renames it into
+    place, an exception discards it. Extra files belong in :meth:`path` before closing.
 
     Args:
         root: The folder to create.
         calibration: Raw camera and rectification, written as ``camera.txt``.
         photometric: Optional inverse response / vignette to write.
-        overwrite: Replace an existing folder instead of refusing.
+        overwrite: Replace an existing folder srvo wrote instead of refusing.
         image_format: ``"png"`` (lossless) or ``"jpg"``.
+        inputs: What the command reads; ``root`` must not be, contain or be inside any of them.
+
+    Raises:
+        OutputExistsError: ``root`` exists and ``overwrite`` is false.
+        UnsafeOutputError: ``root`` overlaps an input, is a file, or is a folder srvo did not
+            write.
     """
 
     def __init__(
@@ -207,26 +218,31 @@ class SequenceWriter:
         photometric: PhotometricCalibration | None = None,
         overwrite: bool = False,
         image_format: str = "png",
+        inputs: Iterable[str | Path] = (),
     ) -> None:
-        self.root = Path(root)
-        if self.root.exists():
-            if not overwrite:
-                raise FileExistsError(f"{self.root} exists (pass overwrite=True to replace it)")
-            shutil.rmtree(self.root)
         if image_format not in ("png", "jpg"):
             raise ValueError(f"image_format must be 'png' or 'jpg', got {image_format!r}")
+        self.root = Path(root)
+        self._output = AtomicDir(root, kind="sequence", inputs=inputs, overwrite=overwrite)
+        self.staging = self._output.staging
         self.calibration = calibration
         self.image_format = image_format
-        (self.root / "images").mkdir(parents=True)
-        write_camera_file(self.root / "camera.txt", calibration)
+        (self.staging / "images").mkdir(parents=True)
+        write_camera_file(self.staging / "camera.txt", calibration)
         if photometric is not None:
             if photometric.inverse_response is not None:
-                write_pcalib(self.root / "pcalib.txt", photometric.inverse_response)
+                write_pcalib(self.staging / "pcalib.txt", photometric.inverse_response)
             if photometric.vignette is not None:
-                write_vignette(self.root / "vignette.png", photometric.vignette)
+                write_vignette(self.staging / "vignette.png", photometric.vignette)
         self._stamps: list[float] = []
+        self._ids: list[int] = []
+        self._names: list[str] = []
         self._exposures: list[float | None] = []
         self._poses: list[NDArray[np.float64] | None] = []
+
+    def path(self, name: str) -> Path:
+        """Where the extra file ``name`` goes (inside the staging folder until closed)."""
+        return self.staging / name
 
     def add(
         self,
@@ -236,8 +252,15 @@ class SequenceWriter:
         exposure_ms: float | None = None,
         depth: NDArray[np.float32] | None = None,
         world_from_camera: NDArray[np.float64] | None = None,
+        frame_id: int | None = None,
+        name: str | None = None,
     ) -> None:
-        """Appends one frame (raw 8-bit grey at the camera size)."""
+        """Appends one frame (raw 8-bit grey at the camera size).
+
+        ``frame_id`` (default: the frame's index) is written to ``times.txt``; ``name`` (default:
+        the 5-digit index) is the image's file name without suffix, so a copy keeps the input's
+        names and ids.
+        """
         cam = self.calibration.camera
         if image.dtype != np.uint8 or image.shape != (cam.height, cam.width):
             raise ValueError(
@@ -248,14 +271,23 @@ class SequenceWriter:
             raise ValueError(f"a sequence holds at most {_MAX_FRAMES} frames")
         if self._stamps and not timestamp_secs > self._stamps[-1]:
             raise ValueError(f"timestamps must increase: {timestamp_secs} after {self._stamps[-1]}")
-        name = self.root / "images" / f"{index:05d}.{self.image_format}"
-        if not cv2.imwrite(str(name), image):
-            raise OSError(f"could not write {name}")
+        if not math.isfinite(timestamp_secs):
+            raise ValueError(f"frame {index}: timestamp must be finite, got {timestamp_secs}")
+        stem = f"{index:05d}" if name is None else name
+        if stem in self._names or "/" in stem or stem in ("", ".", ".."):
+            raise ValueError(f"frame {index}: bad or repeated image name {stem!r}")
+        file = self.staging / "images" / f"{stem}.{self.image_format}"
+        if not cv2.imwrite(str(file), image):
+            raise OSError(f"could not write {file}")
         if depth is not None:
             if depth.shape != image.shape:
                 raise ValueError(f"depth {depth.shape} does not match the frame {image.shape}")
-            (self.root / "depth").mkdir(exist_ok=True)
-            np.save(self.root / "depth" / f"{index:05d}.npy", np.asarray(depth, dtype=np.float32))
+            (self.staging / "depth").mkdir(exist_ok=True)
+            np.save(
+                self.staging / "depth" / f"{index:05d}.npy", np.asarray(depth, dtype=np.float32)
+            )
+        self._names.append(stem)
+        self._ids.append(index if frame_id is None else int(frame_id))
         self._stamps.append(float(timestamp_secs))
         self._exposures.append(exposure_ms)
         self._poses.append(
@@ -266,19 +298,28 @@ class SequenceWriter:
         return len(self._stamps)
 
     def close(self) -> None:
-        """Writes ``times.txt`` and, if every frame had a pose, ``groundtruth.txt``."""
+        """Writes ``times.txt`` and, if every frame had a pose, ``groundtruth.txt``, then moves
+        the sequence into place."""
+        if self._output.done:
+            return
         n = len(self._stamps)
         exposures = None
         if n and all(e is not None for e in self._exposures):
             exposures = np.asarray(self._exposures, dtype=np.float64)
         stamps = np.asarray(self._stamps, dtype=np.float64)
         write_times(
-            self.root / "times.txt", FrameTimes(np.arange(n, dtype=np.int64), stamps, exposures)
+            self.staging / "times.txt",
+            FrameTimes(np.asarray(self._ids, np.int64), stamps, exposures),
         )
         poses = self._poses
         if n and all(p is not None for p in poses):
             stacked = np.stack([p for p in poses if p is not None])
-            write_tum(self.root / "groundtruth.txt", trajectory_from_poses(stamps, stacked))
+            write_tum(self.staging / "groundtruth.txt", trajectory_from_poses(stamps, stacked))
+        self._output.commit()
+
+    def abort(self) -> None:
+        """Discards everything written so far (``root`` is left as it was)."""
+        self._output.abort()
 
     def __enter__(self) -> SequenceWriter:
         return self
@@ -291,3 +332,5 @@ class SequenceWriter:
     ) -> None:
         if exc_type is None:
             self.close()
+        else:
+            self.abort()

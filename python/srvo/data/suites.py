@@ -23,6 +23,7 @@ from pathlib import Path
 
 from srvo.data.degrade import DegradeConfig, degrade_sequence
 from srvo.data.synth import SynthConfig, synthesize
+from srvo.outputs import AtomicDir
 
 __all__ = [
     "SUITES",
@@ -173,17 +174,28 @@ def build_suite(
         name: Suite name.
         out: Output folder.
         frames: Overrides every sequence's frame count (recorded in the manifest).
-        overwrite: Replace existing sequence folders.
+        overwrite: Replace an existing suite folder (one srvo wrote).
+
+    The whole suite is built in a temporary sibling and moved into place when complete, so an
+    interrupted run never leaves a manifest describing a mix of old and new recordings.
 
     Raises:
         ValueError: Unknown suite or bad frame count.
-        FileExistsError: A sequence folder exists and ``overwrite`` is false.
+        OutputExistsError: ``out`` exists and ``overwrite`` is false.
+        UnsafeOutputError: ``out`` is a file or a folder srvo did not write.
     """
     definition = suite(name)
     if frames is not None and frames < 1:
         raise ValueError(f"frames must be >= 1, got {frames}")
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    with AtomicDir(out, kind="suite", overwrite=overwrite) as staging:
+        manifest, seconds = _build_suite(definition, staging.staging, frames)
+    return {**manifest, "seconds": seconds}
+
+
+def _build_suite(
+    definition: Suite, out: Path, frames: int | None
+) -> tuple[dict[str, object], float]:
     start = time.perf_counter()
     entries = []
     timings: dict[str, float] = {}
@@ -202,7 +214,6 @@ def build_suite(
                 speed_mps=seq.speed_mps,
                 rotation_scale=seq.rotation_scale,
             ),
-            overwrite=overwrite,
         )
         timings[f"{seq.name}/render"] = round(time.perf_counter() - t0, 3)
         inputs = []
@@ -211,7 +222,7 @@ def build_suite(
             config = DegradeConfig(
                 rec.width, rec.height, seed=1000 * seq.seed + k, camera=rec.preset
             )
-            degrade_sequence(root / "render", root / rec.folder, config, overwrite=overwrite)
+            degrade_sequence(root / "render", root / rec.folder, config)
             inputs.append(
                 {
                     **asdict(rec),
@@ -239,4 +250,4 @@ def build_suite(
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     timings["total"] = round(time.perf_counter() - start, 3)
     (out / "timings.json").write_text(json.dumps(timings, indent=2) + "\n")
-    return {**manifest, "seconds": timings["total"]}
+    return manifest, timings["total"]

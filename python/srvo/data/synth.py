@@ -25,6 +25,7 @@ from srvo.data.camera_path import CameraPath, path_for_scene
 from srvo.data.photometric import PhotometricCalibration
 from srvo.data.scene import SCENES, build_scene
 from srvo.data.sequence import SequenceWriter
+from srvo.limits import check_image_size
 
 __all__ = ["LENSES", "SynthConfig", "SynthSummary", "make_camera", "synthesize", "vignette_map"]
 
@@ -88,8 +89,17 @@ class SynthConfig:
             raise ValueError(f"unknown scene {self.scene!r}: expected one of {', '.join(SCENES)}")
         if self.lens not in LENSES:
             raise ValueError(f"unknown lens {self.lens!r}: expected one of {', '.join(LENSES)}")
-        if not self.fps > 0 or not self.exposure_ms > 0:
-            raise ValueError("fps and exposure_ms must be positive")
+        if not (math.isfinite(self.fps) and self.fps > 0):
+            raise ValueError(f"fps must be positive and finite, got {self.fps}")
+        if not (math.isfinite(self.exposure_ms) and self.exposure_ms > 0):
+            raise ValueError(f"exposure_ms must be positive and finite, got {self.exposure_ms}")
+        if not 0.0 <= self.exposure_stops <= 10.0:
+            raise ValueError(f"exposure_stops must be in [0, 10], got {self.exposure_stops}")
+        if self.speed_mps is not None and not 0.0 < self.speed_mps <= 100.0:
+            raise ValueError(f"speed_mps must be in (0, 100], got {self.speed_mps}")
+        if self.frames > 100_000:
+            raise ValueError(f"frames must be <= 100000, got {self.frames}")
+        check_image_size(self.width, self.height, "synth size")
         if self.exposure_ms >= 1000.0 / self.fps:
             raise ValueError(f"exposure {self.exposure_ms} ms does not fit a {self.fps} fps frame")
         if not 0.0 <= self.vignette < 1.0:
@@ -163,9 +173,12 @@ def _path_length(path: CameraPath, times: NDArray[np.float64]) -> float:
 def synthesize(out: str | Path, config: SynthConfig, *, overwrite: bool = False) -> SynthSummary:
     """Renders ``config`` into the sequence folder ``out``.
 
+    The folder appears complete or not at all (see :mod:`srvo.outputs`).
+
     Raises:
         ValueError: Invalid settings.
-        FileExistsError: ``out`` exists and ``overwrite`` is false.
+        OutputExistsError: ``out`` exists and ``overwrite`` is false.
+        UnsafeOutputError: ``out`` is a file or a folder srvo did not write.
     """
     config.validate()
     start = time.perf_counter()
@@ -225,7 +238,7 @@ def synthesize(out: str | Path, config: SynthConfig, *, overwrite: bool = False)
                 depth=depth,
                 world_from_camera=pose,
             )
-    (Path(out) / "synth.json").write_text(_config_json(config) + "\n")
+        writer.path("synth.json").write_text(_config_json(config) + "\n")
     seconds = time.perf_counter() - start
     summary = SynthSummary(
         Path(out),

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from srvo.errors import SequenceFormatError
+from srvo.errors import SequenceFormatError, read_text_lines
 
 __all__ = ["FrameTimes", "read_times", "write_times"]
 
@@ -48,7 +48,7 @@ def read_times(path: str | Path) -> FrameTimes:
     stamps: list[float] = []
     exposures: list[float] = []
     with_exposure: bool | None = None
-    for line_no, line in enumerate(path.read_text().splitlines(), start=1):
+    for line_no, line in enumerate(read_text_lines(path), start=1):
         tokens = line.split()
         if not tokens or tokens[0].startswith("#"):
             continue

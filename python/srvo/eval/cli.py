@@ -14,10 +14,11 @@ import logging
 import sys
 from pathlib import Path
 
+from srvo.cliutil import float_range, positive_int
 from srvo.eval.align import ALIGN_METHODS
 from srvo.eval.associate import EVO_MAX_DIFF_SECS
 from srvo.eval.metrics import DEFAULT_MIN_COMPLETENESS, ErrorStats, ate, rpe
-from srvo.eval.trajectory import read_tum
+from srvo.eval.trajectory import DUPLICATE_POLICIES, read_tum
 
 __all__ = ["add_eval_subcommands", "run_ate", "run_rpe"]
 
@@ -43,10 +44,16 @@ def _add_common_arguments(parser: argparse.ArgumentParser, *, default_align: str
     )
     algorithm.add_argument(
         "--max-diff",
-        type=float,
+        type=float_range(0),
         default=EVO_MAX_DIFF_SECS,
         metavar="SECS",
         help="max. timestamp difference for association in seconds (default: %(default)s)",
+    )
+    algorithm.add_argument(
+        "--duplicate-timestamps",
+        choices=DUPLICATE_POLICIES,
+        default="error",
+        help="a repeated timestamp is an error, or keep the first row (default: %(default)s)",
     )
     output = parser.add_argument_group("output options")
     output.add_argument("--json", action="store_true", help="print one JSON object to stdout")
@@ -71,7 +78,7 @@ def add_eval_subcommands(
     _add_common_arguments(ate_parser, default_align="sim3")
     ate_parser.add_argument(
         "--min-completeness",
-        type=float,
+        type=float_range(0, 1),
         default=DEFAULT_MIN_COMPLETENESS,
         metavar="FRACTION",
         help="fraction of GT frames needed for the run not to count as failed "
@@ -93,7 +100,7 @@ def add_eval_subcommands(
     _add_common_arguments(rpe_parser, default_align="none")
     rpe_parser.add_argument(
         "--delta",
-        type=int,
+        type=positive_int,
         default=1,
         metavar="FRAMES",
         help="frame distance (default: 1)",
@@ -127,10 +134,10 @@ def run_ate(args: argparse.Namespace) -> int:
         0 on success, 1 if the evaluation failed (reason on stderr).
     """
     try:
-        gt = read_tum(args.gt)
+        gt = read_tum(args.gt, duplicate_timestamps=args.duplicate_timestamps)
         result = ate(
             gt,
-            read_tum(args.est),
+            read_tum(args.est, duplicate_timestamps=args.duplicate_timestamps),
             align_method=args.align,
             max_diff_secs=args.max_diff,
             min_completeness=args.min_completeness,
@@ -174,8 +181,8 @@ def run_rpe(args: argparse.Namespace) -> int:
     """
     try:
         result = rpe(
-            read_tum(args.gt),
-            read_tum(args.est),
+            read_tum(args.gt, duplicate_timestamps=args.duplicate_timestamps),
+            read_tum(args.est, duplicate_timestamps=args.duplicate_timestamps),
             delta_frames=args.delta,
             all_pairs=args.all_pairs,
             align_method=args.align,

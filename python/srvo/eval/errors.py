@@ -1,15 +1,18 @@
 """Exceptions raised by :mod:`srvo.eval`.
 
-Every error is a :class:`ValueError` subclass so that callers that only care about "bad input"
-can catch one type; a missing file raises the built-in :class:`FileNotFoundError` instead.
+Every error is a :class:`srvo.errors.SrvoError` (the package's one root) and a
+:class:`ValueError`, so that callers that only care about "bad input" can catch one type; a
+missing file raises the built-in :class:`FileNotFoundError` instead.
 """
 
 from __future__ import annotations
 
+from srvo.errors import SrvoError
+
 __all__ = ["AlignmentError", "AssociationError", "TrajectoryFormatError"]
 
 
-class TrajectoryFormatError(ValueError):
+class TrajectoryFormatError(SrvoError, ValueError):
     """A trajectory file or array is malformed.
 
     The message names the file and the 1-based line number (for files) and says what was
@@ -17,7 +20,7 @@ class TrajectoryFormatError(ValueError):
     """
 
 
-class AlignmentError(ValueError):
+class AlignmentError(SrvoError, ValueError):
     """An alignment is degenerate.
 
     Raised for fewer than 3 matched positions, or when the cross-covariance of the centred
@@ -26,5 +29,5 @@ class AlignmentError(ValueError):
     """
 
 
-class AssociationError(ValueError):
+class AssociationError(SrvoError, ValueError):
     """Two trajectories share no timestamps within the allowed difference."""

@@ -19,7 +19,9 @@ from numpy.typing import ArrayLike, NDArray
 from srvo.eval.errors import TrajectoryFormatError
 
 __all__ = [
+    "DUPLICATE_POLICIES",
     "QUATERNION_MIN_NORM",
+    "QUATERNION_UNIT_TOLERANCE",
     "TUM_HEADER",
     "GroundTruthSync",
     "Trajectory",
@@ -36,6 +38,10 @@ TUM_HEADER = "# timestamp tx ty tz qx qy qz qw"
 
 QUATERNION_MIN_NORM = 1e-6
 """Quaternions with a smaller norm cannot be normalised and are rejected."""
+
+QUATERNION_UNIT_TOLERANCE = 1e-3
+"""Largest ``| |q| − 1 |`` a trajectory *file* may have (4-decimal files are within 3e-4); a
+larger one means the columns are not ``qx qy qz qw`` or the file is corrupt."""
 
 _TUM_ENTRIES = 8
 _TUM_EXPECTED = f"{_TUM_ENTRIES} entries 'timestamp tx ty tz qx qy qz qw'"
@@ -164,59 +170,105 @@ def rotation_matrices_from_quaternions_xyzw(
     return rot
 
 
-def _parse_rows(path: Path, *, allow_nan_poses: bool) -> tuple[list[int], Float64Array]:
+DUPLICATE_POLICIES = ("error", "first")
+"""What :func:`read_tum` does with a repeated timestamp: refuse the file, or keep the first row
+(the TUM RGB-D ``fr2/desk`` ground truth repeats one 4-decimal stamp)."""
+
+
+def _parse_rows(
+    path: Path, *, allow_nan_poses: bool, duplicates: str = "error"
+) -> tuple[list[int], Float64Array]:
     """Parses a TUM-style file into (1-based line numbers, (n, 8) values)."""
     if not path.is_file():
         raise FileNotFoundError(f"trajectory file not found: {path}")
     line_numbers: list[int] = []
     rows: list[list[float]] = []
-    with path.open(encoding="utf-8-sig") as handle:
-        for line_number, line in enumerate(handle, start=1):
-            text = line.strip()
-            if not text or text.startswith("#"):
-                continue
-            fields = text.replace(",", " ").replace("\t", " ").split()
-            where = f"{path}:{line_number}"
-            if len(fields) != _TUM_ENTRIES:
-                raise TrajectoryFormatError(f"{where}: expected {_TUM_EXPECTED}, got {len(fields)}")
-            try:
-                values = [float(field) for field in fields]
-            except ValueError as error:
-                raise TrajectoryFormatError(
-                    f"{where}: expected {_TUM_EXPECTED} as numbers ({error})"
-                ) from None
-            finite = [math.isfinite(v) for v in values]
-            all_pose_nan = all(math.isnan(v) for v in values[1:])
-            if not finite[0] or not (all(finite[1:]) or (allow_nan_poses and all_pose_nan)):
-                raise TrajectoryFormatError(f"{where}: expected finite {_TUM_EXPECTED}: {text!r}")
-            if all(finite[1:]) and math.hypot(*values[4:]) < QUATERNION_MIN_NORM:
-                raise TrajectoryFormatError(
-                    f"{where}: quaternion qx qy qz qw has norm ~0, expected a unit quaternion"
-                )
-            line_numbers.append(line_number)
-            rows.append(values)
+    try:
+        lines = path.read_text(encoding="utf-8-sig").splitlines()
+    except UnicodeDecodeError as error:
+        raise TrajectoryFormatError(
+            f"{path}: not a UTF-8 text file ({error.reason} at byte {error.start})"
+        ) from None
+    for line_number, line in enumerate(lines, start=1):
+        text = line.strip()
+        if not text or text.startswith("#"):
+            continue
+        fields = text.replace(",", " ").replace("\t", " ").split()
+        where = f"{path}:{line_number}"
+        if len(fields) != _TUM_ENTRIES:
+            raise TrajectoryFormatError(f"{where}: expected {_TUM_EXPECTED}, got {len(fields)}")
+        try:
+            values = [float(field) for field in fields]
+        except ValueError as error:
+            raise TrajectoryFormatError(
+                f"{where}: expected {_TUM_EXPECTED} as numbers ({error})"
+            ) from None
+        finite = [math.isfinite(v) for v in values]
+        all_pose_nan = all(math.isnan(v) for v in values[1:])
+        if not finite[0] or not (all(finite[1:]) or (allow_nan_poses and all_pose_nan)):
+            raise TrajectoryFormatError(f"{where}: expected finite {_TUM_EXPECTED}: {text!r}")
+        if all(finite[1:]) and math.hypot(*values[4:]) < QUATERNION_MIN_NORM:
+            raise TrajectoryFormatError(
+                f"{where}: quaternion qx qy qz qw has norm ~0, expected a unit quaternion"
+            )
+        norm = math.hypot(*values[4:])
+        if all(finite[1:]) and abs(norm - 1.0) > QUATERNION_UNIT_TOLERANCE:
+            raise TrajectoryFormatError(
+                f"{where}: quaternion qx qy qz qw has norm {norm:.6g}, expected a unit "
+                f"quaternion (within {QUATERNION_UNIT_TOLERANCE:g})"
+            )
+        if rows and values[0] == rows[-1][0] and duplicates == "first":
+            logger.warning(
+                "%s: timestamp %s repeated, row dropped (kept line %d)",
+                where,
+                fields[0],
+                line_numbers[-1],
+            )
+            continue
+        if rows and not values[0] > rows[-1][0]:
+            hint = (
+                " (to keep the first row of a repeated timestamp: --duplicate-timestamps first)"
+                if values[0] == rows[-1][0]
+                else ""
+            )
+            raise TrajectoryFormatError(
+                f"{where}: timestamp {fields[0]} does not increase (line "
+                f"{line_numbers[-1]} has {rows[-1][0]!r}); timestamps must strictly increase" + hint
+            )
+        line_numbers.append(line_number)
+        rows.append(values)
     if not rows:
         raise TrajectoryFormatError(f"{path}: no poses, expected rows of {_TUM_EXPECTED}")
     return line_numbers, np.array(rows, dtype=np.float64)
 
 
-def read_tum(path: str | Path) -> Trajectory:
+def read_tum(path: str | Path, *, duplicate_timestamps: str = "error") -> Trajectory:
     """Reads a TUM trajectory file.
 
     Args:
         path: File with rows ``timestamp tx ty tz qx qy qz qw`` (``#`` comments allowed;
             spaces, tabs or commas between values).
+        duplicate_timestamps: ``"error"`` (default) refuses a repeated timestamp; ``"first"``
+            keeps the first row of each and logs a warning naming the dropped line. A
+            decreasing timestamp is always an error.
 
     Returns:
         The trajectory in file order, quaternions normalised.
 
     Raises:
         FileNotFoundError: If ``path`` is not a file.
-        TrajectoryFormatError: On a row without 8 numbers, a non-finite value, a zero
-            quaternion or a file without poses; the message names the file and line.
+        TrajectoryFormatError: On a row without 8 numbers, a non-finite value, a quaternion
+            whose norm is off 1 by more than :data:`QUATERNION_UNIT_TOLERANCE`, a timestamp that
+            does not strictly increase, or a file without poses; the message names the file
+            and line.
     """
     path = Path(path)
-    _, values = _parse_rows(path, allow_nan_poses=False)
+    if duplicate_timestamps not in DUPLICATE_POLICIES:
+        raise ValueError(
+            f"duplicate_timestamps must be one of {DUPLICATE_POLICIES}, "
+            f"got {duplicate_timestamps!r}"
+        )
+    _, values = _parse_rows(path, allow_nan_poses=False, duplicates=duplicate_timestamps)
     logger.debug("read %d poses from %s", len(values), path)
     return Trajectory(values[:, 0], values[:, 1:4], values[:, 4:8])
 

@@ -11,15 +11,12 @@ import argparse
 import logging
 from pathlib import Path
 
+from srvo.cliutil import device, float_range, int_range, positive_int
+from srvo.cliutil import parse_size as _size
+
 __all__ = ["add_sr_subcommands"]
 
 logger = logging.getLogger(__name__)
-
-
-def _size(text: str) -> tuple[int, int]:
-    from srvo.cli import parse_size
-
-    return parse_size(text)
 
 
 def _add_train(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -49,30 +46,54 @@ def _add_train(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         help="LR size WxH, repeatable (default: 320x240 and 192x144)",
     )
     d.add_argument("--hr-size", type=_size, default=(704, 528))
-    d.add_argument("--patch", type=int, default=44, help="HR patch side (default 44)")
-    d.add_argument("--patches-per-frame", type=int, default=32)
-    d.add_argument("--noise", type=float, default=0.004, help="salt-and-pepper fraction")
-    d.add_argument("--noise-range", type=float, nargs=2, default=None, metavar=("LOW", "HIGH"))
-    d.add_argument("--holdout-every", type=int, default=5)
-    d.add_argument("--val-frames", type=int, default=2, help="per held-out sequence and size")
-    d.add_argument("--val-every", type=int, default=1, help="validate every N epochs")
+    d.add_argument(
+        "--patch", type=int_range(4, 4096), default=44, help="HR patch side (default 44)"
+    )
+    d.add_argument("--patches-per-frame", type=int_range(1, 100_000), default=32)
+    d.add_argument(
+        "--noise", type=float_range(0, 1), default=0.004, help="salt-and-pepper fraction"
+    )
+    d.add_argument(
+        "--noise-range", type=float_range(0, 1), nargs=2, default=None, metavar=("LOW", "HIGH")
+    )
+    d.add_argument("--holdout-every", type=positive_int, default=5)
+    d.add_argument(
+        "--val-frames", type=int_range(0), default=2, help="per held-out sequence and size"
+    )
+    d.add_argument("--val-every", type=positive_int, default=1, help="validate every N epochs")
     o = p.add_argument_group("optimisation")
-    o.add_argument("--epochs", type=int, default=40)
-    o.add_argument("--batch-size", type=int, default=None, help="default: the paper's")
-    o.add_argument("--lr", type=float, default=1e-4)
-    o.add_argument("--lr-step", type=int, default=10)
-    o.add_argument("--lr-gamma", type=float, default=0.1)
+    o.add_argument("--epochs", type=int_range(1, 1_000_000), default=40)
+    o.add_argument(
+        "--batch-size", type=int_range(1, 65536), default=None, help="default: the paper's"
+    )
+    o.add_argument("--lr", type=float_range(0, 1, low_open=True), default=1e-4)
+    o.add_argument("--lr-step", type=positive_int, default=10)
+    o.add_argument("--lr-gamma", type=float_range(0, 1, low_open=True), default=0.1)
     o.add_argument("--loss", choices=("l2", "l1"), default="l2")
     o.add_argument("--amp", choices=("none", "bf16"), default="none")
-    o.add_argument("--seed", type=int, default=0)
-    o.add_argument("--resume", type=Path, default=None, help="continue from a last.pt")
+    o.add_argument("--seed", type=int_range(0), default=0)
+    o.add_argument(
+        "--resume", type=Path, default=None, help="continue from a last.pt (in the run folder)"
+    )
+    o.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="delete an existing run folder (one srvo wrote) and start afresh",
+    )
     o.add_argument(
         "--init", type=Path, default=None, help="start from a checkpoint's weights (fine-tune)"
     )
     r = p.add_argument_group("resources")
-    r.add_argument("--device", default=None, help="cpu or cuda (default: cuda when present)")
-    r.add_argument("--threads", type=int, default=None, help="torch intra-op threads")
-    r.add_argument("--workers", type=int, default=0, help="DataLoader workers")
+    r.add_argument(
+        "--device",
+        type=device,
+        default=None,
+        help="cpu, cuda or cuda:N (default: cuda when present)",
+    )
+    r.add_argument(
+        "--threads", type=int_range(1, 1024), default=None, help="torch intra-op threads"
+    )
+    r.add_argument("--workers", type=int_range(0, 256), default=0, help="DataLoader workers")
     r.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=_run_train)
 
@@ -107,7 +128,7 @@ def _run_train(args: argparse.Namespace) -> int:
         workers=args.workers,
         progress=not args.no_progress,
     )
-    result = train(config, resume=args.resume, init=args.init)
+    result = train(config, resume=args.resume, init=args.init, overwrite=args.overwrite)
     print(
         f"best validation PSNR {result.best_psnr:.3f} dB; checkpoints {result.last}, {result.best}"
     )
@@ -128,8 +149,8 @@ def _add_export(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> Non
     q = p.add_argument_group("int8 static quantisation")
     q.add_argument("--int8", action="store_true", help="also write a gated int8 QDQ model")
     q.add_argument("--data", type=Path, default=None, help="sequences for calibration and the gate")
-    q.add_argument("--calib-frames", type=int, default=16)
-    q.add_argument("--check-frames", type=int, default=4, help="per held-out sequence")
+    q.add_argument("--calib-frames", type=positive_int, default=16)
+    q.add_argument("--check-frames", type=positive_int, default=4, help="per held-out sequence")
     q.add_argument("--lr-size", type=_size, default=None, help="LR size for an 'hr' model")
     q.add_argument("--keep-io-fp32", action="store_true", help="exclude first/last conv")
     p.set_defaults(func=_run_export)
@@ -203,7 +224,9 @@ def _add_sr(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--method", choices=METHODS, default="paper")
     p.add_argument("--size", type=_size, default=(704, 528), help="WxH (default 704x528)")
     p.add_argument("--model", type=Path, default=None, help="an exported .onnx file")
-    p.add_argument("--threads", type=int, default=1, help="onnxruntime intra-op threads")
+    p.add_argument(
+        "--threads", type=int_range(1, 1024), default=1, help="onnxruntime intra-op threads"
+    )
     p.add_argument("--spinning", action="store_true", help="let idle threads spin-wait")
     p.add_argument("--overwrite", action="store_true")
     p.set_defaults(func=_run_sr)
@@ -236,7 +259,7 @@ def _add_experiment(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     t.add_argument("data", type=Path, help="folder of sequence folders")
     t.add_argument("--out", type=Path, default=Path("out/table1"), help="folder for .md and .csv")
-    t.add_argument("--frames-per-sequence", type=int, default=None)
+    t.add_argument("--frames-per-sequence", type=positive_int, default=None)
     t.add_argument(
         "--model",
         action="append",
@@ -245,9 +268,9 @@ def _add_experiment(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="an extra model row (an 'lr' model applies to its own scale only); repeatable",
     )
     t.add_argument("--weights", type=Path, default=None, help="folder of shipped-style models")
-    t.add_argument("--threads", type=int, default=1)
-    t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--holdout-every", type=int, default=5)
+    t.add_argument("--threads", type=int_range(1, 1024), default=1)
+    t.add_argument("--seed", type=int_range(0), default=0)
+    t.add_argument("--holdout-every", type=positive_int, default=5)
     t.set_defaults(func=_run_table1)
 
 
@@ -256,6 +279,11 @@ def _run_table1(args: argparse.Namespace) -> int:
     from srvo.sr.pairs import LR_SIZES, find_sequences, scale_of, split_sequences
     from srvo.sr.table1 import MethodSpec, default_methods, evaluate, write_csv, write_markdown
 
+    if args.weights is not None:
+        if not args.weights.is_dir():
+            raise FileNotFoundError(f"--weights folder not found: {args.weights}")
+        if not any(args.weights.glob("*.onnx")):
+            raise FileNotFoundError(f"--weights {args.weights}: no .onnx models in it")
     specs = default_methods(args.weights or WEIGHTS_DIR)
     for item in args.model:
         label, sep, file = item.partition("=")

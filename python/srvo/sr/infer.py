@@ -1,6 +1,7 @@
 """Super-resolution at run time: onnxruntime + numpy + OpenCV, no torch.
 
-:class:`SuperResolver` turns uint8 (or float ``[0, 1]``) low-resolution frames into uint8
+:class:`SuperResolver` turns uint8 (or float on the same 0–255 scale, see :mod:`srvo.frames`)
+low-resolution frames into uint8
 frames at the target size, by a classical method (:data:`srvo.sr.baselines.CLASSICAL_METHODS`)
 or an ONNX model (an exported file, or the shipped weights by name: ``paper``, ``fast``). The
 onnxruntime session uses full graph optimisation, a configurable intra-op thread count and no
@@ -25,7 +26,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from srvo.errors import SrvoError
+from srvo.errors import ModelOutputError, SrvoError
+from srvo.frames import unit_float_from_frame
+from srvo.limits import check_image_size
 from srvo.sr.baselines import CLASSICAL_METHODS, bicubic_upsample, classical_sr, to_uint8
 
 __all__ = [
@@ -204,6 +207,11 @@ class OnnxModel:
             x = lr
         out = self.session.run(None, {self.input_name: np.ascontiguousarray(x[None, None])})[0]
         result: NDArray[np.float32] = np.asarray(out, np.float32)[0, 0]
+        if not np.isfinite(result).all():
+            raise ModelOutputError(
+                f"{self.path}: the model produced {int((~np.isfinite(result)).sum())} NaN or "
+                "infinite values (a broken or mismatched model file)"
+            )
         if result.shape != (height, width):
             raise ValueError(
                 f"{self.path.name} returned {result.shape[::-1]}, not {width}x{height}"
@@ -212,15 +220,7 @@ class OnnxModel:
 
 
 def _as_unit_float(frame: NDArray[Any]) -> NDArray[np.float32]:
-    if not isinstance(frame, np.ndarray):
-        raise TypeError(f"expected a numpy array, got {type(frame).__name__}")
-    if frame.ndim != 2:
-        raise ValueError(f"expected a 2-D (H, W) grayscale frame, got shape {frame.shape}")
-    if frame.dtype == np.uint8:
-        return frame.astype(np.float32) / np.float32(255.0)
-    if frame.dtype in (np.float32, np.float64):
-        return np.ascontiguousarray(frame, dtype=np.float32)
-    raise ValueError(f"expected a uint8 or float32/float64 frame, got {frame.dtype}")
+    return unit_float_from_frame(frame)  # the API's one convention: see srvo.frames
 
 
 class SuperResolver:
@@ -252,6 +252,7 @@ class SuperResolver:
             raise ValueError(f"unknown SR method {method!r}; expected one of {METHODS}")
         if min(size) < 1:
             raise ValueError(f"output size must be positive, got {size}")
+        check_image_size(size[0], size[1], "SR output size")
         if method in CLASSICAL_METHODS and model is not None:
             raise ValueError(f"{method!r} is classical and takes no model file")
         if method == "onnx" and model is None:
@@ -280,11 +281,13 @@ class SuperResolver:
         return self._load(path)
 
     def __call__(self, frame: NDArray[Any]) -> NDArray[np.uint8]:
-        """Super-resolves one ``(h, w)`` uint8 or float ``[0, 1]`` frame.
+        """Super-resolves one ``(h, w)`` uint8 frame or float frame on the 0–255 scale.
 
         Raises:
             TypeError: Not a numpy array.
-            ValueError: Wrong rank, dtype, or a size the model cannot scale to ``size``.
+            InvalidFrameError: Wrong rank or dtype, NaN/inf or values outside ``[0, 255]``.
+            ValueError: A size the model cannot scale to ``size``.
+            ModelOutputError: The model produced NaN or infinite values.
         """
         lr = _as_unit_float(frame)
         width, height = self.size

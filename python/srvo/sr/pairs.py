@@ -83,7 +83,12 @@ def split_sequences(sequences: list[Path], holdout_every: int = 5) -> tuple[list
 
     Returns:
         ``(train, test)``.
+
+    Raises:
+        ValueError: ``holdout_every`` < 1.
     """
+    if holdout_every < 1:
+        raise ValueError(f"holdout_every must be >= 1, got {holdout_every}")
     ordered = sorted(sequences)
     test = [s for i, s in enumerate(ordered, 1) if i % holdout_every == 0]
     if not test and len(ordered) > 1:

@@ -20,6 +20,7 @@ from srvo.data.camera_file import CameraCalibration
 from srvo.data.degrade import plan_resize
 from srvo.data.photometric import PhotometricCalibration
 from srvo.data.sequence import Sequence, SequenceWriter
+from srvo.outputs import check_output
 from srvo.sr.infer import SuperResolver
 
 __all__ = ["SrSummary", "super_resolve_sequence"]
@@ -71,11 +72,16 @@ def super_resolve_sequence(
 ) -> SrSummary:
     """Writes ``source`` super-resolved to ``size`` as a new sequence ``out``.
 
+    The folder appears complete or not at all (see :mod:`srvo.outputs`); frame names and ids
+    are the source's.
+
     Raises:
         FileNotFoundError: ``source`` or the model is missing.
-        FileExistsError: ``out`` exists and ``overwrite`` is false.
+        OutputExistsError: ``out`` exists and ``overwrite`` is false.
+        UnsafeOutputError: ``out`` is, contains or is inside ``source``, or is not srvo's.
         ValueError: Bad method, model or sizes.
     """
+    check_output(out, inputs=[source], overwrite=overwrite)  # before reading anything
     resolver = SuperResolver(method, size=size, model=model, threads=threads, spinning=spinning)
     seq = Sequence(source)
     try:
@@ -89,7 +95,11 @@ def super_resolve_sequence(
         exposures = seq.exposures_ms
         spent = 0.0
         with SequenceWriter(
-            out, _calibration(seq.calibration, *size), photometric=photometric, overwrite=overwrite
+            out,
+            _calibration(seq.calibration, *size),
+            photometric=photometric,
+            overwrite=overwrite,
+            inputs=[seq.root] + ([Path(model)] if model is not None else []),
         ) as writer:
             for i in range(len(seq)):
                 frame = seq.frame(i)
@@ -100,10 +110,12 @@ def super_resolve_sequence(
                     image,
                     float(seq.timestamps_secs[i]),
                     exposure_ms=None if exposures is None else float(exposures[i]),
+                    frame_id=int(seq.times.ids[i]),
+                    name=Path(seq.images.names[i]).stem,
                 )
-        for name in ("groundtruth.txt", "groundtruthSync.txt"):
-            if (seq.root / name).exists():
-                shutil.copyfile(seq.root / name, Path(out) / name)
+            for name in ("groundtruth.txt", "groundtruthSync.txt"):
+                if (seq.root / name).exists():
+                    shutil.copyfile(seq.root / name, writer.path(name))
         n = len(seq)
     finally:
         seq.close()

@@ -10,6 +10,7 @@ included), after one warm-up call at that size. Written as markdown and CSV.
 from __future__ import annotations
 
 import csv
+import io
 import logging
 import math
 import platform
@@ -19,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from srvo.outputs import atomic_write_text
 from srvo.sr.infer import WEIGHTS_DIR, SuperResolver
 from srvo.sr.metrics import default_shave, psnr, ssim
 from srvo.sr.pairs import HR_SIZE, LR_SIZES, FramePair, iter_test_pairs, scale_of
@@ -144,8 +146,8 @@ def evaluate(
 
 
 def write_csv(rows: list[Row], path: str | Path) -> None:
-    """Writes ``lr_size,method,precision,psnr_db,ssim,ms_per_frame,frames``."""
-    with Path(path).open("w", newline="") as f:
+    """Writes ``lr_size,method,precision,psnr_db,ssim,ms_per_frame,frames`` (atomically)."""
+    with io.StringIO(newline="") as f:
         w = csv.writer(f)
         w.writerow(["lr_size", "method", "precision", "psnr_db", "ssim", "ms_per_frame", "frames"])
         for r in rows:
@@ -160,6 +162,7 @@ def write_csv(rows: list[Row], path: str | Path) -> None:
                     r.frames,
                 ]
             )
+        atomic_write_text(path, f.getvalue())
 
 
 def markdown(rows: list[Row], *, note: str = "") -> str:
@@ -188,5 +191,5 @@ def markdown(rows: list[Row], *, note: str = "") -> str:
 
 
 def write_markdown(rows: list[Row], path: str | Path, *, note: str = "") -> None:
-    """Writes :func:`markdown` to ``path``."""
-    Path(path).write_text(markdown(rows, note=note) + "\n")
+    """Writes :func:`markdown` to ``path`` (atomically)."""
+    atomic_write_text(path, markdown(rows, note=note) + "\n")

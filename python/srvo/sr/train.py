@@ -19,6 +19,8 @@ import ast
 import json
 import logging
 import math
+import re
+import shutil
 import time
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -31,6 +33,7 @@ from torch import nn
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader
 
+from srvo.outputs import MARKER, atomic_write_text, check_output, mark_output
 from srvo.sr.baselines import bicubic_upsample, to_uint8
 from srvo.sr.dataset import PatchConfig, PatchStream
 from srvo.sr.distributed import DistInfo, cleanup, setup
@@ -123,7 +126,9 @@ class TrainConfig:
     @property
     def batch(self) -> int:
         """The batch size in use."""
-        return self.batch_size or DEFAULT_BATCH.get(self.model, 8)
+        if self.batch_size is not None:
+            return self.batch_size
+        return DEFAULT_BATCH.get(self.model, 8)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain types only (lists for tuples), for checkpoints and JSON."""
@@ -161,8 +166,33 @@ class TrainConfig:
             raise ValueError(f"amp must be 'none' or 'bf16', got {self.amp!r}")
         if self.epochs < 1 or self.lr_step < 1 or self.batch < 1:
             raise ValueError("epochs, lr_step and batch_size must be positive")
-        if not self.lr > 0:
-            raise ValueError(f"learning rate must be positive, got {self.lr}")
+        if not self.lr > 0 or not math.isfinite(self.lr):
+            raise ValueError(f"learning rate must be positive and finite, got {self.lr}")
+        checks: list[tuple[str, bool, object]] = [
+            ("holdout_every must be >= 1", self.holdout_every >= 1, self.holdout_every),
+            ("val_frames must be >= 0", self.val_frames >= 0, self.val_frames),
+            ("val_every must be >= 1", self.val_every >= 1, self.val_every),
+            ("patch must be >= 4", self.patch >= 4, self.patch),
+            ("patches_per_frame must be >= 1", self.patches_per_frame >= 1, self.patches_per_frame),
+            ("noise must be in [0, 1]", 0.0 <= self.noise <= 1.0, self.noise),
+            ("lr_gamma must be in (0, 1]", 0.0 < self.lr_gamma <= 1.0, self.lr_gamma),
+            ("workers must be >= 0", self.workers >= 0, self.workers),
+            ("threads must be >= 1", self.threads is None or self.threads >= 1, self.threads),
+        ]
+        for message, ok, value in checks:
+            if not ok:
+                raise ValueError(f"{message}, got {value}")
+        if self.noise_range is not None:
+            low, high = self.noise_range
+            if not 0.0 <= low <= high <= 1.0:
+                raise ValueError(
+                    f"noise_range must satisfy 0 <= LOW <= HIGH <= 1, got {low} {high}"
+                )
+        if self.device is not None and not _DEVICE_RE.fullmatch(self.device):
+            raise ValueError(f"device must be 'cpu', 'cuda' or 'cuda:N', got {self.device!r}")
+
+
+_DEVICE_RE = re.compile(r"cpu|cuda(:\d+)?")
 
 
 @dataclass(frozen=True)
@@ -207,7 +237,12 @@ def _build(config: TrainConfig) -> SRModel:
             raise ValueError(f"an 'lr' model needs exactly one LR size, got {config.lr_sizes}")
         s = scale_of(config.lr_sizes[0], config.hr_size)
         kwargs["scale"] = f"{s.numerator}/{s.denominator}"
-    model = build_model(config.model, **kwargs)
+    try:
+        model = build_model(config.model, **kwargs)
+    except TypeError as error:  # an unknown or mistyped constructor argument (--model-arg)
+        raise ValueError(
+            f"model {config.model!r} rejects the arguments {kwargs}: {error}"
+        ) from None
     if model.input_kind == "lr":
         for size in config.lr_sizes:
             if scale_of(size, config.hr_size) != model.scale:
@@ -270,7 +305,12 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as error:  # torch raises several unrelated types for a bad file
-        raise ValueError(f"{path}: not a readable torch checkpoint ({error})") from error
+        # torch's message advises retrying with weights_only=False, which would run arbitrary
+        # code from an untrusted file: say what is wrong without that advice.
+        first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        if "weights_only" in str(error):
+            first = "it holds objects other than tensors and plain values (refused, not unpickled)"
+        raise ValueError(f"{path}: not a readable srvo checkpoint: {first}") from None
     if not isinstance(ckpt, dict) or "arch" not in ckpt or "state_dict" not in ckpt:
         raise ValueError(f"{path}: not an srvo SR checkpoint (no 'arch'/'state_dict')")
     return ckpt
@@ -304,7 +344,11 @@ def _loss(name: str) -> nn.Module:
 
 
 def train(
-    config: TrainConfig, *, resume: str | Path | None = None, init: str | Path | None = None
+    config: TrainConfig,
+    *,
+    resume: str | Path | None = None,
+    init: str | Path | None = None,
+    overwrite: bool = False,
 ) -> TrainResult:
     """Trains a model; see the module docstring.
 
@@ -313,6 +357,9 @@ def train(
         resume: A ``last.pt`` to continue from (its model must match ``config.model``).
         init: A checkpoint whose weights start this run (fine-tuning): a fresh optimiser,
             schedule and epoch count. Ignored with ``resume``.
+        overwrite: Delete an existing run folder (one srvo wrote) and start afresh. Without it
+            (and without ``resume``) an existing run folder is refused, so its checkpoints are
+            never silently replaced.
 
     Returns:
         Checkpoint paths, best validation PSNR and the per-epoch history (on every rank).
@@ -320,17 +367,28 @@ def train(
     Raises:
         FileNotFoundError: No data or no checkpoint to resume.
         ValueError: Bad settings or a checkpoint of another model.
+        OutputExistsError: The run folder exists and neither ``resume`` nor ``overwrite`` is set.
+        UnsafeOutputError: The run folder overlaps the data, or is not a folder srvo wrote.
     """
     config.validate()
+    if resume is not None and overwrite:
+        raise ValueError("resume and overwrite exclude each other (resuming keeps the run folder)")
+    inputs = [Path(config.data)] + [Path(p) for p in (init,) if p is not None]
+    if resume is None:
+        check_output(config.out, inputs=inputs, overwrite=overwrite)
     info = setup(config.device)
     try:
-        return _train(config, info, resume, init)
+        return _train(config, info, resume, init, overwrite)
     finally:
         cleanup(info)
 
 
 def _train(
-    config: TrainConfig, info: DistInfo, resume: str | Path | None, init: str | Path | None
+    config: TrainConfig,
+    info: DistInfo,
+    resume: str | Path | None,
+    init: str | Path | None,
+    overwrite: bool,
 ) -> TrainResult:
     if config.threads:
         torch.set_num_threads(config.threads)
@@ -362,7 +420,13 @@ def _train(
         best = float(ckpt.get("best_psnr", -math.inf))
         logger.info("resumed %s at epoch %d", resume, start_epoch)
     if info.is_main:
+        if resume is None:
+            check_output(out, inputs=[Path(config.data)], overwrite=overwrite)
+            if out.exists():
+                shutil.rmtree(out)  # check_output: srvo wrote it (or it is empty)
         out.mkdir(parents=True, exist_ok=True)
+        if not (out / MARKER).exists():
+            mark_output(out, "train-run")
     patch_cfg = PatchConfig(
         input_kind=model.input_kind,
         lr_sizes=tuple(config.lr_sizes),
@@ -450,7 +514,7 @@ def _train(
             _save(last, model, opt, sched, **extra)
             if improved or (math.isnan(val) and best == -math.inf):
                 _save(best_path, model, opt, sched, **extra)
-            (out / "history.json").write_text(json.dumps(history, indent=1) + "\n")
+            atomic_write_text(out / "history.json", json.dumps(history, indent=1) + "\n")
             msg = f"epoch {epoch + 1}/{config.epochs} loss {mean_loss:.3g} val PSNR {val:.3f} dB"
             logger.info("%s (lr %.1e, %.1f s)", msg, lr_now, row["seconds"])
             if config.progress:

@@ -1,0 +1,205 @@
+"""Outputs that are either complete or absent, and deletion that only touches srvo's own folders.
+
+Every command that writes a folder (``synth``, ``degrade``, ``sr``, ``suite``, ``train``) goes
+through :class:`AtomicDir`:
+
+1. :func:`check_output` refuses an output that is, contains or is inside one of the inputs, a
+   file where a folder is expected, and an existing folder unless ``overwrite`` is set; with
+   ``overwrite`` it still refuses a non-empty folder without srvo's marker file
+   (:data:`MARKER`), so ``--overwrite`` can never delete unrelated data.
+2. Everything is written into a hidden temporary sibling ``.NAME.srvo-tmp-XXXX``.
+3. On success the marker is written and the sibling is renamed into place (the old folder, if
+   any, is renamed aside first and deleted only after the new one is in place). On an error the
+   sibling is removed; after a kill it is left behind and removed by the next run.
+
+Single files (checkpoints, tables, ONNX exports) use :func:`atomic_write_bytes` /
+:func:`atomic_write_text`: a temporary sibling file, then :func:`os.replace`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Iterable
+from pathlib import Path
+from types import TracebackType
+
+from srvo.errors import OutputExistsError, UnsafeOutputError
+
+__all__ = [
+    "MARKER",
+    "AtomicDir",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "check_output",
+    "mark_output",
+]
+
+MARKER = ".srvo-output"
+"""The file srvo writes into every output folder; ``overwrite`` only deletes folders with it."""
+
+_TMP_TAG = ".srvo-tmp-"
+_OLD_TAG = ".srvo-old-"
+
+
+def _resolved(path: str | Path) -> Path:
+    return Path(path).expanduser().resolve(strict=False)
+
+
+def check_output(
+    out: str | Path, *, inputs: Iterable[str | Path] = (), overwrite: bool = False
+) -> Path:
+    """Checks that writing the folder ``out`` is safe; returns it resolved.
+
+    Raises:
+        UnsafeOutputError: ``out`` is, contains or is inside an input; it is not a folder; or
+            ``overwrite`` would delete a non-empty folder srvo did not write.
+        OutputExistsError: ``out`` exists and ``overwrite`` is false.
+    """
+    target = _resolved(out)
+    for item in inputs:
+        source = _resolved(item)
+        if target == source:
+            raise UnsafeOutputError(f"output {out} is the input {item}; choose another folder")
+        if target in source.parents:
+            raise UnsafeOutputError(
+                f"output {out} contains the input {item}; choose another folder"
+            )
+        if source in target.parents:
+            raise UnsafeOutputError(
+                f"output {out} is inside the input {item}; choose another folder"
+            )
+    for parent in target.parents:
+        if parent.exists() and not parent.is_dir():
+            raise UnsafeOutputError(f"cannot write {out}: {parent} is a file, not a folder")
+    if target.is_symlink() or (target.exists() and not target.is_dir()):
+        raise UnsafeOutputError(f"output {out} exists and is not a folder; refusing to replace it")
+    if target.exists():
+        if not overwrite:
+            raise OutputExistsError(out)
+        if not (target / MARKER).is_file() and any(target.iterdir()):
+            raise UnsafeOutputError(
+                f"{out} exists but was not written by srvo (no {MARKER} file in it); "
+                "refusing to delete it, remove it yourself or choose another folder"
+            )
+    return target
+
+
+def mark_output(folder: str | Path, kind: str) -> None:
+    """Writes srvo's marker file into ``folder`` (what made it, for :func:`check_output`)."""
+    from srvo import __version__
+
+    record = {"written_by": "srvo", "version": __version__, "kind": kind}
+    (Path(folder) / MARKER).write_text(json.dumps(record) + "\n")
+
+
+def _remove_stale(target: Path) -> None:
+    """Removes temporary siblings of ``target`` that an interrupted run left behind."""
+    for tag in (_TMP_TAG, _OLD_TAG):
+        for stale in target.parent.glob(f".{target.name}{tag}*"):
+            if stale.is_dir() and not stale.is_symlink():
+                shutil.rmtree(stale, ignore_errors=True)
+
+
+class AtomicDir:
+    """A folder written in a temporary sibling and renamed into place on :meth:`commit`.
+
+    Use as a context manager: the body writes into :attr:`staging`; a clean exit commits, an
+    exception (or Ctrl-C) discards the staging folder and leaves ``out`` as it was.
+
+    Args:
+        out: The folder to produce.
+        kind: What it is (recorded in the marker), e.g. ``"sequence"``.
+        inputs: Folders or files the command reads; ``out`` must not overlap them.
+        overwrite: Replace an existing srvo-written ``out``.
+
+    Raises:
+        UnsafeOutputError / OutputExistsError: See :func:`check_output`.
+    """
+
+    def __init__(
+        self,
+        out: str | Path,
+        *,
+        kind: str,
+        inputs: Iterable[str | Path] = (),
+        overwrite: bool = False,
+    ) -> None:
+        self.out = Path(out)
+        self.kind = kind
+        self.overwrite = overwrite
+        self._inputs = [Path(p) for p in inputs]
+        self._target = check_output(out, inputs=self._inputs, overwrite=overwrite)
+        try:
+            self._target.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise UnsafeOutputError(f"cannot create the parent of {out}: {error}") from None
+        _remove_stale(self._target)
+        try:
+            staging = tempfile.mkdtemp(
+                prefix=f".{self._target.name}{_TMP_TAG}", dir=self._target.parent
+            )
+        except OSError as error:
+            raise UnsafeOutputError(f"cannot write into {self._target.parent}: {error}") from None
+        self.staging = Path(staging)
+        self.done = False
+
+    def commit(self) -> None:
+        """Writes the marker and moves the staging folder into place."""
+        if self.done:
+            return
+        mark_output(self.staging, self.kind)
+        # Checked again: the folder may have appeared or changed while we were writing.
+        check_output(self.out, inputs=self._inputs, overwrite=self.overwrite)
+        old = None
+        if self._target.exists():
+            old = self._target.parent / f".{self._target.name}{_OLD_TAG}{os.getpid()}"
+            if old.exists():
+                shutil.rmtree(old)
+            self._target.rename(old)
+        self.staging.rename(self._target)
+        self.done = True
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+
+    def abort(self) -> None:
+        """Discards the staging folder (``out`` is left as it was)."""
+        if not self.done:
+            shutil.rmtree(self.staging, ignore_errors=True)
+            self.done = True
+
+    def __enter__(self) -> AtomicDir:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if exc_type is None:
+            self.commit()
+        else:
+            self.abort()
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Writes ``data`` to ``path`` through a temporary sibling and :func:`os.replace`."""
+    path = Path(path)
+    if path.is_dir():
+        raise UnsafeOutputError(f"{path} is a folder, expected a file path")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}{_TMP_TAG}", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+        Path(tmp).replace(path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """Writes ``text`` (UTF-8) to ``path`` atomically (see :func:`atomic_write_bytes`)."""
+    atomic_write_bytes(path, text.encode("utf-8"))
