@@ -6,7 +6,7 @@ EXTRAS ?= dev,train
 export VIRTUAL_ENV := $(abspath $(VENV))
 export PATH := $(abspath $(VENV))/bin:$(PATH)
 
-.PHONY: setup demo test test-rust test-python lint bench ci
+.PHONY: setup demo test test-rust test-python lint bench ci wheel-check fuzz
 
 $(PY):
 	python3 -m venv $(VENV)
@@ -31,8 +31,8 @@ test: test-rust test-python
 lint: setup
 	cargo fmt --all -- --check
 	cargo clippy --workspace --all-targets -- -D warnings
-	$(VENV)/bin/ruff check --no-cache python tests bench
-	$(VENV)/bin/ruff format --check --no-cache python tests bench
+	$(VENV)/bin/ruff check --no-cache python tests bench fuzz/python
+	$(VENV)/bin/ruff format --check --no-cache python tests bench fuzz/python
 	$(VENV)/bin/mypy
 	$(PY) -m mypy.stubtest srvo._srvo --allowlist .stubtest-allowlist
 
@@ -41,3 +41,14 @@ bench: setup
 	$(PY) bench/bench_data.py
 
 ci: lint test
+
+# The installed wheel, away from the source tree (also the last step of .ci/run).
+wheel-check: setup
+	.ci/wheel-check
+
+# Coverage-guided fuzzing by hand (nightly + cargo-fuzz); see fuzz/README.md.
+FUZZ_SECS ?= 600
+fuzz:
+	cd fuzz && nice -n 10 cargo +nightly fuzz run camera_rectify -- -max_total_time=$(FUZZ_SECS)
+	cd fuzz && nice -n 10 cargo +nightly fuzz run synth_scene -- -max_total_time=$(FUZZ_SECS)
+	nice -n 10 $(PY) fuzz/python/fuzz_parsers.py --minutes $$(( $(FUZZ_SECS) / 60 ))
