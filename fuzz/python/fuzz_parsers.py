@@ -14,6 +14,7 @@ import argparse
 import importlib.util
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from hypothesis import HealthCheck, given, settings
@@ -41,15 +42,21 @@ def main() -> int:
         database=None,
         suppress_health_check=list(HealthCheck),
     )
+
+    def campaign(name: str) -> Callable[[], None]:
+        check = props.CHECKS[name]
+
+        @batch
+        @given(text=st.one_of(props._TEXT, st.binary(max_size=400)))
+        def run(text: str | bytes) -> None:
+            counts[name] += 1
+            check(text)
+
+        return run  # type: ignore[no-any-return]
+
+    runs = {name: campaign(name) for name in props.CHECKS}
     while time.monotonic() < deadline:
-        for name, check in props.CHECKS.items():
-
-            @batch
-            @given(text=st.one_of(props._TEXT, st.binary(max_size=400)))
-            def run(text: str | bytes, check: object = check, name: str = name) -> None:
-                counts[name] += 1
-                check(text)  # type: ignore[operator]
-
+        for run in runs.values():
             run()
             if time.monotonic() >= deadline:
                 break
