@@ -90,7 +90,13 @@ impl<T: Copy> Image<T> {
 #[must_use]
 #[inline]
 pub fn sample_bilinear(data: &[f32], width: usize, height: usize, x: f32, y: f32) -> Option<f32> {
-    if !(x >= 0.0 && y >= 0.0) {
+    if !(x >= 0.0 && y >= 0.0) || width == 0 || height == 0 {
+        return None;
+    }
+    // Past the last pixel centre (or infinite): outside. Checked before the cast, which
+    // saturates at usize::MAX and would overflow `ix + 1` (found by fuzz/camera_rectify).
+    #[allow(clippy::cast_precision_loss)]
+    if x > (width - 1) as f32 || y > (height - 1) as f32 {
         return None;
     }
     // Truncation is the floor here since both coordinates are non-negative.
@@ -150,11 +156,16 @@ mod tests {
         assert_eq!(sample_bilinear(&data, w, h, 4.01, 1.0), None);
         assert_eq!(sample_bilinear(&data, w, h, -0.01, 1.0), None);
         assert_eq!(sample_bilinear(&data, w, h, f32::NAN, 1.0), None);
+        // Found by fuzz/camera_rectify: huge or infinite remap coordinates overflowed `ix + 1`.
+        assert_eq!(sample_bilinear(&data, w, h, f32::INFINITY, 1.0), None);
+        assert_eq!(sample_bilinear(&data, w, h, 1.0, 1e30), None);
+        assert_eq!(sample_bilinear(&data, 0, 0, 0.0, 0.0), None);
     }
 
     #[test]
     fn from_vec_checks_length() {
         assert!(Image::from_vec(3, 2, vec![0u8; 5]).is_err());
+        assert!(Image::from_vec(usize::MAX, 2, vec![0u8; 6]).is_err());
         assert!(Image::from_vec(3, 2, vec![0u8; 6]).is_ok());
     }
 }
