@@ -10,6 +10,8 @@ __version__: str
 __all__ = [
     "Camera",
     "ConvergenceError",
+    "Odometry",
+    "OdometryResult",
     "Rectifier",
     "Renderer",
     "Scene",
@@ -30,7 +32,12 @@ class ConvergenceError(SrvoError):
 
 @final
 class Camera:
-    """A camera: pinhole intrinsics in pixels (pixel-centre convention) plus a lens distortion."""
+    """A camera: pinhole intrinsics in pixels (pixel-centre convention) plus a lens distortion.
+
+    ``distortion`` is ``"none"``, ``"fov"`` (``omega``), ``"radtan"`` (``k1 k2 p1 p2``),
+    ``"plumb_bob"`` (``k1 k2 p1 p2 k3``, OpenCV's order), ``"rational"`` (``k1 k2 p1 p2 k3 k4 k5
+    k6``) or ``"equidistant"`` (``k1 k2 k3 k4``, OpenCV's fisheye model).
+    """
 
     def __new__(
         cls,
@@ -191,3 +198,50 @@ class Tracker:
         exposure_ratio: float = 1.0,
         last_rmse: float | None = None,
     ) -> TrackingResult: ...
+
+@final
+class OdometryResult:
+    """The result of one frame of :class:`Odometry`."""
+
+    @property
+    def pose(self) -> NDArray[np.float64]: ...
+    @property
+    def status(self) -> str: ...
+    @property
+    def active_points(self) -> int: ...
+    @property
+    def is_keyframe(self) -> bool: ...
+    @property
+    def milliseconds(self) -> float: ...
+    @property
+    def index(self) -> int: ...
+    @property
+    def timestamp(self) -> float: ...
+    @property
+    def tracking_rmse(self) -> float: ...
+
+@final
+class Odometry:
+    """Monocular direct sparse odometry (DSO-class): feed rectified frames in order."""
+
+    def __new__(
+        cls, camera: Camera, config: str | dict[str, float | int | bool | str] | None = None
+    ) -> Odometry: ...
+    def track(
+        self,
+        image: NDArray[np.uint8] | NDArray[np.float32],
+        timestamp: float,
+        exposure: float | None = None,
+    ) -> OdometryResult: ...
+    def trajectory(
+        self,
+    ) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]: ...
+    def keyframes(
+        self,
+    ) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]: ...
+    def points(self) -> NDArray[np.float32]: ...
+    def reset(self) -> None: ...
+    @property
+    def is_initialized(self) -> bool: ...
+    @property
+    def num_frames(self) -> int: ...

@@ -20,7 +20,6 @@ bytes whatever order or subset of frames is processed.
 from __future__ import annotations
 
 import json
-import shutil
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -34,8 +33,9 @@ from srvo.data.camera_model.motion import camera_rays, image_velocity
 from srvo.data.camera_model.pipeline import CameraModel, CropResize, FrameContext
 from srvo.data.camera_model.presets import CameraModelConfig, preset
 from srvo.data.camera_model.sensor import salt_and_pepper
+from srvo.data.layouts import copy_groundtruth
 from srvo.data.photometric import PhotometricCalibration
-from srvo.data.sequence import Sequence, SequenceWriter
+from srvo.data.sequence import Sequence, SequenceWriter, source_frame_name
 from srvo.limits import check_image_size
 from srvo.outputs import check_output
 
@@ -190,9 +190,14 @@ class _MotionSource:
 
 
 def degrade_sequence(
-    source: str | Path, out: str | Path, config: DegradeConfig, *, overwrite: bool = False
+    source: str | Path | Sequence,
+    out: str | Path,
+    config: DegradeConfig,
+    *,
+    overwrite: bool = False,
 ) -> DegradeSummary:
-    """Writes the degraded copy of sequence ``source`` to ``out``.
+    """Writes the degraded copy of sequence ``source`` (a TUM monoVO folder, or an open
+    sequence of any layout from :func:`srvo.data.open_sequence`) to ``out``.
 
     The folder appears complete or not at all (see :mod:`srvo.outputs`); frame names and ids
     are the source's.
@@ -206,8 +211,9 @@ def degrade_sequence(
     start = time.perf_counter()
     camera_config = config.camera_model_config()
     check_image_size(config.width, config.height, "degrade size")
-    check_output(out, inputs=[source], overwrite=overwrite)  # before reading anything
-    seq = Sequence(source)
+    source_root = source.root if isinstance(source, Sequence) else Path(source)
+    check_output(out, inputs=[source_root], overwrite=overwrite)  # before reading anything
+    seq = source if isinstance(source, Sequence) else Sequence(source)
     cam = seq.calibration.camera
     plan = plan_resize(cam.width, cam.height, config.width, config.height, config.aspect)
     exposures = seq.exposures_ms
@@ -251,11 +257,9 @@ def degrade_sequence(
                 t,
                 exposure_ms=exposure_ms if camera_config.report_exposure else None,
                 frame_id=int(seq.times.ids[i]),
-                name=Path(seq.images.names[i]).stem,
+                name=source_frame_name(seq, i),
             )
-        for name in ("groundtruth.txt", "groundtruthSync.txt"):
-            if (seq.root / name).exists():
-                shutil.copyfile(seq.root / name, writer.path(name))
+        copy_groundtruth(seq, writer.staging)
         record = {
             "source": str(seq.root),
             **{k: v for k, v in asdict(config).items() if k != "camera"},

@@ -47,7 +47,7 @@ from srvo.eval.trajectory import (
 )
 from srvo.outputs import AtomicDir
 
-__all__ = ["Sequence", "SequenceWriter", "trajectory_from_poses"]
+__all__ = ["Sequence", "SequenceWriter", "source_frame_name", "trajectory_from_poses"]
 
 _MAX_FRAMES = 100_000  # 5-digit frame names keep name order == frame order
 
@@ -78,6 +78,9 @@ class Sequence:
         >>> raw = seq.frame(0)                  # uint8 (H, W), raw camera
         >>> img = seq.rectified(0)              # float32, pinhole output, photometrically corrected
     """
+
+    layout: str = "tum-mono"
+    """The folder layout read (see :func:`srvo.data.open_sequence`)."""
 
     def __init__(self, root: str | Path) -> None:
         self.root = Path(root)
@@ -121,6 +124,37 @@ class Sequence:
             self.groundtruth = self.groundtruth_sync.trajectory
         elif tum_path.exists():
             self.groundtruth = read_tum(tum_path)
+
+    @classmethod
+    def from_parts(
+        cls,
+        root: str | Path,
+        *,
+        layout: str,
+        images: ImageSource,
+        calibration: CameraCalibration,
+        times: FrameTimes,
+        groundtruth: Trajectory | None = None,
+    ) -> Sequence:
+        """A sequence assembled by a reader of another layout (:mod:`srvo.data.layouts`).
+
+        Raises:
+            SequenceFormatError: The timestamps and images disagree in number.
+        """
+        if len(times) != len(images):
+            raise SequenceFormatError(
+                root, f"{len(times)} timestamps for {len(images)} images in {images.location}"
+            )
+        seq = cls.__new__(cls)
+        seq.root = Path(root)
+        seq.layout = layout
+        seq.images = images
+        seq.calibration = calibration
+        seq.times = times
+        seq.photometric = PhotometricCalibration(None, None)
+        seq.groundtruth_sync = None
+        seq.groundtruth = groundtruth
+        return seq
 
     def __len__(self) -> int:
         return len(self.images)
@@ -187,6 +221,15 @@ class Sequence:
     def close(self) -> None:
         """Releases open archives."""
         self.images.close()
+
+
+def source_frame_name(seq: Sequence, index: int) -> str | None:
+    """The image name (without suffix) a copy of ``seq`` keeps for frame ``index``: a TUM
+    monoVO source's own name; ``None`` (the 5-digit index) for other layouts, whose names
+    (timestamps with decimals) do not sort naturally."""
+    if getattr(seq, "layout", "tum-mono") != "tum-mono":
+        return None
+    return Path(seq.images.names[index]).stem
 
 
 class SequenceWriter:

@@ -8,7 +8,6 @@ photometric calibration (vignette resampled) carried over.
 
 from __future__ import annotations
 
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,8 +17,9 @@ import numpy as np
 from srvo._srvo import Camera
 from srvo.data.camera_file import CameraCalibration
 from srvo.data.degrade import plan_resize
+from srvo.data.layouts import copy_groundtruth
 from srvo.data.photometric import PhotometricCalibration
-from srvo.data.sequence import Sequence, SequenceWriter
+from srvo.data.sequence import Sequence, SequenceWriter, source_frame_name
 from srvo.outputs import check_output
 from srvo.sr.infer import SuperResolver
 
@@ -60,7 +60,7 @@ def _calibration(cal: CameraCalibration, width: int, height: int) -> CameraCalib
 
 
 def super_resolve_sequence(
-    source: str | Path,
+    source: str | Path | Sequence,
     out: str | Path,
     *,
     method: str = "paper",
@@ -72,8 +72,9 @@ def super_resolve_sequence(
 ) -> SrSummary:
     """Writes ``source`` super-resolved to ``size`` as a new sequence ``out``.
 
-    The folder appears complete or not at all (see :mod:`srvo.outputs`); frame names and ids
-    are the source's.
+    ``source`` is a TUM monoVO folder or an open sequence of any layout
+    (:func:`srvo.data.open_sequence`). The folder appears complete or not at all (see
+    :mod:`srvo.outputs`); frame ids (and a TUM monoVO source's frame names) are the source's.
 
     Raises:
         FileNotFoundError: ``source`` or the model is missing.
@@ -81,9 +82,10 @@ def super_resolve_sequence(
         UnsafeOutputError: ``out`` is, contains or is inside ``source``, or is not srvo's.
         ValueError: Bad method, model or sizes.
     """
-    check_output(out, inputs=[source], overwrite=overwrite)  # before reading anything
+    source_root = source.root if isinstance(source, Sequence) else Path(source)
+    check_output(out, inputs=[source_root], overwrite=overwrite)  # before reading anything
     resolver = SuperResolver(method, size=size, model=model, threads=threads, spinning=spinning)
-    seq = Sequence(source)
+    seq = source if isinstance(source, Sequence) else Sequence(source)
     try:
         cam = seq.calibration.camera
         plan = plan_resize(cam.width, cam.height, *size, "stretch")
@@ -111,11 +113,9 @@ def super_resolve_sequence(
                     float(seq.timestamps_secs[i]),
                     exposure_ms=None if exposures is None else float(exposures[i]),
                     frame_id=int(seq.times.ids[i]),
-                    name=Path(seq.images.names[i]).stem,
+                    name=source_frame_name(seq, i),
                 )
-            for name in ("groundtruth.txt", "groundtruthSync.txt"):
-                if (seq.root / name).exists():
-                    shutil.copyfile(seq.root / name, writer.path(name))
+            copy_groundtruth(seq, writer.staging)
         n = len(seq)
     finally:
         seq.close()
