@@ -265,7 +265,7 @@ CLI_CASES = [
         "camera-missing",
         _DEGRADE,
         1,
-        r"camera file not found: .*camera.txt",
+        r"seq: not a known sequence layout: expected TUM monoVO \(times.txt, camera.txt",
         lambda t: (t / "seq" / "camera.txt").unlink(),
     ),
     _cli(
