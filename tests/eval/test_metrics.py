@@ -27,7 +27,7 @@ from srvo.eval import (
 from srvo.eval.align import quaternions_xyzw_from_rotation_matrices
 from srvo.eval.trajectory import rotation_matrices_from_quaternions_xyzw
 
-# Rows 1-2 of shared/data/trajectories/README.md (evo 1.38.1, evo_ape tum GT EST -as / -a).
+# Rows 1-2 of tests/eval/fixtures/trajectories/README.md (evo 1.38.1, evo_ape tum GT EST -as / -a).
 REFERENCE_ROWS = [
     pytest.param(
         "freiburg1_xyz-groundtruth.txt",
@@ -78,8 +78,8 @@ REFERENCE_ROWS = [
 def test_reference_numbers(
     trajectory_dir: Path, gt_name: str, est_name: str, expected: dict[str, Any]
 ) -> None:
-    gt = read_tum(trajectory_dir / gt_name)
-    est = read_tum(trajectory_dir / est_name)
+    gt = read_tum(trajectory_dir / gt_name, duplicate_timestamps="first")
+    est = read_tum(trajectory_dir / est_name, duplicate_timestamps="first")
     sim3 = ate(gt, est, align_method="sim3")
     se3 = ate(gt, est, align_method="se3")
     paper = ate(gt, est, align_method="paper")
@@ -175,8 +175,8 @@ def test_rpe_matches_evo(
 def test_rpe_on_reference_matches_evo(trajectory_dir: Path) -> None:
     sync = pytest.importorskip("evo.core.sync")
     metrics = pytest.importorskip("evo.core.metrics")
-    gt = read_tum(trajectory_dir / "freiburg1_xyz-groundtruth.txt")
-    est = read_tum(trajectory_dir / "freiburg1_xyz-ORB_kf_mono.txt")
+    gt = read_tum(trajectory_dir / "freiburg1_xyz-groundtruth.txt", duplicate_timestamps="first")
+    est = read_tum(trajectory_dir / "freiburg1_xyz-ORB_kf_mono.txt", duplicate_timestamps="first")
     ref_e, est_e = sync.associate_trajectories(_to_evo(gt), _to_evo(est))
     est_e.align(ref_e, correct_scale=True)
     trans = metrics.RPE(metrics.PoseRelation.translation_part)

@@ -198,7 +198,7 @@ impl Camera {
                         .map_or([f64::NAN; 2], |uv| [uv.x, uv.y])
                 })
                 .collect()
-        });
+        })?;
         array_2d(py, out, view.nrows(), 2)
     }
 
@@ -218,7 +218,7 @@ impl Camera {
                     [uv.x, uv.y]
                 })
                 .collect()
-        });
+        })?;
         array_2d(py, out, view.nrows(), 2)
     }
 
@@ -238,7 +238,7 @@ impl Camera {
                         .map_or([f64::NAN; 2], |xy| [xy.x, xy.y])
                 })
                 .collect()
-        });
+        })?;
         array_2d(py, out, view.nrows(), 2)
     }
 

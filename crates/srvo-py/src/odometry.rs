@@ -223,7 +223,7 @@ impl Odometry {
             buffer.extend_from_slice(s);
         }
         let system = &mut self.system;
-        let result = run_detached(py, || system.track(&buffer, timestamp, exposure));
+        let result = run_detached(py, || system.track(&buffer, timestamp, exposure))?;
         self.scratch = buffer;
         Ok(OdometryResult {
             inner: to_py(result)?,

@@ -22,6 +22,7 @@ pub mod geometry;
 pub mod image;
 pub mod init;
 pub mod keyframe;
+pub mod limits;
 pub mod odometry_config;
 pub mod points;
 pub mod pyramid;

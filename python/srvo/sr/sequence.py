@@ -19,7 +19,8 @@ from srvo.data.camera_file import CameraCalibration
 from srvo.data.degrade import plan_resize
 from srvo.data.layouts import copy_groundtruth
 from srvo.data.photometric import PhotometricCalibration
-from srvo.data.sequence import Sequence, SequenceWriter
+from srvo.data.sequence import Sequence, SequenceWriter, source_frame_name
+from srvo.outputs import check_output
 from srvo.sr.infer import SuperResolver
 
 __all__ = ["SrSummary", "super_resolve_sequence"]
@@ -74,13 +75,17 @@ def super_resolve_sequence(
     """Writes ``source`` super-resolved to ``size`` as a new sequence ``out``.
 
     ``source`` is a TUM monoVO folder or an open sequence of any layout
-    (:func:`srvo.data.open_sequence`).
+    (:func:`srvo.data.open_sequence`). The folder appears complete or not at all (see
+    :mod:`srvo.outputs`); frame ids (and a TUM monoVO source's frame names) are the source's.
 
     Raises:
         FileNotFoundError: ``source`` or the model is missing.
-        FileExistsError: ``out`` exists and ``overwrite`` is false.
+        OutputExistsError: ``out`` exists and ``overwrite`` is false.
+        UnsafeOutputError: ``out`` is, contains or is inside ``source``, or is not srvo's.
         ValueError: Bad method, model or sizes.
     """
+    source_root = source.root if isinstance(source, Sequence) else Path(source)
+    check_output(out, inputs=[source_root], overwrite=overwrite)  # before reading anything
     resolver = SuperResolver(
         method,
         size=size,
@@ -102,7 +107,11 @@ def super_resolve_sequence(
         exposures = seq.exposures_ms
         spent = 0.0
         with SequenceWriter(
-            out, _calibration(seq.calibration, *size), photometric=photometric, overwrite=overwrite
+            out,
+            _calibration(seq.calibration, *size),
+            photometric=photometric,
+            overwrite=overwrite,
+            inputs=[seq.root] + ([Path(model)] if model is not None else []),
         ) as writer:
             for i in range(len(seq)):
                 frame = seq.frame(i)
@@ -113,8 +122,10 @@ def super_resolve_sequence(
                     image,
                     float(seq.timestamps_secs[i]),
                     exposure_ms=None if exposures is None else float(exposures[i]),
+                    frame_id=int(seq.times.ids[i]),
+                    name=source_frame_name(seq, i),
                 )
-        copy_groundtruth(seq, out)
+            copy_groundtruth(seq, writer.staging)
         n = len(seq)
     finally:
         seq.close()

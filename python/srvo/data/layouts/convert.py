@@ -64,7 +64,9 @@ def convert_sequence(
     # Rectified frames no longer match a raw-size vignette, so only raw copies keep it.
     photometric = None if rectify else seq.photometric
     exposures = seq.exposures_ms
-    with SequenceWriter(out, calibration, photometric=photometric, overwrite=overwrite) as writer:
+    with SequenceWriter(
+        out, calibration, photometric=photometric, overwrite=overwrite, inputs=[seq.root]
+    ) as writer:
         for i in range(len(seq)):
             frame = seq.frame(i)
             if rectify:
@@ -72,7 +74,7 @@ def convert_sequence(
                 frame = np.clip(np.rint(rectified), 0, 255).astype(np.uint8)
             exposure = None if exposures is None else float(exposures[i])
             writer.add(frame, float(seq.timestamps_secs[i]), exposure_ms=exposure)
-    copy_groundtruth(seq, out)
+        copy_groundtruth(seq, writer.staging)  # inside the atomic output
     gt = seq.groundtruth
     return ConvertSummary(
         Path(out),
