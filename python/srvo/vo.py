@@ -9,12 +9,8 @@ written atomically (a temporary sibling renamed into place).
 from __future__ import annotations
 
 import json
-import os
 import sys
-import tempfile
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -59,34 +55,17 @@ def trajectory_from_matrices(timestamps: NDArray[np.float64], poses: NDArray[np.
     return trajectory_from_poses(timestamps, poses)
 
 
-@contextmanager
-def _atomic(path: Path) -> Iterator[Path]:
-    """Yields a temporary sibling of ``path``; renames it into place when the block succeeds."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        yield Path(tmp)
-        Path(tmp).replace(path)
-    finally:
-        if Path(tmp).exists():
-            Path(tmp).unlink()
-
-
 def write_ply(path: str | Path, points: NDArray[np.float32]) -> None:
     """Writes ``(N, 3)`` points as an ASCII PLY point cloud (atomically)."""
+    from srvo.outputs import atomic_write_text
+
     pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
-    with _atomic(Path(path)) as tmp, tmp.open("w") as f:
-        f.write(f"ply\nformat ascii 1.0\nelement vertex {len(pts)}\n")
-        f.write("property float x\nproperty float y\nproperty float z\nend_header\n")
-        np.savetxt(f, pts, fmt="%.6f")
-
-
-def _write_tum(path: Path, trajectory: Any) -> None:
-    from srvo.eval import write_tum
-
-    with _atomic(path) as tmp:
-        write_tum(tmp, trajectory)
+    header = (
+        f"ply\nformat ascii 1.0\nelement vertex {len(pts)}\n"
+        "property float x\nproperty float y\nproperty float z\nend_header\n"
+    )
+    body = "".join(f"{x:.6f} {y:.6f} {z:.6f}\n" for x, y, z in pts)
+    atomic_write_text(path, header + body)
 
 
 def run_odometry(
@@ -225,15 +204,17 @@ def add_vo_subcommand(sub: Any) -> None:
 
 
 def _run_vo(args: Any) -> int:
+    from srvo.eval import write_tum
+
     run = run_odometry(
         args.sequence,
         preset=args.preset,
         max_frames=args.max_frames,
         progress=not args.json and sys.stderr.isatty(),
     )
-    _write_tum(args.out, run.trajectory)
+    write_tum(args.out, run.trajectory)
     if args.keyframes_out is not None:
-        _write_tum(args.keyframes_out, run.keyframes)
+        write_tum(args.keyframes_out, run.keyframes)
     if args.points_out is not None:
         write_ply(args.points_out, run.points)
     s = run.summary

@@ -604,14 +604,7 @@ impl System {
             force_accept: false,
         };
         {
-            let frames: Vec<ProblemFrame<'_>> = self
-                .window
-                .iter()
-                .map(|k| ProblemFrame {
-                    level: &k.pyramid.levels()[0],
-                    exposure: k.exposure,
-                })
-                .collect();
+            let frames = problem_frames(&self.window);
             optimize(
                 &ids,
                 &frames,
@@ -739,14 +732,7 @@ impl System {
         }
         let ids = self.window_ids();
         let states = self.window_states();
-        let frames: Vec<ProblemFrame<'_>> = self
-            .window
-            .iter()
-            .map(|k| ProblemFrame {
-                level: &k.pyramid.levels()[0],
-                exposure: k.exposure,
-            })
-            .collect();
+        let frames = problem_frames(&self.window);
         let mut reduced = Reduced::default();
         linearize_window(
             &ids,
@@ -877,14 +863,7 @@ impl System {
         }
         let ids = self.window_ids();
         let states = self.window_states();
-        let frames: Vec<ProblemFrame<'_>> = self
-            .window
-            .iter()
-            .map(|k| ProblemFrame {
-                level: &k.pyramid.levels()[0],
-                exposure: k.exposure,
-            })
-            .collect();
+        let frames = problem_frames(&self.window);
         let models = PairModels::new(&frames, &states);
         let min_q = self.config.min_trace_quality;
         let max_i = self.config.max_activation_interval;
@@ -1117,4 +1096,15 @@ impl System {
     pub fn is_initialized(&self) -> bool {
         self.initialized
     }
+}
+
+/// The window's keyframes as the optimiser sees them: level-0 image and exposure.
+fn problem_frames(window: &[Keyframe]) -> Vec<ProblemFrame<'_>> {
+    window
+        .iter()
+        .map(|k| ProblemFrame {
+            level: &k.pyramid.levels()[0],
+            exposure: k.exposure,
+        })
+        .collect()
 }

@@ -321,12 +321,14 @@ def write_tum(path: str | Path, trajectory: Trajectory) -> None:
     space, quaternions ``qx qy qz qw``.
 
     Args:
-        path: Output file (overwritten).
+        path: Output file (replaced atomically: a temporary sibling renamed into place).
         trajectory: The poses to write.
     """
+    from srvo.outputs import atomic_write_text
+
     values = np.column_stack(
         (trajectory.timestamps_secs, trajectory.positions, trajectory.quaternions_xyzw)
     )
     lines = [TUM_HEADER]
     lines.extend(" ".join(f"{v:.9f}" for v in row) for row in values)
-    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+    atomic_write_text(path, "\n".join(lines) + "\n")
