@@ -13,7 +13,9 @@ from srvo.cli import main
 from srvo.data import Sequence, SynthConfig, synthesize
 from srvo.vo import run_odometry
 
-FRAMES = 40
+# Past 50 frames: a pose whose rotation drifts off SO(3) (the motion model's feedback) first
+# shows there, as a lost scale.
+FRAMES = 60
 
 
 @pytest.fixture(scope="module")
@@ -39,11 +41,30 @@ def test_initialises_tracks_every_frame_and_stays_accurate(run: dict[str, object
     assert all(st == "tracking" for st in statuses[first:]), statuses
     assert s["lost"] == 0
     assert s["keyframes"] >= 5
-    # Measured 0.2 mm = 0.03 % of the 0.67 m path on this render (2026-12-16); the bound
+    # Measured 0.25 mm = 0.025 % of the 1.0 m path on this render (2026-12-16); the bound
     # leaves room for machine-dependent float rounding, not for a broken system (a scale
     # that jumps between optimisations gave several percent, a diverged one tens).
     assert s["ate_percent_of_length"] < 0.3, s
     assert np.isfinite(r.trajectory.positions).all()  # type: ignore[attr-defined]
+
+
+def test_every_pose_is_rigid(room: Path) -> None:
+    # A rotation block that is not orthonormal (det ≠ 1) is a pose with a hidden scale; it grew
+    # geometrically through the motion model before poses were renormalised (det 0.99 at frame
+    # 53, 0.61 at 59 on this render).
+    seq = Sequence(room)
+    odo = Odometry(_camera(seq))
+    stamps, exposures = seq.timestamps_secs, seq.exposures_ms
+    assert exposures is not None
+    results = [
+        odo.track(seq.rectified(i), float(stamps[i]), float(exposures[i])) for i in range(FRAMES)
+    ]
+    _, _, poses = odo.trajectory()
+    _, _, keyframes = odo.keyframes()
+    for pose in [r.pose for r in results] + list(poses) + list(keyframes):
+        rotation = pose[:3, :3]
+        np.testing.assert_allclose(rotation.T @ rotation, np.eye(3), atol=1e-9)
+        assert abs(np.linalg.det(rotation) - 1.0) < 1e-9
 
 
 def test_results_are_deterministic(room: Path, run: dict[str, object]) -> None:

@@ -57,6 +57,20 @@ pub fn exp_se3(xi: &Vector6<f64>) -> Isometry3<f64> {
     Isometry3::from_parts(Translation3::from(translation), rotation)
 }
 
+/// `pose` with its rotation quaternion scaled back to unit norm.
+///
+/// nalgebra's `UnitQuaternion` products and inverses do not renormalise, and the inverse is
+/// the conjugate, so a norm error `ε` survives `q · q⁻¹` as `2ε`. A pose fed back through a
+/// motion model (`motion = T_k · T_{k−1}⁻¹`, next guess `motion · T_k`) multiplies its error by
+/// about 2.4 per frame: measured on a 640×480 render, `det R` of the output poses fell to 0.99
+/// by frame 53 and 0.61 by frame 59, which read as a 25 % scale loss and then a collapse.
+/// Every pose that is composed and kept goes through this.
+#[must_use]
+pub fn renormalized(mut pose: Isometry3<f64>) -> Isometry3<f64> {
+    pose.rotation.renormalize();
+    pose
+}
+
 /// The SE(3) logarithm `[ρ; ω]` of `pose` (rotation angle in `[0, π]`).
 #[must_use]
 pub fn log_se3(pose: &Isometry3<f64>) -> Vector6<f64> {
@@ -185,6 +199,30 @@ mod tests {
                 prop_assert!((fd - j.column(k)).norm() < 1e-4 * (1.0 + fd.norm()), "column {k}: {fd:?} vs {:?}", j.column(k));
             }
         }
+    }
+
+    #[test]
+    fn renormalized_restores_a_unit_rotation() {
+        let truth = exp_se3(&Vector6::new(0.1, 0.2, 0.3, 0.3, -0.2, 0.1));
+        // A drifted quaternion, as repeated products leave one.
+        let mut drifted = truth;
+        drifted.rotation = UnitQuaternion::new_unchecked(truth.rotation.into_inner() * 1.01);
+        assert!(
+            (drifted
+                .to_homogeneous()
+                .fixed_view::<3, 3>(0, 0)
+                .determinant()
+                - 1.0)
+                .abs()
+                > 0.05
+        );
+        let fixed = renormalized(drifted);
+        assert!((fixed.rotation.into_inner().norm() - 1.0).abs() < 1e-15);
+        assert_relative_eq!(
+            fixed.to_homogeneous(),
+            truth.to_homogeneous(),
+            epsilon = 1e-14
+        );
     }
 
     #[test]

@@ -20,6 +20,7 @@ use crate::camera::Pinhole;
 use crate::depth::{trace, TraceGeometry, TraceParams};
 use crate::error::{Result, VoError};
 use crate::frame::{FrameRecord, FrameState, FrameStatus, Keyframe, KeyframeId};
+use crate::geometry::renormalized;
 use crate::init::{InitProgress, Initializer};
 use crate::keyframe::{frames_to_marginalize, keyframe_decision, WindowFrameInfo};
 use crate::odometry_config::OdometryConfig;
@@ -467,15 +468,15 @@ impl System {
         let kf_exposure = kf.exposure;
         let kf_id = kf.id;
         let rmse = result.rmse_per_level.first().copied().unwrap_or(f64::NAN);
-        let frame_from_kf = result.target_from_reference;
-        let cam_from_world = frame_from_kf * kf_state.cam_from_world;
+        let frame_from_kf = renormalized(result.target_from_reference);
+        let cam_from_world = renormalized(frame_from_kf * kf_state.cam_from_world);
         // Absolute affine brightness of this frame.
         let a_th = result.affine.a.exp() * exposure / kf_exposure;
         let affine = AffineBrightness {
             a: kf_state.affine.a + result.affine.a,
             b: result.affine.b + a_th * kf_state.affine.b,
         };
-        self.last_motion = frame_from_kf * self.last_frame_from_kf.inverse();
+        self.last_motion = renormalized(frame_from_kf * self.last_frame_from_kf.inverse());
         self.last_frame_from_kf = frame_from_kf;
         self.last_affine = result.affine;
         self.last_world_from_cam = cam_from_world.inverse();

@@ -46,7 +46,7 @@ use crate::camera::Pinhole;
 use crate::coarse::{CoarsePoints, CoarseSamples};
 use crate::config::{TrackerConfig, MAX_PYRAMID_LEVELS};
 use crate::error::{Result, VoError};
-use crate::geometry::{exp_se3, scale_pose};
+use crate::geometry::{exp_se3, renormalized, scale_pose};
 use crate::pyramid::{Pyramid, GRAD_SQUARED};
 use crate::residual::Energy;
 use crate::residual::{AffineBrightness, Matrix8, ResidualParams, Vector8, WarpModel};
@@ -376,12 +376,12 @@ pub fn motion_hypotheses(
     last_from_reference: &Isometry3<f64>,
     last_from_previous: &Isometry3<f64>,
 ) -> Vec<Isometry3<f64>> {
-    let constant = last_from_previous * last_from_reference;
+    let constant = renormalized(last_from_previous * last_from_reference);
     let mut out = vec![
         constant,
-        last_from_previous * last_from_previous * last_from_reference,
-        scale_pose(last_from_previous, 0.5) * last_from_reference,
-        *last_from_reference,
+        renormalized(last_from_previous * last_from_previous * last_from_reference),
+        renormalized(scale_pose(last_from_previous, 0.5) * last_from_reference),
+        renormalized(*last_from_reference),
         Isometry3::identity(),
     ];
     for i in -1i32..=1 {
@@ -396,7 +396,7 @@ pub fn motion_hypotheses(
                     Translation3::identity(),
                     UnitQuaternion::from_scaled_axis(omega),
                 );
-                out.push(rotation * constant);
+                out.push(renormalized(rotation * constant));
             }
         }
     }
@@ -788,7 +788,7 @@ impl Tracker {
                     }
                     let xi = Vector6::from_fn(|r, _| step[r]);
                     let candidate = State {
-                        pose: exp_se3(&xi) * state.pose,
+                        pose: renormalized(exp_se3(&xi) * state.pose),
                         a: state.a + step[6],
                         b: state.b + step[7],
                     };

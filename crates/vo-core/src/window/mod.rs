@@ -21,7 +21,7 @@ pub mod schur;
 use nalgebra::{DMatrix, DVector, Vector6};
 
 use crate::frame::FrameState;
-use crate::geometry::exp_se3;
+use crate::geometry::{exp_se3, renormalized};
 use crate::points::{ActivePoint, ResidualState};
 pub use marginalize::{MarginalPrior, FRAME_DOF};
 use schur::{idepth_step, linearize_window, solve_damped, window_index, PairModels};
@@ -201,7 +201,7 @@ fn apply_step(
     for (i, s) in states.iter_mut().enumerate() {
         let o = i * FRAME_DOF;
         let xi = Vector6::from_fn(|r, _| dx[o + r]);
-        s.cam_from_world = exp_se3(&xi) * s.cam_from_world;
+        s.cam_from_world = renormalized(exp_se3(&xi) * s.cam_from_world);
         s.affine.a += dx[o + 6];
         s.affine.b += dx[o + 7];
     }
