@@ -3,7 +3,7 @@
 Run: ``python bench/bench_vo.py SUITE_ROOT`` after ``make setup``. ``SUITE_ROOT`` is built
 (``srvo suite ideal|paper``) when missing; ``--frames N`` shortens every sequence (the issue's
 targets are for 300). Per run: frames tracked, keyframes, Sim(3) ATE (mm and % of the path
-length), RPE (1 frame), fps (wall clock, tracking and mapping) and the peak RSS of the run,
+length), RPE (1 frame, after the Sim(3) alignment: a monocular scale is arbitrary), fps (wall clock, tracking and mapping) and the peak RSS of the run,
 measured in a child process so that runs do not share memory.
 """
 
@@ -29,7 +29,9 @@ s = dict(run.summary)
 gt = Sequence(sys.argv[1]).groundtruth
 if gt is not None and len(run.trajectory) > 2:
     try:
-        s["rpe_trans_m"] = float(rpe(gt, run.trajectory, delta_frames=1).trans.rmse)
+        s["rpe_trans_m"] = float(
+            rpe(gt, run.trajectory, delta_frames=1, align_method="sim3").trans.rmse
+        )
     except Exception as error:  # reported, not hidden
         s["rpe_error"] = str(error)
 s["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

@@ -48,6 +48,22 @@ def test_initialises_tracks_every_frame_and_stays_accurate(run: dict[str, object
     assert np.isfinite(r.trajectory.positions).all()  # type: ignore[attr-defined]
 
 
+def test_a_forward_corridor_initialises_into_the_right_basin(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    # Continued frame by frame from a tiny baseline, the two-view initialisation of this
+    # forward-moving corridor settled on a yaw + sideways solution (5° of false rotation at
+    # hand-over, 0.8° per frame after, ATE 8 % of the path); the fresh start from rest at the
+    # check finds the true one (0.004°).
+    root = tmp_path_factory.mktemp("vo") / "corridor"
+    synthesize(root, SynthConfig(frames=20, width=640, height=480, scene="corridor", seed=3))
+    r = run_odometry(root)
+    s = r.summary
+    assert s["lost"] == 0
+    assert s["tracked"] >= 10, s
+    assert s["ate_percent_of_length"] < 0.3, s
+
+
 def test_every_pose_is_rigid(room: Path) -> None:
     # A rotation block that is not orthonormal (det ≠ 1) is a pose with a hidden scale; it grew
     # geometrically through the motion model before poses were renormalised (det 0.99 at frame

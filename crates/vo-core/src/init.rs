@@ -28,9 +28,14 @@ use crate::window::{optimize, BaParams, MarginalPrior, ProblemFrame, Reduced, FR
 const ITERATIONS_PER_LEVEL: [usize; 6] = [5, 5, 10, 30, 50, 50];
 /// Prior weight holding the first frame (pose and affine) in place.
 const FIRST_FRAME_PRIOR: f64 = 1e10;
-/// Weak inverse-depth prior after the snap, so that a point without texture along its
-/// epipolar line stays finite.
-const WEAK_IDEPTH_PRIOR: f64 = 1.0;
+/// After the snap each inverse depth is coupled to `0.2 d + 0.8 · median(neighbours)` with this
+/// weight (DSO's `couplingWeight`): a point without texture along its epipolar line stays
+/// finite, and the depths stay spatially coherent, so the two-view problem cannot settle in a
+/// bent map (measured: a forward-moving corridor render initialised into a yaw + sideways
+/// solution, 0.8° per frame of false rotation, with a global-mean prior instead).
+const COUPLING_WEIGHT: f64 = 1.0;
+/// Neighbours of each point in the coupling (DSO: 10, from a k-d tree).
+const COUPLING_NEIGHBOURS: usize = 10;
 /// Points whose inverse-depth Hessian exceeds this count as constrained.
 const CONSTRAINED_IDEPTH_HESSIAN: f64 = 100.0;
 /// Fewest constrained points, as a fraction, for the result to be accepted.
@@ -72,6 +77,8 @@ pub struct Initializer {
     levels: Vec<Vec<ActivePoint>>,
     block_factors: Vec<u8>,
     present: Vec<Vec<bool>>,
+    /// The [`COUPLING_NEIGHBOURS`] nearest points (level-0 pixels) of each point.
+    neighbours: Vec<Vec<u32>>,
     state: FrameState,
     snapped: bool,
     frames: usize,
@@ -138,12 +145,14 @@ impl Initializer {
             }
             id += 1;
         }
+        let neighbours = nearest_neighbours(&levels[0], COUPLING_NEIGHBOURS);
         Self {
             first,
             first_exposure,
             levels,
             block_factors,
             present,
+            neighbours,
             state: FrameState {
                 cam_from_world: Isometry3::identity(),
                 affine: AffineBrightness::default(),
@@ -190,15 +199,53 @@ impl Initializer {
         pts.iter().map(|p| p.idepth).sum::<f64>() / n
     }
 
-    /// Adds a frame and optimises it against the first.
-    #[allow(clippy::too_many_lines)]
-    pub fn add_frame(
-        &mut self,
-        frame: &Pyramid,
-        exposure: f64,
-        config: &OdometryConfig,
-    ) -> InitProgress {
-        self.frames += 1;
+    /// Sets every point's inverse-depth prior to `0.2 d + 0.8 · median of its neighbours`
+    /// (DSO's `iR`), weight [`COUPLING_WEIGHT`].
+    fn couple_to_neighbours(&mut self) {
+        let depths: Vec<f64> = self.levels[0].iter().map(|p| p.idepth).collect();
+        let mut buf = Vec::with_capacity(COUPLING_NEIGHBOURS);
+        let targets: Vec<f64> = self
+            .neighbours
+            .iter()
+            .zip(&depths)
+            .map(|(nb, &d)| {
+                buf.clear();
+                buf.extend(nb.iter().map(|&j| depths[j as usize]));
+                if buf.is_empty() {
+                    return d;
+                }
+                buf.sort_unstable_by(f64::total_cmp);
+                0.2 * d + 0.8 * buf[buf.len() / 2]
+            })
+            .collect();
+        for lvl in &mut self.levels {
+            for (p, &m) in lvl.iter_mut().zip(&targets) {
+                p.idepth_prior = COUPLING_WEIGHT;
+                p.idepth_prior_mean = m;
+            }
+        }
+    }
+
+    /// This try's points back at rest (inverse depth 1, identity pose), already snapped.
+    fn restarted(&self) -> Self {
+        let mut fresh = self.clone();
+        fresh.state = FrameState {
+            cam_from_world: Isometry3::identity(),
+            affine: self.state.affine,
+        };
+        for lvl in &mut fresh.levels {
+            for p in lvl {
+                p.idepth = 1.0;
+                p.idepth_prior = COUPLING_WEIGHT;
+                p.idepth_prior_mean = 1.0;
+            }
+        }
+        fresh
+    }
+
+    /// Optimises this frame's pose and the inverse depths against the first frame, coarse to
+    /// fine from the current state; returns the finest level's RMSE.
+    fn solve(&mut self, frame: &Pyramid, exposure: f64, config: &OdometryConfig) -> f64 {
         let n_levels = self.first.num_levels().min(frame.num_levels());
         let n_points = self.num_points();
         let first_state = FrameState {
@@ -278,27 +325,52 @@ impl Initializer {
                 rmse = (2.0 * (self.scratch.energy.max(0.0)) / terms).sqrt();
             }
         }
+        rmse
+    }
+
+    /// Adds a frame and optimises it against the first.
+    #[allow(clippy::too_many_lines)]
+    pub fn add_frame(
+        &mut self,
+        frame: &Pyramid,
+        exposure: f64,
+        config: &OdometryConfig,
+    ) -> InitProgress {
+        self.frames += 1;
+        let rmse = self.solve(frame, exposure, config);
         self.last_rmse = rmse;
         let mean = self.mean_idepth();
         let t = self.state.cam_from_world.translation.vector.norm() * mean;
         if !self.snapped {
             if t > config.init_snap_translation {
                 self.snapped = true;
-                for lvl in &mut self.levels {
-                    for p in lvl {
-                        p.idepth_prior = WEAK_IDEPTH_PRIOR;
-                        p.idepth_prior_mean = mean;
-                    }
-                }
+                self.couple_to_neighbours();
             } else if self.frames >= config.init_max_frames {
                 return InitProgress::Failed;
             }
             return InitProgress::Collecting;
         }
+        self.couple_to_neighbours();
         self.frames_since_snap += 1;
         if self.frames_since_snap < config.init_frames_after_snap {
             return InitProgress::Collecting;
         }
+        // The solution so far was continued frame by frame from a tiny first baseline, where
+        // a rotation and a sideways translation explain the flow almost equally well; with the
+        // full baseline now, a fresh start from rest can find the other basin. Keep the better.
+        let mut rmse = rmse;
+        let mut fresh = self.restarted();
+        let mut fresh_rmse = fresh.solve(frame, exposure, config);
+        fresh.couple_to_neighbours();
+        fresh_rmse = fresh_rmse.min(fresh.solve(frame, exposure, config));
+        if fresh_rmse < rmse {
+            fresh.couple_to_neighbours();
+            *self = fresh;
+            rmse = fresh_rmse;
+            self.last_rmse = rmse;
+        }
+        let n_points = self.num_points();
+        let t = self.state.cam_from_world.translation.vector.norm() * self.mean_idepth();
         // Check the result.
         let constrained = self.levels[0]
             .iter()
@@ -351,5 +423,141 @@ impl Initializer {
             last_affine: self.state.affine,
             rmse: self.last_rmse,
         }
+    }
+}
+
+/// The `k` nearest other points of each point by level-0 pixel distance (ties by index), by a
+/// uniform grid search: exact, and `O(N k)` for the spread-out selections the initialiser uses.
+fn nearest_neighbours(points: &[ActivePoint], k: usize) -> Vec<Vec<u32>> {
+    let n = points.len();
+    if n < 2 || k == 0 {
+        return vec![Vec::new(); n];
+    }
+    let (mut max_u, mut max_v) = (0.0f32, 0.0f32);
+    for p in points {
+        max_u = max_u.max(p.patch.u);
+        max_v = max_v.max(p.patch.v);
+    }
+    // About k points per cell.
+    #[allow(clippy::cast_precision_loss)]
+    let cell = ((max_u + 1.0) * (max_v + 1.0) * k as f32 / n as f32)
+        .sqrt()
+        .max(1.0);
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let (gw, gh) = (
+        ((max_u + 1.0) / cell).ceil() as usize,
+        ((max_v + 1.0) / cell).ceil() as usize,
+    );
+    let mut grid: Vec<Vec<u32>> = vec![Vec::new(); gw * gh];
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let cell_of = |p: &ActivePoint| -> (usize, usize) {
+        (
+            ((p.patch.u / cell) as usize).min(gw - 1),
+            ((p.patch.v / cell) as usize).min(gh - 1),
+        )
+    };
+    for (i, p) in points.iter().enumerate() {
+        let (cx, cy) = cell_of(p);
+        #[allow(clippy::cast_possible_truncation)]
+        grid[cy * gw + cx].push(i as u32);
+    }
+    let mut out = Vec::with_capacity(n);
+    let mut found: Vec<(f32, u32)> = Vec::new();
+    for (i, p) in points.iter().enumerate() {
+        let (cx, cy) = cell_of(p);
+        let mut ring = 0usize;
+        loop {
+            found.clear();
+            let (x0, x1) = (cx.saturating_sub(ring), (cx + ring).min(gw - 1));
+            let (y0, y1) = (cy.saturating_sub(ring), (cy + ring).min(gh - 1));
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    for &j in &grid[y * gw + x] {
+                        if j as usize == i {
+                            continue;
+                        }
+                        let q = &points[j as usize];
+                        let d = (q.patch.u - p.patch.u).powi(2) + (q.patch.v - p.patch.v).powi(2);
+                        found.push((d, j));
+                    }
+                }
+            }
+            found.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            let whole = x0 == 0 && y0 == 0 && x1 == gw - 1 && y1 == gh - 1;
+            // Exact once the k-th distance is inside the searched square's inscribed radius.
+            #[allow(clippy::cast_precision_loss)]
+            let radius = ring as f32 * cell;
+            if whole || (found.len() >= k && found[k - 1].0 <= radius * radius) {
+                break;
+            }
+            ring += 1;
+        }
+        out.push(found.iter().take(k).map(|&(_, j)| j).collect());
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn point_at(u: f32, v: f32) -> ActivePoint {
+        ActivePoint {
+            id: 0,
+            host: 0,
+            patch: HostPatch {
+                u,
+                v,
+                colors: [0.0; crate::residual::PATTERN_SIZE],
+                weights: [1.0; crate::residual::PATTERN_SIZE],
+                gradient_hessian: [0.0; 3],
+            },
+            idepth: 1.0,
+            idepth_hessian: 0.0,
+            idepth_prior: 0.0,
+            idepth_prior_mean: 1.0,
+            residuals: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn the_grid_search_finds_the_brute_force_neighbours() {
+        // A deterministic scatter with clusters and empty regions.
+        let mut state = 12345u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            #[allow(clippy::cast_precision_loss)]
+            let x = (state >> 33) as f32 / (1u64 << 31) as f32;
+            x
+        };
+        let mut points = Vec::new();
+        for i in 0..700 {
+            let (u, v) = if i % 3 == 0 {
+                (20.0 + 10.0 * next(), 30.0 + 5.0 * next())
+            } else {
+                (640.0 * next(), 480.0 * next())
+            };
+            points.push(point_at(u, v));
+        }
+        let k = 10;
+        let fast = nearest_neighbours(&points, k);
+        for (i, p) in points.iter().enumerate() {
+            let mut all: Vec<(f32, u32)> = points
+                .iter()
+                .enumerate()
+                .filter(|&(j, _)| j != i)
+                .map(|(j, q)| {
+                    let d = (q.patch.u - p.patch.u).powi(2) + (q.patch.v - p.patch.v).powi(2);
+                    #[allow(clippy::cast_possible_truncation)]
+                    (d, j as u32)
+                })
+                .collect();
+            all.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            let brute: Vec<u32> = all.iter().take(k).map(|&(_, j)| j).collect();
+            assert_eq!(fast[i], brute, "point {i}");
+        }
+        assert!(nearest_neighbours(&points[..1], k)[0].is_empty());
     }
 }
