@@ -3,8 +3,9 @@
 Run: ``python bench/bench_vo.py SUITE_ROOT`` after ``make setup``. ``SUITE_ROOT`` is built
 (``srvo suite ideal|paper``) when missing; ``--frames N`` shortens every sequence (the issue's
 targets are for 300). Per run: frames tracked, keyframes, Sim(3) ATE (mm and % of the path
-length), RPE (1 frame, after the Sim(3) alignment: a monocular scale is arbitrary), fps (wall clock, tracking and mapping) and the peak RSS of the run,
-measured in a child process so that runs do not share memory.
+length), RPE (1 frame, after the Sim(3) alignment: a monocular scale is arbitrary), fps (wall
+clock, tracking and mapping) and the peak RSS of the run, measured in a child process so that
+runs do not share memory.
 """
 
 from __future__ import annotations
