@@ -32,7 +32,9 @@ class VoRun:
         trajectory: Camera-to-world pose of every tracked frame (a :class:`srvo.eval.Trajectory`).
         keyframes: Keyframe poses (latest estimates).
         points: ``(N, 3)`` float32 world points of the map.
-        statuses: Per input frame: ``"initializing"``, ``"tracking"`` or ``"lost"``.
+        statuses: Per input frame, at the end of the run: ``"initializing"``, ``"tracking"``
+            or ``"lost"`` (frames seen while initialising read ``"tracking"`` once they were
+            tracked against the first keyframe; ``summary["backfilled"]`` counts them).
         milliseconds: Per input frame, wall-clock time in the engine.
         summary: Counts, timings and (with ground truth) the Sim(3) ATE.
     """
@@ -129,6 +131,15 @@ def run_odometry(
         wall = time.perf_counter() - start
         if progress:
             print(file=sys.stderr)
+        # Frames seen while initialising get poses once the map exists (tracked against the
+        # first keyframe): count them as tracked, and say how many there were.
+        final = odometry.statuses()
+        backfilled = sum(
+            1
+            for a, b in zip(statuses, final, strict=True)
+            if a == "initializing" and b == "tracking"
+        )
+        statuses = final
         _, t, poses = odometry.trajectory()
         _, kt, kposes = odometry.keyframes()
         run = VoRun(
@@ -144,6 +155,7 @@ def run_odometry(
             "frames": n,
             "tracked": statuses.count("tracking"),
             "initializing": statuses.count("initializing"),
+            "backfilled": backfilled,
             "lost": statuses.count("lost"),
             "keyframes": keyframes,
             "points": len(run.points),

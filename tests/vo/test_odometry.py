@@ -34,11 +34,13 @@ def run(room: Path) -> dict[str, object]:
 def test_initialises_tracks_every_frame_and_stays_accurate(run: dict[str, object]) -> None:
     r = run["run"]
     s = r.summary  # type: ignore[attr-defined]
-    # The initialiser needs a few frames of parallax; every frame after it is tracked.
+    # The initialiser needs a few frames of parallax; every frame after it is tracked, and
+    # the frames it saw get their poses once the map exists (tracked against the first
+    # keyframe), so every frame ends with a pose.
     statuses = r.statuses  # type: ignore[attr-defined]
-    first = statuses.index("tracking")
-    assert first <= 15, statuses
-    assert all(st == "tracking" for st in statuses[first:]), statuses
+    assert 1 <= s["backfilled"] <= 15, s
+    assert all(st == "tracking" for st in statuses), statuses
+    assert len(r.trajectory) == FRAMES  # type: ignore[attr-defined]
     assert s["lost"] == 0
     assert s["keyframes"] >= 5
     # Measured 0.25 mm = 0.025 % of the 1.0 m path on this render (2026-12-16); the bound

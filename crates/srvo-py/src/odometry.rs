@@ -250,6 +250,18 @@ impl Odometry {
         ))
     }
 
+    /// Every frame's status now, in order since the last reset: `"initializing"`,
+    /// `"tracking"` or `"lost"`. A frame seen while initialising reads `"tracking"` here once
+    /// the map exists and it was tracked against the first keyframe (its `track` result said
+    /// `"initializing"`).
+    fn statuses(&self) -> Vec<&'static str> {
+        self.system
+            .frames()
+            .iter()
+            .map(|f| f.status.name())
+            .collect()
+    }
+
     /// Keyframes: `(indices (K,) int64, timestamps (K,) float64, poses (K, 4, 4))`.
     fn keyframes<'py>(
         &self,

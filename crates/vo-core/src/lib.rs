@@ -12,6 +12,7 @@
 //! `[-0.5, w - 0.5] × [-0.5, h - 0.5]`.
 #![deny(missing_docs)]
 
+pub mod backlog;
 pub mod camera;
 pub mod coarse;
 pub mod config;

@@ -16,6 +16,7 @@ use std::time::Instant;
 
 use nalgebra::{Isometry3, Point2, Vector3};
 
+use crate::backlog::InitBacklog;
 use crate::camera::Pinhole;
 use crate::depth::{trace, TraceGeometry, TraceParams};
 use crate::error::{Result, VoError};
@@ -39,6 +40,8 @@ const INITIAL_ACTIVATION_DISTANCE: f64 = 6.0;
 const GAUGE_PRIOR: f64 = 1e10;
 /// Gauss–Newton iterations of a point being activated.
 const ACTIVATION_ITERATIONS: usize = 3;
+/// Frames of the initialisation kept for their poses (640×480: 0.6 MB each).
+const INIT_BACKLOG_FRAMES: usize = 30;
 
 /// What [`System::track`] returns for a frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -106,6 +109,7 @@ pub struct System {
     exposures_known: Option<bool>,
     index_offset: usize,
     init_first_time: (f64, f64),
+    backlog: InitBacklog,
     scratch: Reduced,
 }
 
@@ -157,6 +161,7 @@ impl System {
             exposures_known: None,
             index_offset: 0,
             init_first_time: (0.0, 1.0),
+            backlog: InitBacklog::new(INIT_BACKLOG_FRAMES),
             scratch: Reduced::default(),
         })
     }
@@ -200,6 +205,7 @@ impl System {
         self.last_affine = AffineBrightness::default();
         self.last_rmse = None;
         self.frames_since_keyframe = 0;
+        self.backlog.clear();
     }
 
     /// Processes a rectified `f32` frame (0–255 units, row-major, the camera's size).
@@ -245,7 +251,14 @@ impl System {
         let mut result = if self.initialized {
             self.track_initialized(pyramid, index, timestamp, exposure)
         } else {
-            self.initialize(pyramid, index, timestamp, exposure)
+            self.backlog.push(index, exposure, image);
+            let r = self.initialize(pyramid, index, timestamp, exposure);
+            if self.initialized {
+                self.backfill_initialization(index);
+            } else if r.status == FrameStatus::Lost {
+                self.backlog.clear();
+            }
+            r
         };
         result.milliseconds = start.elapsed().as_secs_f64() * 1e3;
         result.active_points = self.active.len();
@@ -324,6 +337,86 @@ impl System {
         self.init = Some(init);
         self.init_first_index = index;
         self.init_first_time = (timestamp, exposure);
+    }
+
+    /// Gives the frames seen while initialising their poses, each tracked against the first
+    /// keyframe's map (see [`crate::backlog`]); the frames after it in order, then those
+    /// before it (from failed tries) backwards, each chain from the last one's motion and
+    /// stopped at the first frame that does not track. Such a frame stays `Initializing`.
+    fn backfill_initialization(&mut self, handover_index: usize) {
+        let pending = self.backlog.take();
+        let Some(kf0) = self.window.first() else {
+            return;
+        };
+        let (kf0_id, kf0_index, kf0_state, kf0_exposure) =
+            (kf0.id, kf0.frame_index, kf0.state, kf0.exposure);
+        let (pts, depths): (Vec<[f64; 2]>, Vec<f64>) = self
+            .active
+            .iter()
+            .filter(|p| p.host == kf0_id && p.idepth.is_finite() && p.idepth > 0.0)
+            .map(|p| ([f64::from(p.patch.u), f64::from(p.patch.v)], p.idepth))
+            .unzip();
+        let reference = TrackingReference::new(&kf0.pyramid, &pts, &depths);
+        self.set_backfilled(kf0_index, kf0_id, Isometry3::identity(), &kf0_state);
+        let Ok(reference) = reference else {
+            return;
+        };
+        let after = pending
+            .iter()
+            .filter(|f| f.index > kf0_index && f.index < handover_index);
+        let before = pending.iter().rev().filter(|f| f.index < kf0_index);
+        let chains: [Vec<&crate::backlog::PendingFrame>; 2] = [after.collect(), before.collect()];
+        for chain in chains {
+            let mut last = Isometry3::identity();
+            let mut motion = Isometry3::identity();
+            for f in chain {
+                let Ok(pyramid) = Pyramid::from_f32(&self.camera, &f.image()) else {
+                    break;
+                };
+                let prior = TrackingPrior {
+                    affine: AffineBrightness::default(),
+                    exposure_ratio: f.exposure / kf0_exposure,
+                    last_rmse: None,
+                };
+                let hypotheses = motion_hypotheses(&last, &motion);
+                let tracked = self
+                    .tracker
+                    .track(&reference, &pyramid, &hypotheses, &prior);
+                let Ok(r) = tracked else {
+                    break;
+                };
+                if !(r.is_good() && self.plausible(&r)) {
+                    break;
+                }
+                let pose = renormalized(r.target_from_reference);
+                motion = renormalized(pose * last.inverse());
+                last = pose;
+                self.set_backfilled(f.index, kf0_id, pose, &kf0_state);
+            }
+        }
+    }
+
+    /// Turns the record of an initialising frame into a tracked one.
+    fn set_backfilled(
+        &mut self,
+        index: usize,
+        reference: KeyframeId,
+        frame_from_reference: Isometry3<f64>,
+        reference_state: &FrameState,
+    ) {
+        let Some(rec) = index
+            .checked_sub(self.index_offset)
+            .and_then(|i| self.frames.get_mut(i))
+        else {
+            return;
+        };
+        if rec.status != FrameStatus::Initializing || rec.index != index {
+            return;
+        }
+        rec.status = FrameStatus::Tracking;
+        rec.reference = Some(reference);
+        rec.frame_from_reference = frame_from_reference;
+        rec.cam_from_world = renormalized(frame_from_reference * reference_state.cam_from_world);
     }
 
     /// Makes the first two keyframes from the initialiser and optimises them.
