@@ -190,6 +190,16 @@ fn assemble(
     (h, g, energy)
 }
 
+/// Mean inverse depth of the points (1 when there are none).
+fn mean_idepth(points: &[ActivePoint]) -> f64 {
+    if points.is_empty() {
+        return 1.0;
+    }
+    #[allow(clippy::cast_precision_loss)]
+    let n = points.len() as f64;
+    points.iter().map(|p| p.idepth.abs()).sum::<f64>() / n
+}
+
 /// Applies a frame step `dx` (window order) and the points' back-substituted steps.
 fn apply_step(
     models: &PairModels,
@@ -274,7 +284,7 @@ pub fn optimize(
             std::mem::swap(scratch, &mut trial);
             h = h_new;
             g = g_new;
-            let small = converged(&dx, states.len());
+            let small = converged(&dx, states.len(), mean_idepth(points));
             energy = e_new;
             lambda = (lambda * 0.5).max(1e-7);
             if small {
@@ -297,12 +307,26 @@ pub fn optimize(
     report
 }
 
-/// DSO's stopping rule, roughly: every keyframe's rotation and translation step below 10⁻⁵.
-fn converged(dx: &DVector<f64>, n: usize) -> bool {
-    (0..n).all(|i| {
+/// DSO's stopping rule (`doStepFromBackup`): the step's RMS over the keyframes below
+/// `6·10⁻⁴` in `a`, `6·10⁻⁵` in `b`, rotation and translation (the translation in units of
+/// the mean inverse depth, so the rule does not depend on the map's scale).
+fn converged(dx: &DVector<f64>, n: usize, mean_idepth: f64) -> bool {
+    const TH: f64 = 1.2; // DSO setting_thOptIterations
+    if n == 0 {
+        return true;
+    }
+    let (mut st, mut sr, mut sa, mut sb) = (0.0, 0.0, 0.0, 0.0);
+    for i in 0..n {
         let o = i * FRAME_DOF;
-        let t = (dx[o].powi(2) + dx[o + 1].powi(2) + dx[o + 2].powi(2)).sqrt();
-        let r = (dx[o + 3].powi(2) + dx[o + 4].powi(2) + dx[o + 5].powi(2)).sqrt();
-        t < 1e-5 && r < 1e-5
-    })
+        st += dx[o].powi(2) + dx[o + 1].powi(2) + dx[o + 2].powi(2);
+        sr += dx[o + 3].powi(2) + dx[o + 4].powi(2) + dx[o + 5].powi(2);
+        sa += dx[o + 6].powi(2);
+        sb += dx[o + 7].powi(2);
+    }
+    #[allow(clippy::cast_precision_loss)]
+    let k = n as f64;
+    (sa / k).sqrt() < 5e-4 * TH
+        && (sb / k).sqrt() < 5e-5 * TH
+        && (sr / k).sqrt() < 5e-5 * TH
+        && (st / k).sqrt() * mean_idepth < 5e-5 * TH
 }
