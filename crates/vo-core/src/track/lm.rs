@@ -1,14 +1,9 @@
-//! Frame-to-keyframe direct alignment (DSO's coarse tracker): Levenberg–Marquardt over
-//! SE(3) + affine brightness, coarse to fine, with motion hypotheses and early abort.
+//! The Levenberg–Marquardt loop of the coarse tracker, over the motion hypotheses and the
+//! pyramid levels, coarse to fine.
 //!
-//! # Maths and conventions
-//! - Unknowns `x = [ρ; ω; a; b]`: a left perturbation `target_from_reference ← exp([ρ; ω]) ·
-//!   target_from_reference` (tangent order of [`crate::geometry`]) and the brightness transfer
-//!   `I_target ≈ a_rel I_reference + b` with `a_rel = e^a · exposure_ratio`.
-//! - Residuals, weights and Jacobians are those of [`crate::coarse`]: one pixel per point at
-//!   every level (DSO's coarse tracker), with the weights of [`crate::residual`]. A trial step
-//!   costs a warp and an energy; the 8×8 system is built only for accepted states. The
-//!   buffers live in a [`TrackerScratch`], so a call allocates nothing per iteration.
+//! - A trial step costs a warp and an energy ([`crate::coarse`]); the 8×8 system is built
+//!   only for accepted states. The buffers live in a [`TrackerScratch`], so a call allocates
+//!   nothing per iteration.
 //! - Per level: the normal equations `H δ = −g` are damped Marquardt-style, `H_ii ← (1 + λ) H_ii`;
 //!   λ starts at 0.01, halves on an accepted step and quadruples on a rejected one; below
 //!   `λ = 10⁻³` the step is extrapolated by `(10⁻³ / λ)^¼`. A step is accepted when the energy per
@@ -26,19 +21,14 @@
 //!   gradient, and LM stalls within the first few steps (the 8-pixel pattern happened to creep
 //!   out of that plateau; one pixel per point does not). Measured on the rendered room, 8
 //!   offset directions (the 4 tested and their mirrors, all in the tests): at 1× (3 cm / 2°)
-//!   8 of 8 converge (pattern tracker: 8; without the coarsest-level dilation below: 7), at
+//!   8 of 8 converge (pattern tracker: 8; without the coarsest-level dilation of [`super::reference`]: 7), at
 //!   1.25× 7 of 8 (pattern: 5), at 1.5× 3 of 8 (pattern: 3), at 2× 4 of 8 (pattern: 2).
-//! - Points per level: level 0 uses the given points; a coarser level averages the inverse
-//!   depths of the points falling into each of its pixels (DSO's pooled depth map). The
-//!   coarsest level's map is then dilated once (DSO's `makeCoarseDepthL0` dilates every
-//!   level; here only the coarsest, `DILATED_LEVELS`): 4299 points instead of 1686 on the
-//!   rendered room (80×60 level, 2000 level-0 points), so more residuals where the warm-up
-//!   starts.
-//! - Hypotheses ([`motion_hypotheses`]) are tried in order; one aborts as soon as a level ends
-//!   with an RMSE above 1.5× the best seen at that level, and the search stops once the finest
-//!   RMSE is below 1.5× the previous frame's (or at the first good result without one).
+//! - Hypotheses (from [`super::motion_hypotheses`]) are tried in order; one aborts as soon as a
+//!   level ends with an RMSE above 1.5× the best seen at that level, and the search stops once
+//!   the finest RMSE is below 1.5× the previous frame's (or at the first good result without
+//!   one).
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{Isometry3, UnitQuaternion, Vector6};
 
 use std::sync::Mutex;
 
@@ -46,362 +36,17 @@ use crate::camera::Pinhole;
 use crate::coarse::{CoarsePoints, CoarseSamples};
 use crate::config::{TrackerConfig, MAX_PYRAMID_LEVELS};
 use crate::error::{Result, VoError};
-use crate::geometry::{exp_se3, renormalized, scale_pose};
+use crate::geometry::{exp_se3, renormalized};
 use crate::pyramid::{Pyramid, GRAD_SQUARED};
 use crate::residual::Energy;
 use crate::residual::{AffineBrightness, Matrix8, ResidualParams, Vector8, WarpModel};
 
-/// Fewest reference points a tracking call accepts.
-pub const MIN_TRACK_POINTS: usize = 10;
-/// Rotation perturbation of the last-resort hypotheses, radians (DSO: 0.02).
-pub const ROTATION_PERTURBATION: f64 = 0.02;
-/// Keyframe rule: weight of the translational RMS flow (DSO `0.04 · (640 + 480)`).
-pub const KF_SHIFT_WEIGHT_T: f64 = 0.04 * 1120.0;
-/// Keyframe rule: weight of the full (rotation + translation) RMS flow (`0.02 · (640 + 480)`).
-pub const KF_SHIFT_WEIGHT_RT: f64 = 0.02 * 1120.0;
-/// Keyframe rule: weight of `|log a_rel|` (2).
-pub const KF_AFFINE_WEIGHT: f64 = 2.0;
+use super::reference::TrackingReference;
+use super::result::{FlowIndicators, TrackingPrior, TrackingQuality, TrackingResult};
+use super::MIN_TRACK_POINTS;
+
 /// Intensity scale of `b` in the step norm.
 const INTENSITY_SCALE: f64 = 255.0;
-
-/// How a tracking call ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum TrackingQuality {
-    /// Converged with enough points and a plausible brightness change.
-    Good,
-    /// Too few points warped inside the target image.
-    TooFewPoints,
-    /// The brightness transfer left its plausible range (`|log a_rel| > 1.5` or `|b| > 200`).
-    AffineOutOfRange,
-    /// The estimate became non-finite.
-    Diverged,
-}
-
-impl TrackingQuality {
-    /// A short lowercase name (`"good"`, `"too_few_points"`, ...).
-    #[must_use]
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Good => "good",
-            Self::TooFewPoints => "too_few_points",
-            Self::AffineOutOfRange => "affine_out_of_range",
-            Self::Diverged => "diverged",
-        }
-    }
-}
-
-/// Optical-flow magnitudes of the estimated motion (DSO's keyframe indicators), RMS over the
-/// level-0 reference points, in level-0 pixels.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct FlowIndicators {
-    /// Flow of the translation alone (rotation set to identity).
-    pub translation_px: f64,
-    /// Flow of the full motion.
-    pub rotation_translation_px: f64,
-}
-
-impl FlowIndicators {
-    /// DSO's keyframe score: a new keyframe is due when it exceeds 1.
-    ///
-    /// `score = (w_T · flow_T + w_RT · flow_RT) / (width + height) + w_a · |log a_rel|`.
-    #[must_use]
-    #[allow(clippy::cast_precision_loss)]
-    pub fn keyframe_score(&self, width: usize, height: usize, log_affine: f64) -> f64 {
-        let size = (width + height) as f64;
-        (KF_SHIFT_WEIGHT_T * self.translation_px
-            + KF_SHIFT_WEIGHT_RT * self.rotation_translation_px)
-            / size
-            + KF_AFFINE_WEIGHT * log_affine.abs()
-    }
-}
-
-/// What the tracker returns.
-#[derive(Debug, Clone, PartialEq)]
-pub struct TrackingResult {
-    /// The estimated pose of the target camera relative to the reference.
-    pub target_from_reference: Isometry3<f64>,
-    /// The estimated brightness parameters: `I_target ≈ e^a · exposure_ratio · I_ref + b`.
-    pub affine: AffineBrightness,
-    /// `log a_rel = a + log(exposure_ratio)`.
-    pub log_affine: f64,
-    /// Final robust RMSE per pyramid level, finest first (intensity units).
-    pub rmse_per_level: Vec<f64>,
-    /// LM iterations spent per level, finest first.
-    pub iterations_per_level: Vec<usize>,
-    /// Flow indicators for a keyframe rule.
-    pub flow: FlowIndicators,
-    /// Fraction of level-0 reference points inside the target at the end.
-    pub valid_fraction: f64,
-    /// Fraction of level-0 residuals above the (final) cutoff.
-    pub saturated_fraction: f64,
-    /// Number of motion hypotheses tried.
-    pub hypotheses_tried: usize,
-    /// How the call ended.
-    pub quality: TrackingQuality,
-}
-
-impl TrackingResult {
-    /// Whether tracking succeeded.
-    #[must_use]
-    pub fn is_good(&self) -> bool {
-        self.quality == TrackingQuality::Good
-    }
-}
-
-/// Known context of a tracking call.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TrackingPrior {
-    /// Initial brightness parameters (the last frame's).
-    pub affine: AffineBrightness,
-    /// `exposure_target / exposure_reference` (1 when unknown).
-    pub exposure_ratio: f64,
-    /// The previous frame's finest RMSE, which ends the hypothesis search early.
-    pub last_rmse: Option<f64>,
-}
-
-impl Default for TrackingPrior {
-    fn default() -> Self {
-        Self {
-            affine: AffineBrightness::default(),
-            exposure_ratio: 1.0,
-            last_rmse: None,
-        }
-    }
-}
-
-/// The reference (keyframe) side: its points per pyramid level.
-#[derive(Debug, Clone, PartialEq)]
-pub struct TrackingReference {
-    cameras: Vec<Pinhole>,
-    levels: Vec<CoarsePoints>,
-    mean_inverse_depth: f64,
-    num_given: usize,
-}
-
-impl TrackingReference {
-    /// Reference points at level-0 pixels `points` (x, y) of `reference` with
-    /// `inverse_depths` (1 / z, z along the optical axis).
-    ///
-    /// Points whose intensity cannot be sampled (within one pixel of the right or bottom
-    /// border) are dropped.
-    ///
-    /// # Errors
-    /// [`VoError::InvalidArgument`] for mismatched lengths or points outside the image,
-    /// [`VoError::NonFinite`] for NaN/inf coordinates or a non-finite or non-positive inverse
-    /// depth, [`VoError::TooFewPoints`] when fewer than [`MIN_TRACK_POINTS`] remain.
-    pub fn new(reference: &Pyramid, points: &[[f64; 2]], inverse_depths: &[f64]) -> Result<Self> {
-        if points.len() != inverse_depths.len() {
-            return Err(VoError::InvalidArgument(format!(
-                "{} points but {} inverse depths",
-                points.len(),
-                inverse_depths.len()
-            )));
-        }
-        if let Some(index) = inverse_depths
-            .iter()
-            .position(|d| !(d.is_finite() && *d > 0.0))
-        {
-            return Err(VoError::NonFinite {
-                what: "inverse_depths",
-                index,
-                value: inverse_depths[index],
-            });
-        }
-        if let Some(index) = points
-            .iter()
-            .position(|p| !(p[0].is_finite() && p[1].is_finite()))
-        {
-            let p = points[index];
-            return Err(VoError::NonFinite {
-                what: "points",
-                index,
-                value: if p[0].is_finite() { p[1] } else { p[0] },
-            });
-        }
-        let camera = *reference.camera();
-        if let Some(index) = points
-            .iter()
-            .position(|p| !camera.contains(nalgebra::Point2::new(p[0], p[1])))
-        {
-            return Err(VoError::InvalidArgument(format!(
-                "point {index} at ({}, {}) lies outside the {}x{} image",
-                points[index][0], points[index][1], camera.width, camera.height
-            )));
-        }
-        let mut levels = Vec::with_capacity(reference.num_levels());
-        let mut cameras = Vec::with_capacity(reference.num_levels());
-        for (l, level) in reference.levels().iter().enumerate() {
-            let mut set = CoarsePoints::with_capacity(points.len());
-            #[allow(clippy::cast_possible_truncation)]
-            if l == 0 {
-                for (p, &d) in points.iter().zip(inverse_depths) {
-                    set.push_from(level, p[0] as f32, p[1] as f32, d as f32);
-                }
-            } else {
-                let (w, h) = (level.width(), level.height());
-                let mut cells = vec![(0.0f64, 0u32); w * h];
-                let s = 0.5f64.powi(i32::try_from(l).unwrap_or(i32::MAX));
-                for (p, &d) in points.iter().zip(inverse_depths) {
-                    #[allow(
-                        clippy::cast_possible_truncation,
-                        clippy::cast_sign_loss,
-                        clippy::cast_precision_loss
-                    )]
-                    let (x, y) = (
-                        (((p[0] + 0.5) * s - 0.5).round().max(0.0) as usize).min(w - 1),
-                        (((p[1] + 0.5) * s - 0.5).round().max(0.0) as usize).min(h - 1),
-                    );
-                    let cell = &mut cells[y * w + x];
-                    cell.0 += d;
-                    cell.1 += 1;
-                }
-                // Denser coarsest level(s): the pose-only warm-up starts there.
-                let cells = if l + DILATED_LEVELS >= reference.num_levels() {
-                    dilate(&cells, w, h, l)
-                } else {
-                    cells
-                };
-                for (i, &(sum, n)) in cells.iter().enumerate() {
-                    if n > 0 {
-                        #[allow(clippy::cast_precision_loss, clippy::cast_possible_truncation)]
-                        set.push_from(
-                            level,
-                            (i % w) as f32,
-                            (i / w) as f32,
-                            (sum / f64::from(n)) as f32,
-                        );
-                    }
-                }
-            }
-            levels.push(set);
-            cameras.push(*level.camera());
-        }
-        let usable = levels.first().map_or(0, CoarsePoints::len);
-        if usable < MIN_TRACK_POINTS {
-            return Err(VoError::TooFewPoints {
-                valid: usable,
-                total: points.len(),
-                needed: MIN_TRACK_POINTS,
-            });
-        }
-        let mean_inverse_depth = levels.first().map_or(1.0, CoarsePoints::mean_inverse_depth);
-        Ok(Self {
-            cameras,
-            levels,
-            mean_inverse_depth,
-            num_given: points.len(),
-        })
-    }
-
-    /// Number of points used at level 0.
-    #[must_use]
-    pub fn num_points(&self) -> usize {
-        self.levels.first().map_or(0, CoarsePoints::len)
-    }
-
-    /// Number of points given (some may have been dropped at the border).
-    #[must_use]
-    pub fn num_given(&self) -> usize {
-        self.num_given
-    }
-
-    /// Points per level, finest first.
-    #[must_use]
-    pub fn levels(&self) -> &[CoarsePoints] {
-        &self.levels
-    }
-
-    /// Mean inverse depth of the level-0 points.
-    #[must_use]
-    pub fn mean_inverse_depth(&self) -> f64 {
-        self.mean_inverse_depth
-    }
-}
-
-/// Number of coarsest levels whose pooled depth maps are dilated ([`dilate`]). Dilating the
-/// coarsest level alone makes all 8 offset directions of the rendered 3 cm / 2° basin probe
-/// converge (7 of 8 without); dilating every coarse level does no better and makes a
-/// tracking call 2.5× slower (level 1 grows from ~2 k to ~9.5 k points).
-const DILATED_LEVELS: usize = 1;
-/// Neighbour offsets of the dilation on level 1 (DSO: the diagonal neighbours on levels 0–1).
-const DIAGONAL_NEIGHBOURS: [(isize, isize); 4] = [(-1, -1), (1, -1), (-1, 1), (1, 1)];
-/// Neighbour offsets of the dilation on levels 2 and coarser (DSO: the 4-neighbours).
-const AXIAL_NEIGHBOURS: [(isize, isize); 4] = [(0, -1), (-1, 0), (1, 0), (0, 1)];
-
-/// One dilation of a pooled inverse-depth grid of level `l` (`w × h` cells of `(sum, count)`),
-/// DSO's `makeCoarseDepthL0`: every empty cell with occupied neighbours (diagonal on level 1,
-/// 4-neighbours coarser) gets their mean inverse depth. Reads the undilated grid only.
-fn dilate(cells: &[(f64, u32)], w: usize, h: usize, l: usize) -> Vec<(f64, u32)> {
-    let offsets = if l <= 1 {
-        &DIAGONAL_NEIGHBOURS
-    } else {
-        &AXIAL_NEIGHBOURS
-    };
-    let mut out = cells.to_vec();
-    for (i, cell) in out.iter_mut().enumerate() {
-        if cell.1 > 0 {
-            continue;
-        }
-        let (x, y) = (i % w, i / w);
-        let (mut sum, mut n) = (0.0f64, 0u32);
-        for &(dx, dy) in offsets {
-            let (Some(nx), Some(ny)) = (x.checked_add_signed(dx), y.checked_add_signed(dy)) else {
-                continue;
-            };
-            if nx >= w || ny >= h {
-                continue;
-            }
-            let (s, c) = cells[ny * w + nx];
-            if c > 0 {
-                sum += s / f64::from(c);
-                n += 1;
-            }
-        }
-        if n > 0 {
-            *cell = (sum, n);
-        }
-    }
-    out
-}
-
-/// DSO's motion hypotheses for a new frame, in the order they are tried.
-///
-/// `last_from_reference` is the previous frame's pose relative to the reference keyframe and
-/// `last_from_previous` the motion between the two previous frames. Returned poses are
-/// `target_from_reference`: constant velocity, double motion, half motion, zero motion
-/// (target = last frame), zero motion relative to the keyframe, then the 26 rotations by
-/// ±[`ROTATION_PERTURBATION`] around each axis combination applied to constant velocity.
-#[must_use]
-pub fn motion_hypotheses(
-    last_from_reference: &Isometry3<f64>,
-    last_from_previous: &Isometry3<f64>,
-) -> Vec<Isometry3<f64>> {
-    let constant = renormalized(last_from_previous * last_from_reference);
-    let mut out = vec![
-        constant,
-        renormalized(last_from_previous * last_from_previous * last_from_reference),
-        renormalized(scale_pose(last_from_previous, 0.5) * last_from_reference),
-        renormalized(*last_from_reference),
-        Isometry3::identity(),
-    ];
-    for i in -1i32..=1 {
-        for j in -1i32..=1 {
-            for k in -1i32..=1 {
-                if i == 0 && j == 0 && k == 0 {
-                    continue;
-                }
-                let omega =
-                    Vector3::new(f64::from(i), f64::from(j), f64::from(k)) * ROTATION_PERTURBATION;
-                let rotation = Isometry3::from_parts(
-                    Translation3::identity(),
-                    UnitQuaternion::from_scaled_axis(omega),
-                );
-                out.push(renormalized(rotation * constant));
-            }
-        }
-    }
-    out
-}
 
 /// One tracking attempt.
 struct Attempt {
@@ -497,7 +142,7 @@ impl Tracker {
     }
 
     /// Aligns `target` to `reference`, trying `hypotheses` (initial `target_from_reference`
-    /// poses, e.g. from [`motion_hypotheses`]) in order, in the tracker's own buffers.
+    /// poses, e.g. from [`super::motion_hypotheses`]) in order, in the tracker's own buffers.
     ///
     /// Invalid inputs are errors; a tracking failure is a result whose
     /// [`TrackingResult::quality`] is not [`TrackingQuality::Good`].
@@ -948,7 +593,7 @@ fn flow_indicators(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::{log_se3, pose_difference};
+    use crate::geometry::pose_difference;
 
     fn camera() -> Pinhole {
         Pinhole::new(500.0, 500.0, 319.5, 239.5, 640, 480).unwrap()
@@ -1022,37 +667,6 @@ mod tests {
     }
 
     #[test]
-    fn dilation_fills_empty_cells_with_the_neighbour_mean() {
-        // A 3×3 grid with two occupied cells: (0, 0) with mean 2 and (2, 0) with mean 4.
-        let mut cells = vec![(0.0, 0u32); 9];
-        cells[0] = (4.0, 2);
-        cells[2] = (4.0, 1);
-        // Coarser levels: 4-neighbours. (1, 0) sees both, (0, 1) and (2, 1) one each.
-        let axial = dilate(&cells, 3, 3, 2);
-        assert_eq!(axial[0], (4.0, 2));
-        assert_eq!(axial[1], (6.0, 2));
-        assert_eq!(axial[3], (2.0, 1));
-        assert_eq!(axial[5], (4.0, 1));
-        assert!([4, 6, 7, 8].iter().all(|&i| axial[i].1 == 0));
-        // Level 1: diagonal neighbours. Only (1, 1) touches occupied cells diagonally.
-        let diagonal = dilate(&cells, 3, 3, 1);
-        assert_eq!(diagonal[4], (6.0, 2));
-        assert!([1, 3, 5, 6, 7, 8].iter().all(|&i| diagonal[i].1 == 0));
-    }
-
-    #[test]
-    fn hypotheses_are_ordered_and_complete() {
-        let last = exp_se3(&Vector6::new(0.1, 0.0, 0.0, 0.0, 0.0, 0.0));
-        let motion = exp_se3(&Vector6::new(0.02, 0.0, 0.0, 0.0, 0.01, 0.0));
-        let h = motion_hypotheses(&last, &motion);
-        assert_eq!(h.len(), 5 + 26);
-        let (dt, dr) = pose_difference(&h[0], &(motion * last));
-        assert!(dt < 1e-12 && dr < 1e-12);
-        assert!((log_se3(&(h[2] * last.inverse())) - log_se3(&motion) * 0.5).norm() < 1e-12);
-        assert_eq!(h[4], Isometry3::identity());
-    }
-
-    #[test]
     fn bad_inputs_are_errors() {
         let reference = Pyramid::from_f32(&camera(), &plane_image(&Isometry3::identity())).unwrap();
         let pts = vec![[100.0, 100.0]; 20];
@@ -1092,20 +706,5 @@ mod tests {
             ),
             Err(VoError::SizeMismatch { .. })
         ));
-    }
-
-    #[test]
-    fn keyframe_score_follows_dso() {
-        let f = FlowIndicators {
-            translation_px: 25.0,
-            rotation_translation_px: 0.0,
-        };
-        assert!((f.keyframe_score(640, 480, 0.0) - 1.0).abs() < 1e-12);
-        let g = FlowIndicators {
-            translation_px: 0.0,
-            rotation_translation_px: 50.0,
-        };
-        assert!((g.keyframe_score(640, 480, 0.0) - 1.0).abs() < 1e-12);
-        assert!((FlowIndicators::default().keyframe_score(640, 480, 0.5) - 1.0).abs() < 1e-12);
     }
 }
