@@ -2,7 +2,8 @@
 //! pyramid level, evaluated over structure-of-arrays buffers that are reused across calls.
 //!
 //! DSO tracks against the newest keyframe's sparse inverse-depth map with one residual per
-//! map entry, not with the 8-pixel pattern of the windowed optimisation ([`crate::residual`]).
+//! map entry, not with the 8-pixel pattern ([`crate::photometric::PATTERN`]) of the windowed
+//! optimisation ([`crate::window`]).
 //!
 //! # Model
 //! A reference point at pixel `p = (u, v)` of a level, with inverse depth `ρ` and reference
@@ -11,7 +12,7 @@
 //!
 //! `r = I_t(p') − (a_rel · c + b)`.
 //!
-//! Weights and energy are those of [`crate::residual`]: `w = w_grad · w_huber`, energy
+//! Weights and energy are those of [`crate::photometric::robust`]: `w = w_grad · w_huber`, energy
 //! `w r² (2 − w_huber)`, and a residual above the cutoff is saturated (constant energy
 //! `2 k · cutoff − k²`, no contribution to the system). The Jacobian with respect to
 //! `x = [ρ; ω; a; b]` is `[∇I_t(p')ᵀ J_geo; −a_rel c; −1]`, `J_geo` the 2×6
@@ -34,10 +35,10 @@
 //! block-flushed float accumulators).
 
 use crate::camera::Pinhole;
-use crate::pyramid::PyramidLevel;
-use crate::residual::{
+use crate::photometric::{
     Energy, Matrix8, PointSet, ResidualParams, Vector8, WarpModel, SAMPLE_MARGIN,
 };
+use crate::pyramid::PyramidLevel;
 
 /// Width of the accumulation chunks; the sample buffers are padded to a multiple of it.
 pub const LANES: usize = 8;

@@ -4,9 +4,10 @@
 //! shared by rectification and odometry ([`camera`]), geometric rectification to a pinhole
 //! output ([`rectify`]), a plain row-major image type ([`image`]) and the typed error enum
 //! ([`error`]), and the tracking front end: SE(3) helpers ([`geometry`]), image pyramids
-//! ([`pyramid`]), pixel selection ([`select`]), the photometric residual ([`residual`]), the
-//! coarse tracker's one-pixel residual kernels ([`coarse`]), the coarse tracker ([`track`]) and
-//! their configuration ([`config`]).
+//! ([`pyramid`]), pixel selection ([`select`]), the photometric model shared by tracking and
+//! the window (warp, pattern, robust cost, affine brightness: [`photometric`]), the photometric
+//! residual ([`residual`]), the coarse tracker's one-pixel residual kernels ([`coarse`]), the
+//! coarse tracker ([`track`]) and their configuration ([`config`]).
 //!
 //! Pixel convention (DSO's): the centre of pixel `(0, 0)` is at `(0.0, 0.0)`; the image covers
 //! `[-0.5, w - 0.5] × [-0.5, h - 0.5]`.
@@ -24,6 +25,7 @@ pub mod init;
 pub mod keyframe;
 pub mod limits;
 pub mod odometry_config;
+pub mod photometric;
 pub mod points;
 pub mod pyramid;
 pub mod rectify;
@@ -39,9 +41,9 @@ pub use error::VoError;
 pub use frame::FrameStatus;
 pub use image::Image;
 pub use odometry_config::OdometryConfig;
+pub use photometric::AffineBrightness;
 pub use pyramid::{Pyramid, PyramidLevel};
 pub use rectify::Rectifier;
-pub use residual::AffineBrightness;
 pub use select::{select_pixels, PixelSelector, SelectedPixel};
 pub use system::{FrameResult, KeyframePose, System};
 pub use track::{

@@ -23,348 +23,17 @@
 //! the affine block are summed over the pattern; `J_geo` then maps them to the 8×8 system once.
 //! [`linearize_point`] is the plain dense reference the fast kernel is tested against.
 //!
-//! This is the residual of DSO's windowed optimisation. The coarse tracker uses one pixel per
-//! point instead, as DSO's does ([`crate::coarse`]); both share [`WarpModel`] and the weights.
+//! The warp, pattern, weights, energy and point sets live in [`crate::photometric`] (shared with
+//! the coarse tracker, [`crate::coarse`], and the window, [`crate::window`]); this module
+//! re-exports them under their old paths.
 
-use nalgebra::{Isometry3, SMatrix, SVector};
-
-use crate::camera::Pinhole;
-use crate::geometry::projection_jacobian;
 use crate::pyramid::PyramidLevel;
 
-/// Number of pixels in the residual pattern.
-pub const PATTERN_SIZE: usize = 8;
-/// DSO's 8-pixel pattern (`setting_pattern = 8`), offsets `(dx, dy)` in pixels.
-pub const PATTERN: [[f32; 2]; PATTERN_SIZE] = [
-    [0.0, -2.0],
-    [-1.0, -1.0],
-    [1.0, -1.0],
-    [-2.0, 0.0],
-    [0.0, 0.0],
-    [2.0, 0.0],
-    [-1.0, 1.0],
-    [0.0, 2.0],
-];
-/// Index of the `(0, 0)` offset in [`PATTERN`].
-pub const PATTERN_CENTRE: usize = 4;
-/// Largest offset of the pattern, pixels.
-pub const PATTERN_RADIUS: f32 = 2.0;
-/// Warped pattern pixels must lie this far inside the target image (bilinear taps plus the
-/// gradient's neighbours).
-pub const SAMPLE_MARGIN: f32 = 1.0;
-
-/// The 8 unknowns of one linearisation: `[ρ (3); ω (3); a; b]`.
-pub type Vector8 = SVector<f64, 8>;
-/// The 8×8 normal matrix.
-pub type Matrix8 = SMatrix<f64, 8, 8>;
-
-/// Affine brightness `(a, b)` of a frame (DSO `AffLight`); two frames relate through
-/// [`AffineBrightness::transfer`].
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct AffineBrightness {
-    /// Log-scale parameter.
-    pub a: f64,
-    /// Offset, intensity units.
-    pub b: f64,
-}
-
-impl AffineBrightness {
-    /// The transfer `(a_ji, b_ji)` from a host frame `i` to a target frame `j` with exposure
-    /// times `exposure_host_secs`, `exposure_target_secs`:
-    /// `a_ji = e^{a_j − a_i} t_j / t_i`, `b_ji = b_j − a_ji b_i`, so that
-    /// `I_j ≈ a_ji I_i + b_ji`.
-    #[must_use]
-    pub fn transfer(
-        host: Self,
-        target: Self,
-        exposure_host_secs: f64,
-        exposure_target_secs: f64,
-    ) -> (f64, f64) {
-        let a = (target.a - host.a).exp() * exposure_target_secs / exposure_host_secs;
-        (a, target.b - a * host.b)
-    }
-}
-
-/// The Huber weight `min(1, k / |r|)`.
-#[must_use]
-#[inline]
-pub fn huber_weight(residual: f32, k: f32) -> f32 {
-    let a = residual.abs();
-    if a <= k {
-        1.0
-    } else {
-        k / a
-    }
-}
-
-/// The gradient-dependent weight `sqrt(c² / (c² + |∇I|²))`.
-#[must_use]
-#[inline]
-pub fn gradient_weight(gradient_squared: f32, c2: f32) -> f32 {
-    (c2 / (c2 + gradient_squared)).sqrt()
-}
-
-/// Robust-cost parameters of a residual evaluation.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ResidualParams {
-    /// Huber threshold, intensity units.
-    pub huber: f32,
-    /// Saturation cutoff, intensity units.
-    pub cutoff: f32,
-    /// `c²` of the gradient weight.
-    pub gradient_weight_c2: f32,
-}
-
-/// Reference points of one pyramid level, structure-of-arrays: pixel, inverse depth and the
-/// reference intensity `C` each residual model keeps (the 8-pixel pattern here, one pixel in
-/// the coarse tracker's [`crate::coarse::CoarsePoints`]).
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct PointSet<C> {
-    pub(crate) u: Vec<f32>,
-    pub(crate) v: Vec<f32>,
-    pub(crate) inverse_depth: Vec<f32>,
-    pub(crate) colors: Vec<C>,
-}
-
-/// Points with their 8-pixel pattern intensities (the windowed optimisation's model).
-pub type ReferencePoints = PointSet<[f32; PATTERN_SIZE]>;
-
-impl<C> PointSet<C> {
-    /// An empty set with room for `n` points.
-    #[must_use]
-    pub fn with_capacity(n: usize) -> Self {
-        Self {
-            u: Vec::with_capacity(n),
-            v: Vec::with_capacity(n),
-            inverse_depth: Vec::with_capacity(n),
-            colors: Vec::with_capacity(n),
-        }
-    }
-
-    /// Appends one point.
-    pub(crate) fn push(&mut self, u: f32, v: f32, inverse_depth: f32, colors: C) {
-        self.u.push(u);
-        self.v.push(v);
-        self.inverse_depth.push(inverse_depth);
-        self.colors.push(colors);
-    }
-
-    /// Number of points.
-    #[must_use]
-    pub fn len(&self) -> usize {
-        self.u.len()
-    }
-
-    /// Whether there are no points.
-    #[must_use]
-    pub fn is_empty(&self) -> bool {
-        self.u.is_empty()
-    }
-
-    /// Pixel `(u, v)` and inverse depth of point `i`.
-    #[must_use]
-    pub fn point(&self, i: usize) -> Option<(f32, f32, f32)> {
-        Some((
-            *self.u.get(i)?,
-            *self.v.get(i)?,
-            *self.inverse_depth.get(i)?,
-        ))
-    }
-
-    /// Mean inverse depth (0 for an empty set).
-    #[must_use]
-    pub fn mean_inverse_depth(&self) -> f64 {
-        if self.is_empty() {
-            return 0.0;
-        }
-        #[allow(clippy::cast_precision_loss)]
-        let n = self.len() as f64;
-        self.inverse_depth
-            .iter()
-            .map(|&d| f64::from(d))
-            .sum::<f64>()
-            / n
-    }
-}
-
-impl ReferencePoints {
-    /// Adds the point at pixel `(u, v)` of `reference` with `inverse_depth`, reading its pattern
-    /// intensities; returns `false` (and adds nothing) when the pattern leaves the image.
-    pub fn push_from(
-        &mut self,
-        reference: &PyramidLevel,
-        u: f32,
-        v: f32,
-        inverse_depth: f32,
-    ) -> bool {
-        let mut colors = [0.0; PATTERN_SIZE];
-        for (c, o) in colors.iter_mut().zip(PATTERN) {
-            match reference.sample(u + o[0], v + o[1], 0.0) {
-                Some(s) => *c = s[0],
-                None => return false,
-            }
-        }
-        self.push(u, v, inverse_depth, colors);
-        true
-    }
-}
-
-/// The warp of one level: `K R K⁻¹`, `K t`, the intrinsics and the affine transfer, in `f32`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct WarpModel {
-    krki: [[f32; 3]; 3],
-    kt: [f32; 3],
-    fx: f32,
-    fy: f32,
-    cx: f32,
-    cy: f32,
-    a_rel: f32,
-    b: f32,
-}
-
-impl WarpModel {
-    /// The warp through `camera` (the level's) for `target_from_reference` and the affine
-    /// transfer `I_t ≈ a_rel I_r + b`.
-    #[must_use]
-    #[allow(clippy::cast_possible_truncation)]
-    pub fn new(
-        camera: &Pinhole,
-        target_from_reference: &Isometry3<f64>,
-        a_rel: f64,
-        b: f64,
-    ) -> Self {
-        let k = camera.k_matrix();
-        let k_inv = nalgebra::Matrix3::new(
-            1.0 / camera.fx,
-            0.0,
-            -camera.cx / camera.fx,
-            0.0,
-            1.0 / camera.fy,
-            -camera.cy / camera.fy,
-            0.0,
-            0.0,
-            1.0,
-        );
-        let krki = k * target_from_reference.rotation.to_rotation_matrix().matrix() * k_inv;
-        let kt = k * target_from_reference.translation.vector;
-        Self {
-            krki: std::array::from_fn(|r| std::array::from_fn(|c| krki[(r, c)] as f32)),
-            kt: std::array::from_fn(|r| kt[r] as f32),
-            fx: camera.fx as f32,
-            fy: camera.fy as f32,
-            cx: camera.cx as f32,
-            cy: camera.cy as f32,
-            a_rel: a_rel as f32,
-            b: b as f32,
-        }
-    }
-
-    /// The brightness factor `a_rel` of `I_t ≈ a_rel I_r + b`.
-    #[must_use]
-    #[inline]
-    pub fn a_rel(&self) -> f32 {
-        self.a_rel
-    }
-
-    /// `K t` of the warp (the image of the translation), `f32`.
-    #[must_use]
-    #[inline]
-    pub fn kt(&self) -> [f32; 3] {
-        self.kt
-    }
-
-    /// The 2×2 upper-left block of `K R K⁻¹` (how the pattern's offsets rotate and scale).
-    #[must_use]
-    #[inline]
-    pub fn krki_2x2(&self) -> [[f32; 2]; 2] {
-        [
-            [self.krki[0][0], self.krki[0][1]],
-            [self.krki[1][0], self.krki[1][1]],
-        ]
-    }
-
-    /// The brightness offset `b` of `I_t ≈ a_rel I_r + b`, intensity units.
-    #[must_use]
-    #[inline]
-    pub fn b(&self) -> f32 {
-        self.b
-    }
-
-    /// Warps reference pixel `(u, v)` with inverse depth `ρ`: target pixel and the homogeneous
-    /// depth ratio `z' ρ` (positive in front of the target camera).
-    #[must_use]
-    #[inline]
-    pub fn warp(&self, u: f32, v: f32, inverse_depth: f32) -> (f32, f32, f32) {
-        let m = &self.krki;
-        let x = m[0][0] * u + m[0][1] * v + m[0][2] + self.kt[0] * inverse_depth;
-        let y = m[1][0] * u + m[1][1] * v + m[1][2] + self.kt[1] * inverse_depth;
-        let z = m[2][0] * u + m[2][1] * v + m[2][2] + self.kt[2] * inverse_depth;
-        (x / z, y / z, z)
-    }
-
-    /// The 2×6 geometric Jacobian at target pixel `(u', v')` of a point with reference inverse
-    /// depth `ρ` and depth ratio `z` (from [`WarpModel::warp`]).
-    #[must_use]
-    #[inline]
-    pub fn geometric_jacobian(
-        &self,
-        target_u: f32,
-        target_v: f32,
-        inverse_depth: f32,
-        z: f32,
-    ) -> SMatrix<f64, 2, 6> {
-        let x = f64::from((target_u - self.cx) / self.fx);
-        let y = f64::from((target_v - self.cy) / self.fy);
-        projection_jacobian(
-            x,
-            y,
-            f64::from(inverse_depth / z),
-            f64::from(self.fx),
-            f64::from(self.fy),
-        )
-    }
-}
-
-/// The robust energy of one evaluation: what the LM loop compares between steps.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Energy {
-    /// Total robust energy.
-    pub energy: f64,
-    /// Residual terms in the energy.
-    pub num_terms: usize,
-    /// Terms above the cutoff.
-    pub num_saturated: usize,
-}
-
-impl Energy {
-    /// Energy per term, `∞` without terms.
-    #[must_use]
-    pub fn mean_energy(&self) -> f64 {
-        if self.num_terms == 0 {
-            return f64::INFINITY;
-        }
-        #[allow(clippy::cast_precision_loss)]
-        let n = self.num_terms as f64;
-        self.energy / n
-    }
-
-    /// RMSE of the robust residual, `sqrt(energy / terms)`.
-    #[must_use]
-    pub fn rmse(&self) -> f64 {
-        self.mean_energy().sqrt()
-    }
-
-    /// Fraction of terms above the cutoff (1 without terms).
-    #[must_use]
-    pub fn saturated_fraction(&self) -> f64 {
-        if self.num_terms == 0 {
-            return 1.0;
-        }
-        #[allow(clippy::cast_precision_loss)]
-        let f = self.num_saturated as f64 / self.num_terms as f64;
-        f
-    }
-}
+pub use crate::photometric::{
+    gradient_weight, huber_weight, AffineBrightness, Energy, Matrix8, PointSet, ReferencePoints,
+    ResidualParams, Vector8, WarpModel, PATTERN, PATTERN_CENTRE, PATTERN_RADIUS, PATTERN_SIZE,
+    SAMPLE_MARGIN,
+};
 
 /// The normal equations and energy of one evaluation.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -406,7 +75,7 @@ fn warp_pattern(
             return None;
         }
         let s = target.sample(tu, tv, SAMPLE_MARGIN)?;
-        r[k] = s[0] - (model.a_rel * colors[k] + model.b);
+        r[k] = s[0] - (model.a_rel() * colors[k] + model.b());
         gx[k] = s[1];
         gy[k] = s[2];
         if k == PATTERN_CENTRE {
@@ -460,7 +129,7 @@ pub fn accumulate(
             let wh = huber_weight(res, k);
             let w = gradient_weight(gx[q] * gx[q] + gy[q] * gy[q], c2) * wh;
             point_energy += w * res * res * (2.0 - wh);
-            let ja = -model.a_rel * colors[q];
+            let ja = -model.a_rel() * colors[q];
             let (wgx, wgy) = (w * gx[q], w * gy[q]);
             sxx += wgx * gx[q];
             sxy += wgx * gy[q];
@@ -545,7 +214,7 @@ pub fn linearize_point(
         for c in 0..6 {
             jac[q][c] = jxi[c];
         }
-        jac[q][6] = -f64::from(model.a_rel) * f64::from(colors[q]);
+        jac[q][6] = -f64::from(model.a_rel()) * f64::from(colors[q]);
         jac[q][7] = -1.0;
         gradient_squared[q] = gx[q] * gx[q] + gy[q] * gy[q];
     }
@@ -555,9 +224,10 @@ pub fn linearize_point(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::camera::Pinhole;
     use crate::geometry::exp_se3;
     use crate::pyramid::Pyramid;
-    use nalgebra::Vector6;
+    use nalgebra::{Isometry3, Vector6};
     use proptest::prelude::*;
 
     fn camera() -> Pinhole {
@@ -702,19 +372,6 @@ mod tests {
             prop_assert!((fast.hessian - h).abs().max() <= 1e-4 * scale, "H differs");
             prop_assert!((fast.gradient - g).abs().max() <= 1e-4 * g.abs().max().max(1e-3 * scale.sqrt()), "g differs");
         }
-    }
-
-    #[test]
-    fn weights_and_transfer() {
-        assert_eq!(huber_weight(3.0, 9.0), 1.0);
-        assert!((huber_weight(-18.0, 9.0) - 0.5).abs() < 1e-7);
-        assert!((gradient_weight(0.0, 2500.0) - 1.0).abs() < 1e-7);
-        assert!((gradient_weight(7500.0, 2500.0) - 0.5).abs() < 1e-7);
-        let host = AffineBrightness { a: 0.1, b: 5.0 };
-        let target = AffineBrightness { a: 0.3, b: -2.0 };
-        let (a, b) = AffineBrightness::transfer(host, target, 0.01, 0.02);
-        assert!((a - 0.2f64.exp() * 2.0).abs() < 1e-12);
-        assert!((b - (-2.0 - a * 5.0)).abs() < 1e-12);
     }
 
     #[test]

@@ -21,8 +21,9 @@
 //!   gradient, and LM stalls within the first few steps (the 8-pixel pattern happened to creep
 //!   out of that plateau; one pixel per point does not). Measured on the rendered room, 8
 //!   offset directions (the 4 tested and their mirrors, all in the tests): at 1× (3 cm / 2°)
-//!   8 of 8 converge (pattern tracker: 8; without the coarsest-level dilation of [`super::reference`]: 7), at
-//!   1.25× 7 of 8 (pattern: 5), at 1.5× 3 of 8 (pattern: 3), at 2× 4 of 8 (pattern: 2).
+//!   8 of 8 converge (pattern tracker: 8; without the coarsest-level dilation of
+//!   [`super::reference`]: 7), at 1.25× 7 of 8 (pattern: 5), at 1.5× 3 of 8 (pattern: 3), at
+//!   2× 4 of 8 (pattern: 2).
 //! - Hypotheses (from [`super::motion_hypotheses`]) are tried in order; one aborts as soon as a
 //!   level ends with an RMSE above 1.5× the best seen at that level, and the search stops once
 //!   the finest RMSE is below 1.5× the previous frame's (or at the first good result without
@@ -37,9 +38,9 @@ use crate::coarse::{CoarsePoints, CoarseSamples};
 use crate::config::{TrackerConfig, MAX_PYRAMID_LEVELS};
 use crate::error::{Result, VoError};
 use crate::geometry::{exp_se3, renormalized};
+use crate::photometric::Energy;
+use crate::photometric::{AffineBrightness, Matrix8, ResidualParams, Vector8, WarpModel};
 use crate::pyramid::{Pyramid, GRAD_SQUARED};
-use crate::residual::Energy;
-use crate::residual::{AffineBrightness, Matrix8, ResidualParams, Vector8, WarpModel};
 
 use super::reference::TrackingReference;
 use super::result::{FlowIndicators, TrackingPrior, TrackingQuality, TrackingResult};

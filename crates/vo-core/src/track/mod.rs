@@ -6,7 +6,7 @@
 //!   target_from_reference` (tangent order of [`crate::geometry`]) and the brightness transfer
 //!   `I_target ≈ a_rel I_reference + b` with `a_rel = e^a · exposure_ratio`.
 //! - Residuals, weights and Jacobians are those of [`crate::coarse`]: one pixel per point at
-//!   every level (DSO's coarse tracker), with the weights of [`crate::residual`].
+//!   every level (DSO's coarse tracker), with the weights of [`crate::photometric`].
 //! - The pieces, one per file: what a call returns and takes ([`result`]: [`TrackingResult`],
 //!   [`TrackingQuality`], [`FlowIndicators`], [`TrackingPrior`]); the keyframe side, its
 //!   points per pyramid level ([`mod@reference`]: [`TrackingReference`]); the initial poses to try

@@ -4,7 +4,7 @@
 
 use nalgebra::Isometry3;
 
-use crate::residual::AffineBrightness;
+use crate::photometric::AffineBrightness;
 
 /// Keyframe rule: weight of the translational RMS flow (DSO `0.04 · (640 + 480)`).
 pub const KF_SHIFT_WEIGHT_T: f64 = 0.04 * 1120.0;
