@@ -1,13 +1,9 @@
 //! Reference points of one pyramid level in structure-of-arrays form, generic over the
 //! reference intensities each residual model keeps, so the warp loops read contiguous slices.
 
-use crate::pyramid::PyramidLevel;
-
-use super::pattern::{PATTERN, PATTERN_SIZE};
-
 /// Reference points of one pyramid level, structure-of-arrays: pixel, inverse depth and the
-/// reference intensity `C` each residual model keeps (the 8-pixel pattern here, one pixel in
-/// the coarse tracker's [`crate::coarse::CoarsePoints`]).
+/// reference intensity `C` each residual model keeps (one intensity per point in the coarse
+/// tracker's [`crate::coarse::CoarsePoints`], today's only instance).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct PointSet<C> {
     pub(crate) u: Vec<f32>,
@@ -15,9 +11,6 @@ pub struct PointSet<C> {
     pub(crate) inverse_depth: Vec<f32>,
     pub(crate) colors: Vec<C>,
 }
-
-/// Points with their 8-pixel pattern intensities (the windowed optimisation's model).
-pub type ReferencePoints = PointSet<[f32; PATTERN_SIZE]>;
 
 impl<C> PointSet<C> {
     /// An empty set with room for `n` points.
@@ -74,27 +67,5 @@ impl<C> PointSet<C> {
             .map(|&d| f64::from(d))
             .sum::<f64>()
             / n
-    }
-}
-
-impl ReferencePoints {
-    /// Adds the point at pixel `(u, v)` of `reference` with `inverse_depth`, reading its pattern
-    /// intensities; returns `false` (and adds nothing) when the pattern leaves the image.
-    pub fn push_from(
-        &mut self,
-        reference: &PyramidLevel,
-        u: f32,
-        v: f32,
-        inverse_depth: f32,
-    ) -> bool {
-        let mut colors = [0.0; PATTERN_SIZE];
-        for (c, o) in colors.iter_mut().zip(PATTERN) {
-            match reference.sample(u + o[0], v + o[1], 0.0) {
-                Some(s) => *c = s[0],
-                None => return false,
-            }
-        }
-        self.push(u, v, inverse_depth, colors);
-        true
     }
 }

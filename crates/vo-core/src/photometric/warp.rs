@@ -126,3 +126,64 @@ impl WarpModel {
         )
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::exp_se3;
+    use nalgebra::Vector6;
+
+    fn camera() -> Pinhole {
+        Pinhole::new(500.0, 500.0, 319.5, 239.5, 640, 480).unwrap()
+    }
+
+    #[test]
+    fn identity_warp_keeps_the_pixel() {
+        let model = WarpModel::new(&camera(), &Isometry3::identity(), 1.0, 0.0);
+        let (u, v, z) = model.warp(123.0, 45.0, 0.7);
+        assert!(
+            (u - 123.0).abs() < 1e-3 && (v - 45.0).abs() < 1e-3,
+            "{u} {v}"
+        );
+        assert!((z - 1.0).abs() < 1e-6, "{z}");
+    }
+
+    #[test]
+    fn geometric_jacobian_matches_finite_differences() {
+        let pose = exp_se3(&Vector6::new(0.02, -0.01, 0.03, 0.01, -0.02, 0.005));
+        let model = WarpModel::new(&camera(), &pose, 1.0, 0.0);
+        let h = 1e-3;
+        for i in 0..20 {
+            let u = 60.0 + (i * 37 % 520) as f32;
+            let v = 50.0 + (i * 53 % 380) as f32;
+            let inverse_depth = 0.5 + (i % 7) as f32 * 0.1;
+            let (tu, tv, z) = model.warp(u, v, inverse_depth);
+            let jac = model.geometric_jacobian(tu, tv, inverse_depth, z);
+            for c in 0..6 {
+                let mut d = Vector6::zeros();
+                d[c] = h;
+                let warp_at = |xi: &Vector6<f64>| {
+                    WarpModel::new(&camera(), &(exp_se3(xi) * pose), 1.0, 0.0).warp(
+                        u,
+                        v,
+                        inverse_depth,
+                    )
+                };
+                let (plus, minus) = (warp_at(&d), warp_at(&-d));
+                let fd = [
+                    f64::from(plus.0 - minus.0) / (2.0 * h),
+                    f64::from(plus.1 - minus.1) / (2.0 * h),
+                ];
+                for (row, fd) in fd.into_iter().enumerate() {
+                    let an = jac[(row, c)];
+                    // f32 pixels of a few hundred carry ~3e-5 px of rounding: ~0.015 px per
+                    // unit after the central difference.
+                    assert!(
+                        (fd - an).abs() <= 0.05 + 2e-3 * an.abs(),
+                        "point {i} row {row} column {c}: fd {fd} vs {an}"
+                    );
+                }
+            }
+        }
+    }
+}
