@@ -14,9 +14,9 @@
 
 use nalgebra::{Isometry3, Matrix3, Vector3};
 
+use crate::photometric::{huber_weight, PATTERN, PATTERN_SIZE};
 use crate::points::{ImmaturePoint, TraceStatus};
 use crate::pyramid::PyramidLevel;
-use crate::residual::{huber_weight, PATTERN, PATTERN_SIZE};
 
 /// Border (pixels) the search segment must keep from the image edge.
 const TRACE_BORDER: f64 = 4.0;

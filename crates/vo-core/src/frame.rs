@@ -8,8 +8,8 @@
 
 use nalgebra::Isometry3;
 
+use crate::photometric::AffineBrightness;
 use crate::pyramid::Pyramid;
-use crate::residual::AffineBrightness;
 
 /// Stable identity of a keyframe (its order of creation).
 pub type KeyframeId = u64;

@@ -18,9 +18,9 @@ use nalgebra::{DMatrix, DVector, Isometry3};
 
 use crate::frame::FrameState;
 use crate::odometry_config::OdometryConfig;
+use crate::photometric::AffineBrightness;
 use crate::points::{ActivePoint, HostPatch, PointResidual, ResidualState};
 use crate::pyramid::Pyramid;
-use crate::residual::AffineBrightness;
 use crate::select::SelectedPixel;
 use crate::window::{optimize, BaParams, MarginalPrior, ProblemFrame, Reduced, FRAME_DOF};
 

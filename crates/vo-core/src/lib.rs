@@ -5,9 +5,9 @@
 //! output ([`rectify`]), a plain row-major image type ([`image`]) and the typed error enum
 //! ([`error`]), and the tracking front end: SE(3) helpers ([`geometry`]), image pyramids
 //! ([`pyramid`]), pixel selection ([`select`]), the photometric model shared by tracking and
-//! the window (warp, pattern, robust cost, affine brightness: [`photometric`]), the photometric
-//! residual ([`residual`]), the coarse tracker's one-pixel residual kernels ([`coarse`]), the
-//! coarse tracker ([`track`]) and their configuration ([`config`]).
+//! the window (warp, pattern, robust cost, affine brightness: [`photometric`]), the coarse
+//! tracker's one-pixel residual kernels ([`coarse`]), the coarse tracker ([`track`]) and their
+//! configuration ([`config`]).
 //!
 //! Pixel convention (DSO's): the centre of pixel `(0, 0)` is at `(0.0, 0.0)`; the image covers
 //! `[-0.5, w - 0.5] × [-0.5, h - 0.5]`.
@@ -29,7 +29,6 @@ pub mod photometric;
 pub mod points;
 pub mod pyramid;
 pub mod rectify;
-pub mod residual;
 pub mod select;
 pub mod system;
 pub mod track;

@@ -10,8 +10,8 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
 use crate::frame::KeyframeId;
+use crate::photometric::{gradient_weight, PATTERN, PATTERN_SIZE};
 use crate::pyramid::PyramidLevel;
-use crate::residual::{gradient_weight, PATTERN, PATTERN_SIZE};
 
 /// Stable identity of a point.
 pub type PointId = u64;

@@ -26,10 +26,10 @@
 use nalgebra::{Isometry3, Matrix2, Matrix6, SMatrix, Vector2};
 
 use crate::geometry::skew;
+use crate::photometric::{huber_weight, Matrix8, Vector8, WarpModel, PATTERN, PATTERN_CENTRE};
+use crate::photometric::{PATTERN_SIZE, SAMPLE_MARGIN};
 use crate::points::HostPatch;
 use crate::pyramid::PyramidLevel;
-use crate::residual::{huber_weight, Matrix8, Vector8, WarpModel, PATTERN, PATTERN_CENTRE};
-use crate::residual::{PATTERN_SIZE, SAMPLE_MARGIN};
 
 /// The linearised residual of one (point, target) pair in relative unknowns.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -244,8 +244,8 @@ mod tests {
     use super::*;
     use crate::camera::Pinhole;
     use crate::geometry::exp_se3;
+    use crate::photometric::AffineBrightness;
     use crate::pyramid::Pyramid;
-    use crate::residual::AffineBrightness;
     use nalgebra::Vector6;
 
     fn camera() -> Pinhole {

@@ -15,7 +15,7 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::frame::{FrameState, KeyframeId};
 use crate::geometry::log_se3;
-use crate::residual::Vector8;
+use crate::photometric::Vector8;
 
 /// Eigenvalues of the scaled prior below this fraction of the largest count as null.
 pub const NULL_EIGENVALUE: f64 = 1e-6;
@@ -233,7 +233,7 @@ pub fn pseudo_inverse_spd(m: &DMatrix<f64>) -> DMatrix<f64> {
 mod tests {
     use super::*;
     use crate::geometry::exp_se3;
-    use crate::residual::AffineBrightness;
+    use crate::photometric::AffineBrightness;
     use nalgebra::{Isometry3, Vector6};
 
     fn state(k: f64) -> FrameState {

@@ -16,9 +16,9 @@ use nalgebra::{DMatrix, DVector, Isometry3};
 use super::linearize::{linearize_residual, residual_energy, PairJacobian};
 use super::marginalize::FRAME_DOF;
 use crate::frame::FrameState;
+use crate::photometric::{AffineBrightness, Matrix8, Vector8, WarpModel};
 use crate::points::{ActivePoint, ResidualState};
 use crate::pyramid::PyramidLevel;
-use crate::residual::{AffineBrightness, Matrix8, Vector8, WarpModel};
 
 /// One keyframe of the problem: its level-0 image and exposure (its state is separate).
 #[derive(Debug, Clone, Copy)]
