@@ -9,8 +9,8 @@ use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUnty
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use vo_core::{
-    AffineBrightness, Distortion, Pinhole, Pyramid, SelectionConfig, TrackerConfig, TrackingPrior,
-    TrackingReference,
+    AffineBrightness, Distortion, Pinhole, Pyramid, SelectionConfig, TrackerConfig, TrackerScratch,
+    TrackingPrior, TrackingReference,
 };
 
 use crate::arrays::{array_2d, borrow_2d, borrow_points, run_detached};
@@ -377,7 +377,10 @@ impl Tracker {
         let tracker = &self.inner;
         let result = run_detached(py, || {
             let reference = TrackingReference::new(&reference_pyramid, &point_pairs, depths_slice)?;
-            tracker.track(&reference, &target_pyramid, &guesses, &prior)
+            // Scratch per call: the class is frozen and shared between Python threads, and a
+            // call already builds two pyramids, so these buffers cost next to nothing.
+            let mut scratch = TrackerScratch::with_capacity(reference.num_points());
+            tracker.track_with(&mut scratch, &reference, &target_pyramid, &guesses, &prior)
         })?;
         Ok(TrackingResult {
             inner: to_py(result)?,

@@ -23,7 +23,7 @@ fn track(c: &mut Criterion) {
         &common::moved([0.02, -0.01, 0.015, 0.004, -0.012, 0.006]),
     );
     let target = Pyramid::from_f32(&common::pinhole(), &target_frame.intensity).unwrap();
-    let tracker = Tracker::new(TrackerConfig::default()).unwrap();
+    let mut tracker = Tracker::new(TrackerConfig::default()).unwrap();
     let prior = TrackingPrior::default();
     let result = tracker
         .track(&reference, &target, &[Isometry3::identity()], &prior)

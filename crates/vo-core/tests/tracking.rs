@@ -89,7 +89,7 @@ fn track(
     initial: &Isometry3<f64>,
 ) -> (f64, f64, vo_core::TrackingResult) {
     let target = Pyramid::from_f32(&common::pinhole(), &frame.intensity).unwrap();
-    let tracker = Tracker::new(TrackerConfig::default()).unwrap();
+    let mut tracker = Tracker::new(TrackerConfig::default()).unwrap();
     let r = tracker
         .track(
             &f.reference,

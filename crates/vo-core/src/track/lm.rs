@@ -31,8 +31,6 @@
 
 use nalgebra::{Isometry3, UnitQuaternion, Vector6};
 
-use std::sync::Mutex;
-
 use crate::camera::Pinhole;
 use crate::coarse::{CoarsePoints, CoarseSamples};
 use crate::config::{TrackerConfig, MAX_PYRAMID_LEVELS};
@@ -73,7 +71,7 @@ struct Linearisation {
 
 /// The reusable buffers of a tracking call (the warped samples of one level).
 ///
-/// A [`Tracker`] keeps one for [`Tracker::track`]; [`Tracker::track_with`] takes one from the
+/// A [`Tracker`] owns one for [`Tracker::track`]; [`Tracker::track_with`] takes one from the
 /// caller. They grow to the largest level seen and are never shrunk.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct TrackerScratch {
@@ -98,12 +96,13 @@ impl TrackerScratch {
 
 /// The coarse tracker: its configuration and the scratch buffers of [`Tracker::track`].
 ///
-/// Calls from several threads at once are fine: a call that finds the tracker's own buffers
-/// in use works in fresh ones (use [`Tracker::track_with`] to avoid that allocation).
+/// The buffers are per-frame state, owned without a lock: [`Tracker::track`] takes
+/// `&mut self`. To track with one tracker from several threads at once, give each thread its
+/// own [`TrackerScratch`] and call [`Tracker::track_with`] on the shared `&Tracker`.
 #[derive(Debug)]
 pub struct Tracker {
     config: TrackerConfig,
-    scratch: Mutex<TrackerScratch>,
+    scratch: TrackerScratch,
 }
 
 impl Clone for Tracker {
@@ -111,7 +110,7 @@ impl Clone for Tracker {
     fn clone(&self) -> Self {
         Self {
             config: self.config,
-            scratch: Mutex::default(),
+            scratch: TrackerScratch::default(),
         }
     }
 }
@@ -132,7 +131,7 @@ impl Tracker {
         config.validate()?;
         Ok(Self {
             config,
-            scratch: Mutex::default(),
+            scratch: TrackerScratch::default(),
         })
     }
 
@@ -153,34 +152,24 @@ impl Tracker {
     /// target whose pyramid does not match the reference camera;
     /// [`VoError::NotEnoughTexture`] for a blank target image.
     pub fn track(
-        &self,
+        &mut self,
         reference: &TrackingReference,
         target: &Pyramid,
         hypotheses: &[Isometry3<f64>],
         prior: &TrackingPrior,
     ) -> Result<TrackingResult> {
-        match self.scratch.try_lock() {
-            Ok(mut scratch) => self.track_with(&mut scratch, reference, target, hypotheses, prior),
-            // A poisoned lock only means an earlier call panicked mid-way: the buffers are
-            // overwritten before use, so they are still fine.
-            Err(std::sync::TryLockError::Poisoned(poisoned)) => self.track_with(
-                &mut poisoned.into_inner(),
-                reference,
-                target,
-                hypotheses,
-                prior,
-            ),
-            Err(std::sync::TryLockError::WouldBlock) => self.track_with(
-                &mut TrackerScratch::with_capacity(reference.num_points()),
-                reference,
-                target,
-                hypotheses,
-                prior,
-            ),
-        }
+        track_hypotheses(
+            &self.config,
+            &mut self.scratch,
+            reference,
+            target,
+            hypotheses,
+            prior,
+        )
     }
 
-    /// [`Tracker::track`] in the caller's `scratch` buffers.
+    /// [`Tracker::track`] in the caller's `scratch` buffers (the results do not depend on
+    /// which buffers: every call overwrites them before reading).
     ///
     /// # Errors
     /// As [`Tracker::track`].
@@ -192,337 +181,353 @@ impl Tracker {
         hypotheses: &[Isometry3<f64>],
         prior: &TrackingPrior,
     ) -> Result<TrackingResult> {
-        self.check_inputs(reference, target, hypotheses, prior)?;
-        let levels = reference.levels.len().min(MAX_PYRAMID_LEVELS);
-        let mut best_rmse = vec![f64::INFINITY; levels];
-        let mut best: Option<TrackingResult> = None;
-        let mut fallback: Option<TrackingResult> = None;
-        for (tried, hypothesis) in hypotheses.iter().enumerate() {
-            let abort = best.is_some().then_some(best_rmse.as_slice());
-            let attempt = self.track_one(
-                &mut scratch.samples,
-                reference,
-                target,
-                hypothesis,
-                prior,
-                abort,
-            );
-            let mut result = attempt.result;
-            result.hypotheses_tried = tried + 1;
-            if attempt.aborted {
-                continue;
-            }
-            if result.is_good() {
-                for (b, r) in best_rmse.iter_mut().zip(&result.rmse_per_level) {
-                    *b = b.min(*r);
-                }
-                let finest = result
-                    .rmse_per_level
-                    .first()
-                    .copied()
-                    .unwrap_or(f64::INFINITY);
-                let better = best.as_ref().is_none_or(|b| {
-                    finest < b.rmse_per_level.first().copied().unwrap_or(f64::INFINITY)
-                });
-                if better {
-                    best = Some(result);
-                }
-                let limit = prior
-                    .last_rmse
-                    .map_or(f64::INFINITY, |r| r * self.config.retrack_threshold);
-                if prior.last_rmse.is_none() || best_rmse.first().is_some_and(|&r| r < limit) {
-                    break;
-                }
-            } else if fallback.is_none() {
-                fallback = Some(result);
-            }
-        }
-        let total = hypotheses.len();
-        let mut out = best.or(fallback).ok_or_else(|| {
-            VoError::NoConvergence(format!("all {total} motion hypotheses aborted"))
-        })?;
-        out.hypotheses_tried = out.hypotheses_tried.max(1);
-        Ok(out)
+        track_hypotheses(&self.config, scratch, reference, target, hypotheses, prior)
     }
+}
 
-    fn check_inputs(
-        &self,
-        reference: &TrackingReference,
-        target: &Pyramid,
-        hypotheses: &[Isometry3<f64>],
-        prior: &TrackingPrior,
-    ) -> Result<()> {
-        if hypotheses.is_empty() {
-            return Err(VoError::InvalidArgument(
-                "no motion hypotheses given".into(),
-            ));
+/// The hypothesis search of [`Tracker::track`] and [`Tracker::track_with`]: `hypotheses` in
+/// order, each through [`track_one`], keeping the best good result.
+fn track_hypotheses(
+    config: &TrackerConfig,
+    scratch: &mut TrackerScratch,
+    reference: &TrackingReference,
+    target: &Pyramid,
+    hypotheses: &[Isometry3<f64>],
+    prior: &TrackingPrior,
+) -> Result<TrackingResult> {
+    check_inputs(reference, target, hypotheses, prior)?;
+    let levels = reference.levels.len().min(MAX_PYRAMID_LEVELS);
+    let mut best_rmse = vec![f64::INFINITY; levels];
+    let mut best: Option<TrackingResult> = None;
+    let mut fallback: Option<TrackingResult> = None;
+    for (tried, hypothesis) in hypotheses.iter().enumerate() {
+        let abort = best.is_some().then_some(best_rmse.as_slice());
+        let attempt = track_one(
+            config,
+            &mut scratch.samples,
+            reference,
+            target,
+            hypothesis,
+            prior,
+            abort,
+        );
+        let mut result = attempt.result;
+        result.hypotheses_tried = tried + 1;
+        if attempt.aborted {
+            continue;
         }
-        if let Some(i) = hypotheses
-            .iter()
-            .position(|h| !h.to_homogeneous().iter().all(|v| v.is_finite()))
-        {
-            return Err(VoError::InvalidArgument(format!(
-                "motion hypothesis {i} is not finite"
-            )));
-        }
-        let prior_ok = prior.exposure_ratio.is_finite()
-            && prior.exposure_ratio > 0.0
-            && prior.affine.a.is_finite()
-            && prior.affine.b.is_finite()
-            && prior.last_rmse.is_none_or(f64::is_finite);
-        if !prior_ok {
-            return Err(VoError::InvalidArgument(format!(
-                "invalid tracking prior {prior:?}"
-            )));
-        }
-        let (rc, tc) = (reference.cameras.first(), target.camera());
-        match rc {
-            Some(rc) if rc.width == tc.width && rc.height == tc.height => {}
-            Some(rc) => {
-                return Err(VoError::SizeMismatch {
-                    expected_width: rc.width,
-                    expected_height: rc.height,
-                    width: tc.width,
-                    height: tc.height,
-                })
+        if result.is_good() {
+            for (b, r) in best_rmse.iter_mut().zip(&result.rmse_per_level) {
+                *b = b.min(*r);
             }
-            None => return Err(VoError::InvalidArgument("empty tracking reference".into())),
-        }
-        if rc != Some(tc) {
-            return Err(VoError::InvalidArgument(format!(
-                "the target camera {tc:?} differs from the reference camera {rc:?}"
-            )));
-        }
-        if target.num_levels() < reference.levels.len() {
-            return Err(VoError::InvalidArgument(format!(
-                "target pyramid has {} levels, the reference {}",
-                target.num_levels(),
-                reference.levels.len()
-            )));
-        }
-        // A blank target has no gradient anywhere: nothing to align to. (The scan stops at the
-        // first MIN_TRACK_POINTS textured pixels, so a textured image costs next to nothing.)
-        let textured = target.level(0).map_or(0, |l| {
-            l.pixels()
-                .iter()
-                .filter(|p| p[GRAD_SQUARED] > BLANK_GRADIENT_SQUARED)
-                .take(MIN_TRACK_POINTS)
-                .count()
-        });
-        if textured < MIN_TRACK_POINTS {
-            return Err(VoError::NotEnoughTexture {
-                found: textured,
-                needed: MIN_TRACK_POINTS,
+            let finest = result
+                .rmse_per_level
+                .first()
+                .copied()
+                .unwrap_or(f64::INFINITY);
+            let better = best.as_ref().is_none_or(|b| {
+                finest < b.rmse_per_level.first().copied().unwrap_or(f64::INFINITY)
             });
-        }
-        Ok(())
-    }
-
-    #[allow(clippy::too_many_lines)]
-    fn track_one(
-        &self,
-        samples: &mut CoarseSamples,
-        reference: &TrackingReference,
-        target: &Pyramid,
-        initial: &Isometry3<f64>,
-        prior: &TrackingPrior,
-        abort: Option<&[f64]>,
-    ) -> Attempt {
-        let c = &self.config;
-        let levels = reference.levels.len();
-        let mut state = State {
-            pose: *initial,
-            a: prior.affine.a,
-            b: prior.affine.b,
-        };
-        let mut rmse_per_level = vec![f64::NAN; levels];
-        let mut iterations_per_level = vec![0; levels];
-        let mut quality = TrackingQuality::Good;
-        let mut last_energy: Option<Energy> = None;
-        let log_ratio = prior.exposure_ratio.ln();
-        let mean_depth_scale = reference.mean_inverse_depth;
-        let mut aborted = false;
-        for l in (0..levels).rev() {
-            let (Some(points), Some(level), Some(camera)) = (
-                reference.levels.get(l),
-                target.level(l),
-                reference.cameras.get(l),
-            ) else {
-                continue;
-            };
-            if points.is_empty() {
-                continue;
+            if better {
+                best = Some(result);
             }
-            // Pass 1 of `crate::coarse`: warp and sample at `s`.
-            let sample = |samples: &mut CoarseSamples, s: &State| {
-                let model = WarpModel::new(camera, &s.pose, (s.a + log_ratio).exp(), s.b);
-                samples.sample(level, points, &model);
-            };
-            let params = |cutoff: f32| ResidualParams {
-                huber: c.huber,
-                cutoff,
-                gradient_weight_c2: c.gradient_weight_c2,
-            };
-            let mut cutoff = c.cutoff;
-            sample(samples, &state);
-            let mut energy = samples.weigh(&params(cutoff));
-            // Raising the cutoff only re-weighs the samples.
-            while energy.num_terms > 0
-                && energy.saturated_fraction() > f64::from(c.saturated_fraction_raise)
-                && cutoff * 2.0 <= c.cutoff * c.max_cutoff_factor
-            {
-                cutoff *= 2.0;
-                energy = samples.weigh(&params(cutoff));
-            }
-            last_energy = Some(energy);
-            if energy.num_terms < MIN_TRACK_POINTS {
-                quality = TrackingQuality::TooFewPoints;
+            let limit = prior
+                .last_rmse
+                .map_or(f64::INFINITY, |r| r * config.retrack_threshold);
+            if prior.last_rmse.is_none() || best_rmse.first().is_some_and(|&r| r < limit) {
                 break;
             }
-            let (hessian, gradient) = samples.normal_equations(camera);
-            let mut lin = Linearisation {
-                energy,
-                hessian,
-                gradient,
-            };
-            let threshold = if l == 0 {
-                c.convergence_step
+        } else if fallback.is_none() {
+            fallback = Some(result);
+        }
+    }
+    let total = hypotheses.len();
+    let mut out = best
+        .or(fallback)
+        .ok_or_else(|| VoError::NoConvergence(format!("all {total} motion hypotheses aborted")))?;
+    out.hypotheses_tried = out.hypotheses_tried.max(1);
+    Ok(out)
+}
+
+/// The input checks of [`Tracker::track`] (see its errors).
+fn check_inputs(
+    reference: &TrackingReference,
+    target: &Pyramid,
+    hypotheses: &[Isometry3<f64>],
+    prior: &TrackingPrior,
+) -> Result<()> {
+    if hypotheses.is_empty() {
+        return Err(VoError::InvalidArgument(
+            "no motion hypotheses given".into(),
+        ));
+    }
+    if let Some(i) = hypotheses
+        .iter()
+        .position(|h| !h.to_homogeneous().iter().all(|v| v.is_finite()))
+    {
+        return Err(VoError::InvalidArgument(format!(
+            "motion hypothesis {i} is not finite"
+        )));
+    }
+    let prior_ok = prior.exposure_ratio.is_finite()
+        && prior.exposure_ratio > 0.0
+        && prior.affine.a.is_finite()
+        && prior.affine.b.is_finite()
+        && prior.last_rmse.is_none_or(f64::is_finite);
+    if !prior_ok {
+        return Err(VoError::InvalidArgument(format!(
+            "invalid tracking prior {prior:?}"
+        )));
+    }
+    let (rc, tc) = (reference.cameras.first(), target.camera());
+    match rc {
+        Some(rc) if rc.width == tc.width && rc.height == tc.height => {}
+        Some(rc) => {
+            return Err(VoError::SizeMismatch {
+                expected_width: rc.width,
+                expected_height: rc.height,
+                width: tc.width,
+                height: tc.height,
+            })
+        }
+        None => return Err(VoError::InvalidArgument("empty tracking reference".into())),
+    }
+    if rc != Some(tc) {
+        return Err(VoError::InvalidArgument(format!(
+            "the target camera {tc:?} differs from the reference camera {rc:?}"
+        )));
+    }
+    if target.num_levels() < reference.levels.len() {
+        return Err(VoError::InvalidArgument(format!(
+            "target pyramid has {} levels, the reference {}",
+            target.num_levels(),
+            reference.levels.len()
+        )));
+    }
+    // A blank target has no gradient anywhere: nothing to align to. (The scan stops at the
+    // first MIN_TRACK_POINTS textured pixels, so a textured image costs next to nothing.)
+    let textured = target.level(0).map_or(0, |l| {
+        l.pixels()
+            .iter()
+            .filter(|p| p[GRAD_SQUARED] > BLANK_GRADIENT_SQUARED)
+            .take(MIN_TRACK_POINTS)
+            .count()
+    });
+    if textured < MIN_TRACK_POINTS {
+        return Err(VoError::NotEnoughTexture {
+            found: textured,
+            needed: MIN_TRACK_POINTS,
+        });
+    }
+    Ok(())
+}
+
+/// One LM run from `initial`, coarse to fine, in `samples`; aborted early when a level's
+/// RMSE exceeds `abort_factor` times the best of earlier hypotheses (`abort`).
+#[allow(clippy::too_many_lines)]
+fn track_one(
+    config: &TrackerConfig,
+    samples: &mut CoarseSamples,
+    reference: &TrackingReference,
+    target: &Pyramid,
+    initial: &Isometry3<f64>,
+    prior: &TrackingPrior,
+    abort: Option<&[f64]>,
+) -> Attempt {
+    let c = config;
+    let levels = reference.levels.len();
+    let mut state = State {
+        pose: *initial,
+        a: prior.affine.a,
+        b: prior.affine.b,
+    };
+    let mut rmse_per_level = vec![f64::NAN; levels];
+    let mut iterations_per_level = vec![0; levels];
+    let mut quality = TrackingQuality::Good;
+    let mut last_energy: Option<Energy> = None;
+    let log_ratio = prior.exposure_ratio.ln();
+    let mean_depth_scale = reference.mean_inverse_depth;
+    let mut aborted = false;
+    for l in (0..levels).rev() {
+        let (Some(points), Some(level), Some(camera)) = (
+            reference.levels.get(l),
+            target.level(l),
+            reference.cameras.get(l),
+        ) else {
+            continue;
+        };
+        if points.is_empty() {
+            continue;
+        }
+        // Pass 1 of `crate::coarse`: warp and sample at `s`.
+        let sample = |samples: &mut CoarseSamples, s: &State| {
+            let model = WarpModel::new(camera, &s.pose, (s.a + log_ratio).exp(), s.b);
+            samples.sample(level, points, &model);
+        };
+        let params = |cutoff: f32| ResidualParams {
+            huber: c.huber,
+            cutoff,
+            gradient_weight_c2: c.gradient_weight_c2,
+        };
+        let mut cutoff = c.cutoff;
+        sample(samples, &state);
+        let mut energy = samples.weigh(&params(cutoff));
+        // Raising the cutoff only re-weighs the samples.
+        while energy.num_terms > 0
+            && energy.saturated_fraction() > f64::from(c.saturated_fraction_raise)
+            && cutoff * 2.0 <= c.cutoff * c.max_cutoff_factor
+        {
+            cutoff *= 2.0;
+            energy = samples.weigh(&params(cutoff));
+        }
+        last_energy = Some(energy);
+        if energy.num_terms < MIN_TRACK_POINTS {
+            quality = TrackingQuality::TooFewPoints;
+            break;
+        }
+        let (hessian, gradient) = samples.normal_equations(camera);
+        let mut lin = Linearisation {
+            energy,
+            hessian,
+            gradient,
+        };
+        let threshold = if l == 0 {
+            c.convergence_step
+        } else {
+            c.coarse_convergence_step
+        };
+        let budget = c.max_iterations.get(l).copied().unwrap_or(0);
+        let mut iterations = 0;
+        // On the coarsest level the pose is first aligned with (a, b) held, then jointly:
+        // far from the optimum, free brightness parameters collapse the contrast
+        // (a → −∞ explains a misaligned image by its mean) and the pose loses its signal.
+        let phases: &[bool] = match (l + 1 == levels, c.optimize_affine) {
+            (true, true) => &[true, false],
+            (false, true) => &[false],
+            (_, false) => &[true],
+        };
+        let level_cutoff = cutoff;
+        for &fix_affine in phases {
+            // The pose-only warm-up of the coarsest level runs with a wider cutoff: far
+            // from the optimum many residuals saturate and carry no gradient.
+            let warm_up = fix_affine && phases.len() > 1;
+            let phase_cutoff = if warm_up {
+                (level_cutoff * c.warm_up_cutoff_factor).min(c.cutoff * c.max_cutoff_factor)
             } else {
-                c.coarse_convergence_step
+                level_cutoff
             };
-            let budget = c.max_iterations.get(l).copied().unwrap_or(0);
-            let mut iterations = 0;
-            // On the coarsest level the pose is first aligned with (a, b) held, then jointly:
-            // far from the optimum, free brightness parameters collapse the contrast
-            // (a → −∞ explains a misaligned image by its mean) and the pose loses its signal.
-            let phases: &[bool] = match (l + 1 == levels, c.optimize_affine) {
-                (true, true) => &[true, false],
-                (false, true) => &[false],
-                (_, false) => &[true],
-            };
-            let level_cutoff = cutoff;
-            for &fix_affine in phases {
-                // The pose-only warm-up of the coarsest level runs with a wider cutoff: far
-                // from the optimum many residuals saturate and carry no gradient.
-                let warm_up = fix_affine && phases.len() > 1;
-                let phase_cutoff = if warm_up {
-                    (level_cutoff * c.warm_up_cutoff_factor).min(c.cutoff * c.max_cutoff_factor)
-                } else {
-                    level_cutoff
+            #[allow(clippy::float_cmp)]
+            if phase_cutoff != cutoff {
+                cutoff = phase_cutoff;
+                sample(samples, &state);
+                let energy = samples.weigh(&params(cutoff));
+                let (hessian, gradient) = samples.normal_equations(camera);
+                lin = Linearisation {
+                    energy,
+                    hessian,
+                    gradient,
                 };
-                #[allow(clippy::float_cmp)]
-                if phase_cutoff != cutoff {
-                    cutoff = phase_cutoff;
-                    sample(samples, &state);
-                    let energy = samples.weigh(&params(cutoff));
+            }
+            let mut lambda = c.lambda_initial;
+            for _ in 0..budget {
+                iterations += 1;
+                let Some(mut step) = solve(&lin, lambda, fix_affine) else {
+                    lambda *= c.lambda_reject;
+                    continue;
+                };
+                if lambda < c.lambda_extrapolation_limit {
+                    step *= (c.lambda_extrapolation_limit / lambda).sqrt().sqrt();
+                }
+                let xi = Vector6::from_fn(|r, _| step[r]);
+                let candidate = State {
+                    pose: renormalized(exp_se3(&xi) * state.pose),
+                    a: state.a + step[6],
+                    b: state.b + step[7],
+                };
+                // A trial costs a warp and an energy; the system only when accepted.
+                sample(samples, &candidate);
+                let trial = samples.weigh(&params(cutoff));
+                if trial.num_terms >= MIN_TRACK_POINTS
+                    && trial.mean_energy() < lin.energy.mean_energy()
+                {
+                    state = candidate;
                     let (hessian, gradient) = samples.normal_equations(camera);
                     lin = Linearisation {
-                        energy,
+                        energy: trial,
                         hessian,
                         gradient,
                     };
+                    lambda *= c.lambda_accept;
+                } else {
+                    lambda *= c.lambda_reject;
                 }
-                let mut lambda = c.lambda_initial;
-                for _ in 0..budget {
-                    iterations += 1;
-                    let Some(mut step) = solve(&lin, lambda, fix_affine) else {
-                        lambda *= c.lambda_reject;
-                        continue;
-                    };
-                    if lambda < c.lambda_extrapolation_limit {
-                        step *= (c.lambda_extrapolation_limit / lambda).sqrt().sqrt();
-                    }
-                    let xi = Vector6::from_fn(|r, _| step[r]);
-                    let candidate = State {
-                        pose: renormalized(exp_se3(&xi) * state.pose),
-                        a: state.a + step[6],
-                        b: state.b + step[7],
-                    };
-                    // A trial costs a warp and an energy; the system only when accepted.
-                    sample(samples, &candidate);
-                    let trial = samples.weigh(&params(cutoff));
-                    if trial.num_terms >= MIN_TRACK_POINTS
-                        && trial.mean_energy() < lin.energy.mean_energy()
-                    {
-                        state = candidate;
-                        let (hessian, gradient) = samples.normal_equations(camera);
-                        lin = Linearisation {
-                            energy: trial,
-                            hessian,
-                            gradient,
-                        };
-                        lambda *= c.lambda_accept;
-                    } else {
-                        lambda *= c.lambda_reject;
-                    }
-                    let scaled = Vector8::from_fn(|r, _| match r {
-                        0..=2 => step[r] * mean_depth_scale,
-                        7 => step[r] / INTENSITY_SCALE,
-                        _ => step[r],
-                    });
-                    if scaled.norm() < threshold {
-                        break;
-                    }
-                }
-            }
-            rmse_per_level[l] = lin.energy.rmse();
-            iterations_per_level[l] = iterations;
-            last_energy = Some(lin.energy);
-            let finite = state.pose.to_homogeneous().iter().all(|v| v.is_finite())
-                && state.a.is_finite()
-                && state.b.is_finite();
-            if !finite {
-                quality = TrackingQuality::Diverged;
-                break;
-            }
-            if let Some(best) = abort.and_then(|b| b.get(l)) {
-                let rmse = lin.energy.rmse();
-                if rmse.is_nan() || rmse > c.abort_factor * best {
-                    aborted = true;
+                let scaled = Vector8::from_fn(|r, _| match r {
+                    0..=2 => step[r] * mean_depth_scale,
+                    7 => step[r] / INTENSITY_SCALE,
+                    _ => step[r],
+                });
+                if scaled.norm() < threshold {
                     break;
                 }
             }
         }
-        let log_affine = state.a + log_ratio;
-        if quality == TrackingQuality::Good
-            && (log_affine.abs() > c.max_log_affine || state.b.abs() > c.max_abs_b)
-        {
-            quality = TrackingQuality::AffineOutOfRange;
+        rmse_per_level[l] = lin.energy.rmse();
+        iterations_per_level[l] = iterations;
+        last_energy = Some(lin.energy);
+        let finite = state.pose.to_homogeneous().iter().all(|v| v.is_finite())
+            && state.a.is_finite()
+            && state.b.is_finite();
+        if !finite {
+            quality = TrackingQuality::Diverged;
+            break;
         }
-        let total0 = reference.levels.first().map_or(0, CoarsePoints::len);
-        let (valid_fraction, saturated_fraction) = match last_energy {
-            #[allow(clippy::cast_precision_loss)]
-            Some(e) if total0 > 0 => (e.num_terms as f64 / total0 as f64, e.saturated_fraction()),
-            _ => (0.0, 1.0),
-        };
-        if quality == TrackingQuality::Good && valid_fraction < c.min_valid_fraction {
-            quality = TrackingQuality::TooFewPoints;
+        if let Some(best) = abort.and_then(|b| b.get(l)) {
+            let rmse = lin.energy.rmse();
+            if rmse.is_nan() || rmse > c.abort_factor * best {
+                aborted = true;
+                break;
+            }
         }
-        let flow = reference
-            .levels
-            .first()
-            .zip(reference.cameras.first())
-            .map_or_else(FlowIndicators::default, |(p, cam)| {
-                flow_indicators(p, cam, &state.pose)
-            });
-        Attempt {
-            result: TrackingResult {
-                target_from_reference: state.pose,
-                affine: AffineBrightness {
-                    a: state.a,
-                    b: state.b,
-                },
-                log_affine,
-                rmse_per_level,
-                iterations_per_level,
-                flow,
-                valid_fraction,
-                saturated_fraction,
-                hypotheses_tried: 1,
-                quality,
+    }
+    let log_affine = state.a + log_ratio;
+    if quality == TrackingQuality::Good
+        && (log_affine.abs() > c.max_log_affine || state.b.abs() > c.max_abs_b)
+    {
+        quality = TrackingQuality::AffineOutOfRange;
+    }
+    let total0 = reference.levels.first().map_or(0, CoarsePoints::len);
+    let (valid_fraction, saturated_fraction) = match last_energy {
+        #[allow(clippy::cast_precision_loss)]
+        Some(e) if total0 > 0 => (e.num_terms as f64 / total0 as f64, e.saturated_fraction()),
+        _ => (0.0, 1.0),
+    };
+    if quality == TrackingQuality::Good && valid_fraction < c.min_valid_fraction {
+        quality = TrackingQuality::TooFewPoints;
+    }
+    let flow = reference
+        .levels
+        .first()
+        .zip(reference.cameras.first())
+        .map_or_else(FlowIndicators::default, |(p, cam)| {
+            flow_indicators(p, cam, &state.pose)
+        });
+    Attempt {
+        result: TrackingResult {
+            target_from_reference: state.pose,
+            affine: AffineBrightness {
+                a: state.a,
+                b: state.b,
             },
-            aborted,
-        }
+            log_affine,
+            rmse_per_level,
+            iterations_per_level,
+            flow,
+            valid_fraction,
+            saturated_fraction,
+            hypotheses_tried: 1,
+            quality,
+        },
+        aborted,
     }
 }
 
@@ -648,7 +653,7 @@ mod tests {
     fn recovers_a_plane_motion() {
         let truth = exp_se3(&Vector6::new(0.02, -0.01, 0.015, 0.01, -0.008, 0.005));
         let (reference, target) = setup(&truth);
-        let tracker = Tracker::new(TrackerConfig::default()).unwrap();
+        let mut tracker = Tracker::new(TrackerConfig::default()).unwrap();
         let r = tracker
             .track(
                 &reference,
@@ -668,6 +673,39 @@ mod tests {
     }
 
     #[test]
+    fn results_do_not_depend_on_the_scratch() {
+        let truth = exp_se3(&Vector6::new(0.02, -0.01, 0.015, 0.01, -0.008, 0.005));
+        let (reference, target) = setup(&truth);
+        let mut tracker = Tracker::new(TrackerConfig::default()).unwrap();
+        let hypotheses = [Isometry3::identity()];
+        let prior = TrackingPrior::default();
+        // The tracker's own buffers, fresh and then reused.
+        let first = tracker
+            .track(&reference, &target, &hypotheses, &prior)
+            .unwrap();
+        let again = tracker
+            .track(&reference, &target, &hypotheses, &prior)
+            .unwrap();
+        assert_eq!(first, again);
+        // One shared tracker, one scratch per thread.
+        let shared = &tracker;
+        let threaded: Vec<TrackingResult> = std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..2)
+                .map(|_| {
+                    scope.spawn(|| {
+                        let mut scratch = TrackerScratch::new();
+                        shared
+                            .track_with(&mut scratch, &reference, &target, &hypotheses, &prior)
+                            .unwrap()
+                    })
+                })
+                .collect();
+            handles.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        assert!(threaded.iter().all(|r| *r == first));
+    }
+
+    #[test]
     fn bad_inputs_are_errors() {
         let reference = Pyramid::from_f32(&camera(), &plane_image(&Isometry3::identity())).unwrap();
         let pts = vec![[100.0, 100.0]; 20];
@@ -683,7 +721,7 @@ mod tests {
         assert!(TrackingReference::new(&reference, &[[700.0, 1.0]; 20], &[1.0; 20]).is_err());
         let r = TrackingReference::new(&reference, &pts, &[1.0; 20]).unwrap();
         let blank = Pyramid::from_f32(&camera(), &vec![50.0; 640 * 480]).unwrap();
-        let tracker = Tracker::new(TrackerConfig::default()).unwrap();
+        let mut tracker = Tracker::new(TrackerConfig::default()).unwrap();
         assert!(matches!(
             tracker.track(
                 &r,
