@@ -44,6 +44,7 @@ __all__ = [
     "CropResize",
     "DegradeConfig",
     "DegradeSummary",
+    "FrameDegrader",
     "degrade_sequence",
     "plan_resize",
     "salt_and_pepper",
@@ -189,6 +190,74 @@ class _MotionSource:
         )
 
 
+class FrameDegrader:
+    """The degradation of one sequence, frame by frame (what :func:`degrade_sequence` writes,
+    and what ``srvo run --degrade`` and the experiments apply on the fly without writing).
+
+    Args:
+        seq: The open source sequence.
+        config: The degradation.
+
+    Attributes:
+        calibration: Camera and rectification of the degraded frames.
+        photometric: Their photometric calibration: the camera model's true vignette and
+            response, else the source's resampled to the sensor size, else ``None``.
+        model: The configured camera model.
+
+    Raises:
+        ValueError: Invalid settings, or a motion stage without depth and poses.
+    """
+
+    def __init__(self, seq: Sequence, config: DegradeConfig) -> None:
+        camera_config = config.camera_model_config()
+        check_image_size(config.width, config.height, "degrade size")
+        self.seq = seq
+        self.config = config
+        cam = seq.calibration.camera
+        self.plan = plan_resize(cam.width, cam.height, config.width, config.height, config.aspect)
+        self._exposures = seq.exposures_ms
+        base_exposure = float(np.median(self._exposures)) if self._exposures is not None else 10.0
+        self.model = CameraModel(
+            camera_config,
+            self.plan,
+            seed=config.seed,
+            base_exposure_ms=base_exposure,
+            antialias=config.antialias,
+        )
+        self._motion = _MotionSource(seq) if self.model.needs_motion else None
+        photometric = self.model.photometric()
+        if photometric is None and seq.photometric.vignette is not None:
+            # No lens model of our own: the source's calibration, resampled, still describes it.
+            vignette = np.clip(self.plan.apply(seq.photometric.vignette), 1e-6, None)
+            photometric = PhotometricCalibration(
+                seq.photometric.inverse_response, (vignette / vignette.max()).astype(np.float32)
+            )
+        elif photometric is None and seq.photometric.inverse_response is not None:
+            photometric = PhotometricCalibration(seq.photometric.inverse_response, None)
+        self.photometric: PhotometricCalibration | None = photometric
+        self.calibration = _output_calibration(self.plan, seq.calibration)
+
+    @property
+    def reports_exposure(self) -> bool:
+        """Whether the degraded sequence reports exposures (``times.txt``)."""
+        return self.model.config.report_exposure
+
+    def apply(self, i: int) -> tuple[NDArray[np.uint8], float]:
+        """Frame ``i`` degraded, and its exposure in milliseconds (the source's own exposure
+        when the camera model does not change it)."""
+        t = float(self.seq.timestamps_secs[i])
+        velocity = self._motion.velocity(i) if self._motion is not None else None
+        image, exposure_ms = self.model.apply(self.seq.frame(i), FrameContext(i, t, velocity))
+        config = self.model.config
+        if (
+            self._exposures is not None
+            and not config.exposure_drift_stops
+            and not config.gain_jitter
+        ):
+            exposure_ms = float(self._exposures[i])  # the source's own exposure carries over
+        return image, exposure_ms
+
+
 def degrade_sequence(
     source: str | Path | Sequence,
     out: str | Path,
@@ -214,47 +283,20 @@ def degrade_sequence(
     source_root = source.root if isinstance(source, Sequence) else Path(source)
     check_output(out, inputs=[source_root], overwrite=overwrite)  # before reading anything
     seq = source if isinstance(source, Sequence) else Sequence(source)
-    cam = seq.calibration.camera
-    plan = plan_resize(cam.width, cam.height, config.width, config.height, config.aspect)
-    exposures = seq.exposures_ms
-    base_exposure = float(np.median(exposures)) if exposures is not None else 10.0
-    model = CameraModel(
-        camera_config,
-        plan,
-        seed=config.seed,
-        base_exposure_ms=base_exposure,
-        antialias=config.antialias,
-    )
-    motion = _MotionSource(seq) if model.needs_motion else None
-    photometric = model.photometric()
-    if photometric is None and seq.photometric.vignette is not None:
-        # No lens model of our own: the source's calibration, resampled, still describes it.
-        vignette = np.clip(plan.apply(seq.photometric.vignette), 1e-6, None)
-        photometric = PhotometricCalibration(
-            seq.photometric.inverse_response, (vignette / vignette.max()).astype(np.float32)
-        )
-    elif photometric is None and seq.photometric.inverse_response is not None:
-        photometric = PhotometricCalibration(seq.photometric.inverse_response, None)
+    degrader = FrameDegrader(seq, config)
+    plan = degrader.plan
     with SequenceWriter(
         out,
-        _output_calibration(plan, seq.calibration),
-        photometric=photometric,
+        degrader.calibration,
+        photometric=degrader.photometric,
         overwrite=overwrite,
         inputs=[seq.root],
     ) as writer:
         for i in range(len(seq)):
-            t = float(seq.timestamps_secs[i])
-            velocity = motion.velocity(i) if motion is not None else None
-            image, exposure_ms = model.apply(seq.frame(i), FrameContext(i, t, velocity))
-            if (
-                exposures is not None
-                and not model.config.exposure_drift_stops
-                and not model.config.gain_jitter
-            ):
-                exposure_ms = float(exposures[i])  # the source's own exposure carries over
+            image, exposure_ms = degrader.apply(i)
             writer.add(
                 image,
-                t,
+                float(seq.timestamps_secs[i]),
                 exposure_ms=exposure_ms if camera_config.report_exposure else None,
                 frame_id=int(seq.times.ids[i]),
                 name=source_frame_name(seq, i),
