@@ -276,6 +276,7 @@ def _run_demo(args: argparse.Namespace) -> int:
 def _parser() -> argparse.ArgumentParser:
     from srvo import __version__
     from srvo.eval.cli import add_eval_subcommands
+    from srvo.pipeline.cli import add_run_subcommand
     from srvo.sr.cli import add_sr_subcommands
     from srvo.vo import add_vo_subcommand
 
@@ -289,6 +290,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
     _add_demo(sub)
+    add_run_subcommand(sub)
     _add_synth(sub)
     _add_degrade(sub)
     _add_suite(sub)

@@ -1,0 +1,170 @@
+"""SR and odometry on two threads joined by a small bounded queue.
+
+The producer thread reads, degrades, super-resolves and rectifies frames
+(:meth:`FrameSource.prepare`); the calling thread feeds them to the odometry in order. Both
+heavy calls release the GIL (onnxruntime, and the engine through ``run_detached``), so the
+stages overlap and the slower one sets the pace. The queue holds at most ``queue_size``
+frames, so memory does not grow with the sequence: a frame is dropped as soon as it is
+tracked, and what is kept per frame is one small :class:`FrameRow`.
+
+An error on either side stops both: the producer's exception is re-raised in the caller, and
+the caller's (or Ctrl-C) tells the producer to stop at its next frame.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from srvo.pipeline.source import FrameSource, PreparedFrame
+
+__all__ = ["DEFAULT_QUEUE_SIZE", "FrameRow", "StreamTimes", "stream_frames"]
+
+DEFAULT_QUEUE_SIZE = 4
+"""Frames buffered between SR and odometry: enough to absorb jitter, small enough to stay flat."""
+
+_POLL_SECS = 0.1
+
+
+@dataclass(frozen=True)
+class FrameRow:
+    """What ``frames.csv`` records of one frame.
+
+    Attributes:
+        index: Frame index.
+        timestamp_secs: Frame time.
+        status: ``"initializing"``, ``"tracking"`` or ``"lost"``.
+        points: Active points after the frame.
+        keyframe: Whether it became a keyframe.
+        read_ms: Reading and on-the-fly degradation time.
+        sr_ms: Super-resolution time.
+        prep_ms: Photometric correction and rectification time.
+        vo_ms: Odometry time (wall clock around ``Odometry.track``).
+        queue_depth: Frames waiting in the queue when this one was taken.
+    """
+
+    index: int
+    timestamp_secs: float
+    status: str
+    points: int
+    keyframe: bool
+    read_ms: float
+    sr_ms: float
+    prep_ms: float
+    vo_ms: float
+    queue_depth: int
+
+
+@dataclass(frozen=True)
+class StreamTimes:
+    """Wall-clock seconds of a stream: all of it, and the busy time of each stage."""
+
+    wall_secs: float
+    producer_secs: float
+    sr_secs: float
+    vo_secs: float
+
+
+class _Failure:
+    def __init__(self, error: BaseException) -> None:
+        self.error = error
+
+
+_DONE = object()
+
+
+def stream_frames(
+    source: FrameSource,
+    odometry: Any,
+    *,
+    queue_size: int = DEFAULT_QUEUE_SIZE,
+    on_row: Callable[[FrameRow], None] | None = None,
+) -> tuple[list[FrameRow], StreamTimes]:
+    """Runs every frame of ``source`` through ``odometry`` (an :class:`srvo._srvo.Odometry`).
+
+    Args:
+        source: The frames.
+        odometry: The engine, built for ``source.camera``.
+        queue_size: Frames buffered between the threads (at least 1).
+        on_row: Called with each frame's row as soon as it is tracked (progress).
+
+    Returns:
+        One row per frame and the timings.
+
+    Raises:
+        ValueError: ``queue_size`` < 1.
+        Exception: Whatever the producer or the odometry raised.
+    """
+    if queue_size < 1:
+        raise ValueError(f"queue_size must be at least 1, got {queue_size}")
+    frames: queue.Queue[object] = queue.Queue(maxsize=queue_size)
+    stop = threading.Event()
+    producer_busy = [0.0]
+
+    def put(item: object) -> bool:
+        while not stop.is_set():
+            try:
+                frames.put(item, timeout=_POLL_SECS)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def produce() -> None:
+        try:
+            for i in range(source.frames):
+                if stop.is_set():
+                    return
+                t0 = time.perf_counter()
+                prepared = source.prepare(i)
+                producer_busy[0] += time.perf_counter() - t0
+                if not put(prepared):
+                    return
+            put(_DONE)
+        except BaseException as error:  # handed to the consumer, which re-raises it
+            put(_Failure(error))
+
+    rows: list[FrameRow] = []
+    vo_secs = 0.0
+    start = time.perf_counter()
+    worker = threading.Thread(target=produce, name="srvo-sr", daemon=True)
+    worker.start()
+    try:
+        while True:
+            item = frames.get()
+            if item is _DONE:
+                break
+            if isinstance(item, _Failure):
+                raise item.error
+            assert isinstance(item, PreparedFrame)
+            depth = frames.qsize()
+            t0 = time.perf_counter()
+            result = odometry.track(item.image, item.timestamp_secs, item.exposure_ms)
+            spent = time.perf_counter() - t0
+            vo_secs += spent
+            row = FrameRow(
+                item.index,
+                item.timestamp_secs,
+                str(result.status),
+                int(result.active_points),
+                bool(result.is_keyframe),
+                item.read_ms,
+                item.sr_ms,
+                item.prep_ms,
+                1e3 * spent,
+                depth,
+            )
+            rows.append(row)
+            del item  # the frame goes now, not at the next get
+            if on_row is not None:
+                on_row(row)
+    finally:
+        stop.set()
+        worker.join()
+    wall = time.perf_counter() - start
+    sr_secs = sum(r.sr_ms for r in rows) / 1e3
+    return rows, StreamTimes(wall, producer_busy[0], sr_secs, vo_secs)

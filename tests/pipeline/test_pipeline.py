@@ -1,0 +1,182 @@
+"""``srvo.pipeline.run`` and ``srvo run``: equal to the step-by-step commands, outputs, errors.
+
+The odometry is deterministic, so a streamed run must give exactly the poses of the same frames
+fed one by one (``srvo vo``), and on-the-fly degradation / SR exactly those of the written
+``srvo degrade`` / ``srvo sr`` folders.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from srvo.cli import main
+from srvo.data.degrade import plan_resize
+from srvo.data.sequence import Sequence
+from srvo.errors import OutputExistsError
+from srvo.pipeline import FRAME_COLUMNS, FrameSource, run
+from srvo.sr.infer import ModelLoadError
+from srvo.sr.sequence import super_resolve_sequence
+from srvo.vo import run_odometry
+
+from .conftest import DEGRADE
+
+
+def _same_poses(a: object, b: object) -> None:
+    assert len(a) == len(b) > 0  # type: ignore[arg-type]
+    np.testing.assert_array_equal(a.timestamps_secs, b.timestamps_secs)  # type: ignore[attr-defined]
+    np.testing.assert_array_equal(a.positions, b.positions)  # type: ignore[attr-defined]
+
+
+def test_streamed_run_equals_srvo_vo(render: Path) -> None:
+    result = run(render, queue_size=1)
+    reference = run_odometry(render)
+    _same_poses(result.trajectory, reference.trajectory)
+    assert [r.status for r in result.rows] == reference.statuses
+    assert all(r.queue_depth <= 1 for r in result.rows)
+
+
+def test_outputs(render: Path, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    result = run(render, out, queue_size=2)
+    assert sorted(p.name for p in out.iterdir()) == [
+        ".srvo-output",
+        "frames.csv",
+        "metrics.json",
+        "run.json",
+        "trajectory.png",
+        "trajectory.txt",
+    ]
+    with (out / "frames.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert tuple(rows[0]) == FRAME_COLUMNS
+    assert [int(r["index"]) for r in rows] == list(range(12))
+    assert all(int(r["queue_depth"]) <= 2 for r in rows)
+    assert {r["status"] for r in rows} <= {"initializing", "tracking", "lost"}
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["gt_frames"] == 12
+    assert metrics["estimated_frames"] == len(result.trajectory)
+    assert metrics["completeness"] == pytest.approx(len(result.trajectory) / 12)
+    assert metrics["ate_sim3"]["rmse"] == metrics["ate_rmse_m"]
+    assert metrics["ate_paper"]["rmse"] >= metrics["ate_sim3"]["rmse"] - 1e-12  # Sim(3) is LSQ
+    assert "trans" in metrics["rpe"]
+    summary = json.loads((out / "run.json").read_text())
+    assert summary["frames"] == 12
+    assert summary["tracked"] + summary["initializing"] + summary["lost"] == 12
+    assert summary["fps_end_to_end"] > 0
+    # The end-to-end rate cannot beat the odometry alone (wall clock covers it).
+    assert summary["fps_end_to_end"] <= summary["fps_odometry"] * 1.001
+    lines = (out / "trajectory.txt").read_text().splitlines()
+    assert lines[0].startswith("# timestamp") and len(lines) == 1 + len(result.trajectory)
+
+
+def test_sr_run_equals_srvo_sr_then_vo(degraded: Path, tmp_path: Path) -> None:
+    upsampled = tmp_path / "up"
+    super_resolve_sequence(degraded, upsampled, method="median_bicubic", size=(176, 132))
+    reference = run_odometry(upsampled)
+    result = run(degraded, sr="median_bicubic", size=(176, 132))
+    _same_poses(result.trajectory, reference.trajectory)
+    assert result.summary["odometry_size"] == [176, 132]
+    assert result.summary["fps_sr"] > 0
+
+
+def test_sr_intrinsics_follow_the_resize_rule(degraded: Path) -> None:
+    source = FrameSource(degraded, sr="bicubic", size=(176, 132))
+    try:
+        raw = Sequence(degraded).calibration.camera
+        expected = plan_resize(raw.width, raw.height, 176, 132, "stretch").camera(raw)
+        assert source.calibration.camera == expected
+        assert source.calibration.camera.cx == pytest.approx((raw.cx + 0.5) * 2 - 0.5)
+        assert source.prepare(0).image.shape == (132, 176)
+    finally:
+        source.close()
+
+
+def test_on_the_fly_degradation_equals_the_degraded_folder(render: Path, degraded: Path) -> None:
+    on_the_fly = run(
+        render,
+        sr="bicubic",
+        size=(176, 132),
+        degrade=(DEGRADE.width, DEGRADE.height),
+        noise=DEGRADE.noise,
+        camera=DEGRADE.camera,
+        seed=DEGRADE.seed,
+    )
+    written = run(degraded, sr="bicubic", size=(176, 132))
+    _same_poses(on_the_fly.trajectory, written.trajectory)
+    assert on_the_fly.summary["degrade"]["width"] == 88
+
+
+def test_no_groundtruth_skips_metrics_with_a_warning(
+    render: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    seq = tmp_path / "nogt"
+    shutil.copytree(render, seq)
+    (seq / "groundtruth.txt").unlink()
+    with caplog.at_level(logging.WARNING):
+        result = run(seq, tmp_path / "out")
+    assert result.metrics is None
+    assert "no ground truth" in caplog.text
+    assert not (tmp_path / "out" / "metrics.json").exists()
+    assert (tmp_path / "out" / "trajectory.txt").is_file()
+    assert (tmp_path / "out" / "trajectory.png").is_file()
+
+
+def test_corrupt_model_fails_before_any_output(degraded: Path, tmp_path: Path) -> None:
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(b"not a model")
+    with pytest.raises(ModelLoadError, match=r"bad\.onnx"):
+        run(degraded, tmp_path / "out", sr="onnx", model=bad, size=(176, 132))
+    assert not (tmp_path / "out").exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["bad.onnx"]  # no staging left behind
+
+
+def test_model_that_cannot_serve_the_size_fails_early(degraded: Path, tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="no shipped 'fast' model for 88x66"):
+        run(degraded, tmp_path / "out", sr="fast", size=(176, 132))
+    assert not (tmp_path / "out").exists()
+
+
+def test_producer_error_reaches_the_caller_and_leaves_nothing(render: Path, tmp_path: Path) -> None:
+    seq = tmp_path / "broken"
+    shutil.copytree(render, seq)
+    (seq / "images" / "00007.png").write_bytes(b"garbage")
+    with pytest.raises(Exception, match="00007"):
+        run(seq, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+def test_existing_output_is_refused(render: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    with pytest.raises(OutputExistsError):
+        run(render, out)
+    assert (out / "keep.txt").read_text() == "mine"
+
+
+def test_cli(render: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "cli"
+    assert main(["run", str(render), "--out", str(out), "--max-frames", "11", "--no-plot"]) == 0
+    text = capsys.readouterr().out
+    assert "fps (wall clock): end to end" in text and "ATE RMSE" in text
+    assert not (out / "trajectory.png").exists()
+    assert json.loads((out / "metrics.json").read_text())["gt_frames"] == 11
+    assert main(["run", str(render), "--out", str(out)]) == 1
+    assert "exists (use --overwrite" in capsys.readouterr().err
+    assert main(["run", str(tmp_path / "missing"), "--out", str(tmp_path / "o2")]) == 1
+    assert "not found" in capsys.readouterr().err
+
+
+def test_a_run_that_never_initialises_is_a_failed_run(render: Path) -> None:
+    result = run(render, max_frames=4)
+    assert len(result.trajectory) == 0
+    assert result.metrics is not None
+    assert result.metrics["failed"] and result.metrics["completeness"] == 0.0
+    assert "did not initialise" in result.metrics["error"]
