@@ -238,44 +238,29 @@ def _run_convert(args: argparse.Namespace) -> int:
 
 def _add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
-        "demo", help="the quick start: render, degrade and summarise a built-in sequence"
+        "demo",
+        help="the quick start: odometry on original, LR, bicubic, median+bicubic and fast-SR "
+        "frames of a rendered sequence, with a report",
     )
     p.add_argument(
-        "--out", type=Path, default=Path("out/demo"), help="folder for the demo's sequences"
+        "--out", type=Path, default=Path("out/demo"), help="folder for the demo (replaced)"
     )
-    p.add_argument("--frames", type=int_range(1, 10_000), default=90)
+    p.add_argument("--frames", type=int_range(2, 10_000), default=90)
+    p.add_argument("--seed", type=int_range(0), default=0)
     p.set_defaults(func=_run_demo)
 
 
 def _run_demo(args: argparse.Namespace) -> int:
-    from srvo.data.degrade import DegradeConfig, degrade_sequence
-    from srvo.data.sequence import Sequence
-    from srvo.data.synth import SynthConfig, synthesize
+    from srvo.demo import run_demo
 
-    hr = args.out / "room_704x528"
-    print(synthesize(hr, SynthConfig(frames=args.frames, width=704, height=528), overwrite=True))
-    from srvo.sr import SuperResolver, psnr
-
-    truth = Sequence(hr).frame(0)
-    for w, h in ((320, 240), (192, 144)):
-        lr = args.out / f"room_{w}x{h}_sp0.4"
-        print(degrade_sequence(hr, lr, DegradeConfig(w, h, noise=0.004, seed=1), overwrite=True))
-        seq = Sequence(lr)
-        frame = seq.frame(0)
-        impulses = int(((frame == 0) | (frame == 255)).sum())
-        print(f"  camera {seq.calibration.camera}; frame 0 has {impulses} pixels at 0/255")
-        # Super-resolve frame 0 back to 704x528 with the shipped weights (no training step).
-        for method in ("bicubic", "median_bicubic", "fast"):
-            restored = SuperResolver(method, size=(704, 528))(frame)
-            print(f"  {method:>14}: PSNR {psnr(restored, truth):.2f} dB against the 704x528 frame")
-        seq.close()
-    print(f"ground truth: {hr / 'groundtruth.txt'} (camera-to-world, TUM format)")
+    run_demo(args.out, frames=args.frames, seed=args.seed)
     return 0
 
 
 def _parser() -> argparse.ArgumentParser:
     from srvo import __version__
     from srvo.eval.cli import add_eval_subcommands
+    from srvo.experiments.cli import add_experiment_subcommand
     from srvo.pipeline.cli import add_run_subcommand
     from srvo.sr.cli import add_sr_subcommands
     from srvo.vo import add_vo_subcommand
@@ -299,6 +284,7 @@ def _parser() -> argparse.ArgumentParser:
     add_vo_subcommand(sub)
     add_eval_subcommands(sub)
     add_sr_subcommands(sub)
+    add_experiment_subcommand(sub)
     return parser
 
 

@@ -71,7 +71,7 @@ def trajectory_metrics(
         metrics.update(
             {
                 "failed": True,
-                "error": f"not enough poses to align ({error})",
+                "error": f"cannot align the estimate: {error}",
                 "ate_rmse_m": math.nan,
             }
         )

@@ -14,7 +14,7 @@ from pathlib import Path
 from srvo.cliutil import device, float_range, int_range, positive_int
 from srvo.cliutil import parse_size as _size
 
-__all__ = ["add_sr_subcommands"]
+__all__ = ["add_sr_subcommands", "add_table1_subcommand"]
 
 logger = logging.getLogger(__name__)
 
@@ -267,9 +267,8 @@ def _run_sr(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_experiment(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    p = sub.add_parser("experiment", help="reproduce the reference paper's experiments")
-    exp = p.add_subparsers(dest="experiment", required=True)
+def add_table1_subcommand(exp: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Adds ``table1`` to the ``srvo experiment`` subparsers (:mod:`srvo.experiments.cli`)."""
     t = exp.add_parser(
         "table1",
         help="PSNR, SSIM and ms/frame of every SR method on held-out sequences",
@@ -331,7 +330,8 @@ def _run_table1(args: argparse.Namespace) -> int:
 
 
 def add_sr_subcommands(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Registers ``train``, ``export``, ``sr`` and ``experiment`` (``table1``).
+    """Registers ``train``, ``export`` and ``sr`` (``experiment table1``: see
+    :func:`add_table1_subcommand`).
 
     Args:
         subparsers: The result of ``parser.add_subparsers()`` of the main ``srvo`` parser.
@@ -339,4 +339,3 @@ def add_sr_subcommands(subparsers: argparse._SubParsersAction[argparse.ArgumentP
     _add_train(subparsers)
     _add_export(subparsers)
     _add_sr(subparsers)
-    _add_experiment(subparsers)
