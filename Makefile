@@ -6,7 +6,7 @@ EXTRAS ?= dev,train
 export VIRTUAL_ENV := $(abspath $(VENV))
 export PATH := $(abspath $(VENV))/bin:$(PATH)
 
-.PHONY: setup demo test test-rust test-python lint bench ci wheel-check fuzz
+.PHONY: setup setup-demo demo test test-rust test-python lint bench ci wheel-check fuzz
 
 $(PY):
 	python3 -m venv $(VENV)
@@ -16,7 +16,11 @@ $(PY):
 setup: $(PY)
 	$(VENV)/bin/maturin develop --release --quiet --extras $(EXTRAS)
 
-demo: setup
+# The demo needs only the base install: onnxruntime inference, no torch (no extras).
+setup-demo: $(PY)
+	$(VENV)/bin/maturin develop --release --quiet
+
+demo: setup-demo
 	$(VENV)/bin/srvo demo
 
 test-rust:

@@ -245,7 +245,12 @@ def _add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument(
         "--out", type=Path, default=Path("out/demo"), help="folder for the demo (replaced)"
     )
-    p.add_argument("--frames", type=int_range(2, 10_000), default=90)
+    p.add_argument(
+        "--frames",
+        type=int_range(2, 10_000),
+        default=60,
+        help="sequence length (default 60: the odometry drifts on longer runs, being fixed)",
+    )
     p.add_argument("--seed", type=int_range(0), default=0)
     p.set_defaults(func=_run_demo)
 

@@ -89,7 +89,7 @@ def trajectory_panels(
             )
         ax.set_xlim(*limits[0])
         ax.set_ylim(*limits[1])
-        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_aspect("equal", adjustable="box")  # keep the ground truth's limits
         ax.set_title(f"({chr(ord('a') + k)}) {label}\n{panel.subtitle}", fontsize="medium")
         ax.set_xlabel(f"{names[h]} (m)")
         ax.set_ylabel(f"{names[v]} (m)")

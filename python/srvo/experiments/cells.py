@@ -198,5 +198,7 @@ def execute_cell(cell: Cell, cache: str | Path) -> dict[str, Any]:
             }
         )
     result["seconds"] = time.time() - started
-    atomic_write_text(cache / f"{key}.json", json.dumps(result, indent=1) + "\n")
-    return result
+    text = json.dumps(result, indent=1)
+    atomic_write_text(cache / f"{key}.json", text + "\n")
+    stored: dict[str, Any] = json.loads(text)  # what a cached rerun returns (lists, not tuples)
+    return stored
