@@ -185,7 +185,7 @@ def _write_figures(root: Path, results: dict[str, Any], frames: int) -> None:
     finally:
         truth_seq.close()
         lr_seq.close()
-    outputs = {"LR input": lr}
+    outputs = {"ground truth": truth, "LR input": lr}
     for label, method in (
         ("bicubic", "bicubic"),
         ("median+bicubic", "median_bicubic"),

@@ -1,0 +1,129 @@
+"""Pipeline benchmarks: memory stays flat with sequence length, and SR + odometry fps.
+
+Run: ``python bench/bench_pipeline.py [--long 3000 --short 300]`` (after ``make setup``).
+
+1. Memory: ``srvo run`` on a ``--short`` and a ``--long`` frame 320×240 render (degraded on the
+   fly to 320×240 with 0.4 % salt-and-pepper, odometry on the LR frames), each in a fresh
+   process; peak RSS (``ru_maxrss`` of the child) of each. Target (issue 11): the long run's peak
+   is at most the short run's plus 10 %.
+2. Speed: ``srvo run`` 320×240 → 704×528 with the fast model, end-to-end fps (wall clock), SR
+   alone, odometry alone. Target ≥ 15 frames/s on a 2-core machine (the paper: 18 on a GPU).
+
+Writes ``bench/results/pipeline.md`` with the CPU model and the date.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def cpu_model() -> str:
+    for line in Path("/proc/cpuinfo").read_text().splitlines():
+        if line.startswith("model name"):
+            return line.split(":", 1)[1].strip()
+    return "unknown CPU"
+
+
+_CHILD = (
+    "import json, resource, sys; from srvo.cli import main; rc = main(sys.argv[1:]); "
+    "print('MAXRSS', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss); raise SystemExit(rc)"
+)
+
+
+def peak_of(argv: list[str]) -> tuple[dict[str, object], float]:
+    """Runs ``srvo run ARGV --json`` in a fresh process; its summary and peak RSS (MiB)."""
+    done = subprocess.run(
+        [sys.executable, "-c", _CHILD, "run", *argv, "--json", "--no-plot"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    text, _, tail = done.stdout.rpartition("MAXRSS")
+    return json.loads(text)["run"], int(tail.strip()) / 1024.0  # Linux: KiB
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--short", type=int, default=300)
+    parser.add_argument("--long", type=int, default=3000)
+    parser.add_argument("--speed-frames", type=int, default=60)
+    args = parser.parse_args()
+    from srvo.data.synth import SynthConfig, synthesize
+
+    lines = [
+        "# Pipeline benchmarks",
+        "",
+        f"{dt.date.today().isoformat()}, {cpu_model()}, {os.cpu_count()} logical CPUs; "
+        "`python bench/bench_pipeline.py "
+        f"--short {args.short} --long {args.long} --speed-frames {args.speed_frames}`. "
+        "The machine was shared with other work while this ran.",
+        "",
+    ]
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        long_seq = root / "long"
+        synthesize(long_seq, SynthConfig(frames=args.long, width=320, height=240, scene="room"))
+        degrade = ["--degrade", "320x240", "--noise", "0.004"]
+        rows = []
+        for frames in (args.short, args.long):
+            out = root / f"run{frames}"
+            argv = [str(long_seq), "--out", str(out), "--max-frames", str(frames), *degrade]
+            summary, peak = peak_of(argv)
+            rows.append((frames, peak, summary))
+        (n0, p0, _), (n1, p1, _) = rows
+        verdict = "PASS" if p1 <= 1.10 * p0 else "FAIL"
+        lines += [
+            "## Memory: peak RSS against sequence length",
+            "",
+            "320×240 render, degraded on the fly (0.4 % salt-and-pepper), odometry on the LR "
+            "frames, each run in a fresh process.",
+            "",
+            "| frames | peak RSS (MiB) | tracked | fps end to end |",
+            "|---|---|---|---|",
+        ]
+        for frames, peak, s in rows:
+            lines.append(
+                f"| {frames} | {peak:.0f} | {s['tracked']}/{s['frames']} | "
+                f"{float(s['fps_end_to_end']):.1f} |"
+            )
+        lines += [
+            "",
+            f"{n1} frames: {p1:.0f} MiB = {100 * (p1 / p0 - 1):+.1f} % of the {n0}-frame run "
+            f"(target ≤ +10 %): {verdict}",
+            "",
+        ]
+        hr = root / "hr"
+        synthesize(hr, SynthConfig(frames=args.speed_frames, width=704, height=528, scene="room"))
+        summary, _ = peak_of([str(hr), "--out", str(root / "fast"), *degrade, "--sr", "fast"])
+        fps = float(summary["fps_end_to_end"])  # type: ignore[arg-type]
+        lines += [
+            "## Speed: 320×240 → 704×528 with the fast model",
+            "",
+            f"{args.speed_frames} frames of a 704×528 render degraded on the fly to 320×240 "
+            "(0.4 % salt-and-pepper), fast SR (1 onnxruntime thread) and odometry on two threads.",
+            "",
+            f"- end to end: {fps:.2f} frames/s (target ≥ 15: {'PASS' if fps >= 15 else 'FAIL'})",
+            f"- SR alone: {float(summary['fps_sr']):.2f} frames/s "  # type: ignore[arg-type]
+            f"({float(summary['sr_ms_mean']):.0f} ms/frame)",  # type: ignore[arg-type]
+            f"- odometry alone: {float(summary['fps_odometry']):.2f} frames/s "  # type: ignore[arg-type]
+            f"({float(summary['vo_ms_mean']):.0f} ms/frame)",  # type: ignore[arg-type]
+            "",
+        ]
+    text = "\n".join(lines)
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "pipeline.md").write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
