@@ -17,6 +17,7 @@ Without ground truth the metrics are skipped with a warning and everything else 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import logging
@@ -164,6 +165,10 @@ def run(
                     )
 
             rows, times = stream_frames(source, odometry, queue_size=queue_size, on_row=report)
+            # Final statuses: frames seen while initialising are tracked once the map exists.
+            final = odometry.statuses()
+            if len(final) == len(rows):
+                rows = [dataclasses.replace(r, status=s) for r, s in zip(rows, final, strict=True)]
             _, stamps, poses = odometry.trajectory()
             trajectory = trajectory_from_matrices(stamps, poses)
             groundtruth = source.sequence.groundtruth

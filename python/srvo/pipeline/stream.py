@@ -37,7 +37,9 @@ class FrameRow:
     Attributes:
         index: Frame index.
         timestamp_secs: Frame time.
-        status: ``"initializing"``, ``"tracking"`` or ``"lost"``.
+        status: ``"initializing"``, ``"tracking"`` or ``"lost"`` (the run's final word: a
+            frame seen while initialising reads ``"tracking"`` once it was tracked against
+            the first keyframe).
         points: Active points after the frame.
         keyframe: Whether it became a keyframe.
         read_ms: Reading and on-the-fly degradation time.
