@@ -15,6 +15,7 @@
 use std::time::Instant;
 
 use nalgebra::{Isometry3, Point2, Vector3};
+use rayon::prelude::*;
 
 use crate::backlog::InitBacklog;
 use crate::camera::Pinhole;
@@ -658,11 +659,13 @@ impl System {
                 (kf.id, TraceGeometry::new(&k, &t_th, a, b))
             })
             .collect();
-        for p in &mut self.immature {
+        // Every point on its own: the parallel trace gives the same result on any number of
+        // threads.
+        self.immature.par_iter_mut().for_each(|p| {
             if let Some((_, geo)) = geos.iter().find(|(id, _)| *id == p.host) {
                 trace(p, level, geo, &params);
             }
-        }
+        });
     }
 
     /// Inserts a keyframe and runs the mapping: activation, BA, marginalisation, new points.

@@ -13,7 +13,9 @@
 
 use nalgebra::{DMatrix, DVector, Isometry3};
 
-use super::linearize::{linearize_residual, residual_energy, PairJacobian};
+use rayon::prelude::*;
+
+use super::linearize::{linearize_residual, residual_energy, PairJacobian, ResidualLinearization};
 use super::marginalize::FRAME_DOF;
 use crate::frame::FrameState;
 use crate::photometric::{AffineBrightness, Matrix8, Vector8, WarpModel};
@@ -107,7 +109,25 @@ pub struct Reduced {
     touched: Vec<bool>,
     /// Scratch: per (host, t) relative Schur gradient terms.
     pair_sg: Vec<Vector8>,
+    /// Scratch: what each residual contributes, filled in parallel (see [`linearize_window`]).
+    slots: Vec<Slot>,
 }
+
+/// What one residual contributes to the system, decided in the parallel phase.
+#[derive(Debug, Clone, Copy, Default)]
+enum Slot {
+    /// Nothing (not in the window, not an inlier, or an outlier).
+    #[default]
+    Skip,
+    /// An inlier that left the image: the `Keep` policy's penalty.
+    Penalty,
+    /// An inlier linearised against target `t` (window index).
+    Inlier(ResidualLinearization, u8),
+}
+
+/// Points per parallel task. Fixed, so the split (and with it every result) does not depend
+/// on the number of threads; the sums are formed afterwards in point order anyway.
+const POINTS_PER_TASK: usize = 64;
 
 /// How residual states are treated while linearising.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -176,7 +196,44 @@ pub fn linearize_window(
     out.touched.resize(n * n * n, false);
     out.pair_sg.clear();
     out.pair_sg.resize(n * n, Vector8::zeros());
+    // Phase 1, in parallel: every residual's linearisation and state (each point on its own).
+    let mut slots = std::mem::take(&mut out.slots);
+    slots.clear();
+    slots.resize(points.iter().map(|p| p.residuals.len()).sum(), Slot::Skip);
+    {
+        let mut tasks: Vec<(&mut [ActivePoint], &mut [Slot])> = Vec::new();
+        let mut rest_slots: &mut [Slot] = &mut slots;
+        for chunk in points.chunks_mut(POINTS_PER_TASK) {
+            let len = chunk.iter().map(|p| p.residuals.len()).sum();
+            let (mine, rest) = rest_slots.split_at_mut(len);
+            rest_slots = rest;
+            tasks.push((chunk, mine));
+        }
+        tasks.par_iter_mut().for_each(|(chunk, task_slots)| {
+            let mut k = 0;
+            for point in chunk.iter_mut() {
+                let n_res = point.residuals.len();
+                linearize_point_residuals(
+                    ids,
+                    frames,
+                    states,
+                    &models,
+                    point,
+                    huber,
+                    policy,
+                    &mut task_slots[k..k + n_res],
+                );
+                k += n_res;
+            }
+        });
+    }
+    // Phase 2, in point order: the sums (the same float operations in the same order as a
+    // serial pass, so the result does not depend on the thread count).
+    let mut k = 0;
     for point in points.iter_mut() {
+        let n_res = point.residuals.len();
+        let point_slots = &slots[k..k + n_res];
+        k += n_res;
         #[allow(clippy::cast_possible_truncation)]
         let begin = out.res_target.len() as u32;
         let Some(h) = window_index(ids, point.host) else {
@@ -186,58 +243,29 @@ pub fn linearize_window(
             out.res_range.push((begin, begin));
             continue;
         };
-        #[allow(clippy::cast_possible_truncation)]
-        let d = point.idepth as f32;
         let mut h_dd = point.idepth_prior;
         let mut g_d = point.idepth_prior * (point.idepth - point.idepth_prior_mean);
         out.energy += 0.5 * point.idepth_prior * (point.idepth - point.idepth_prior_mean).powi(2);
-        let b_host = states[h].affine.b;
-        for res in &mut point.residuals {
-            let Some(t) = window_index(ids, res.target) else {
-                res.state = ResidualState::OutOfBounds;
-                continue;
-            };
-            if let StatePolicy::Keep { .. } = policy {
-                if res.state != ResidualState::Inlier {
-                    continue;
+        for slot in point_slots {
+            match slot {
+                Slot::Skip => {}
+                Slot::Penalty => {
+                    if let StatePolicy::Keep { penalty } = policy {
+                        out.energy += 0.5 * penalty;
+                    }
+                }
+                Slot::Inlier(lin, t8) => {
+                    let t = *t8 as usize;
+                    out.energy += 0.5 * lin.energy;
+                    out.num_inliers += 1;
+                    pair_h[h * n + t] += lin.h_yy;
+                    pair_g[h * n + t] += lin.g_y;
+                    h_dd += lin.h_dd;
+                    g_d += lin.g_d;
+                    out.res_target.push(*t8);
+                    out.res_h_yd.push(lin.h_yd);
                 }
             }
-            #[allow(clippy::cast_possible_truncation)]
-            let lin = linearize_residual(
-                &point.patch,
-                d,
-                frames[t].level,
-                models.warp(h, t),
-                b_host as f32,
-                huber,
-            );
-            let Some(lin) = lin else {
-                match policy {
-                    StatePolicy::Assign { .. } => res.state = ResidualState::OutOfBounds,
-                    StatePolicy::Keep { penalty } => out.energy += 0.5 * penalty,
-                }
-                continue;
-            };
-            #[allow(clippy::cast_possible_truncation)]
-            {
-                res.energy = lin.energy as f32;
-            }
-            if let StatePolicy::Assign { thresholds } = policy {
-                if lin.energy > thresholds[t] {
-                    res.state = ResidualState::Outlier;
-                    continue;
-                }
-                res.state = ResidualState::Inlier;
-            }
-            out.energy += 0.5 * lin.energy;
-            out.num_inliers += 1;
-            pair_h[h * n + t] += lin.h_yy;
-            pair_g[h * n + t] += lin.g_y;
-            h_dd += lin.h_dd;
-            g_d += lin.g_d;
-            #[allow(clippy::cast_possible_truncation)]
-            out.res_target.push(t as u8);
-            out.res_h_yd.push(lin.h_yd);
         }
         point.idepth_hessian = h_dd - point.idepth_prior;
         #[allow(clippy::cast_possible_truncation)]
@@ -263,6 +291,7 @@ pub fn linearize_window(
             }
         }
     }
+    out.slots = slots;
     // Pairs → absolute blocks.
     for h in 0..n {
         for t in 0..n {
@@ -315,6 +344,70 @@ pub fn linearize_window(
     // Exact symmetry (the float sums above are symmetric up to rounding).
     let sym = (&out.h + out.h.transpose()) * 0.5;
     out.h = sym;
+}
+
+/// Phase 1 of [`linearize_window`] for one point: each residual's linearisation and state
+/// into `slots` (one per residual, in order).
+#[allow(clippy::too_many_arguments)]
+fn linearize_point_residuals(
+    ids: &[u64],
+    frames: &[ProblemFrame<'_>],
+    states: &[FrameState],
+    models: &PairModels,
+    point: &mut ActivePoint,
+    huber: f32,
+    policy: StatePolicy<'_>,
+    slots: &mut [Slot],
+) {
+    let Some(h) = window_index(ids, point.host) else {
+        return;
+    };
+    #[allow(clippy::cast_possible_truncation)]
+    let d = point.idepth as f32;
+    let b_host = states[h].affine.b;
+    for (res, slot) in point.residuals.iter_mut().zip(slots.iter_mut()) {
+        *slot = Slot::Skip;
+        let Some(t) = window_index(ids, res.target) else {
+            res.state = ResidualState::OutOfBounds;
+            continue;
+        };
+        if let StatePolicy::Keep { .. } = policy {
+            if res.state != ResidualState::Inlier {
+                continue;
+            }
+        }
+        #[allow(clippy::cast_possible_truncation)]
+        let lin = linearize_residual(
+            &point.patch,
+            d,
+            frames[t].level,
+            models.warp(h, t),
+            b_host as f32,
+            huber,
+        );
+        let Some(lin) = lin else {
+            match policy {
+                StatePolicy::Assign { .. } => res.state = ResidualState::OutOfBounds,
+                StatePolicy::Keep { .. } => *slot = Slot::Penalty,
+            }
+            continue;
+        };
+        #[allow(clippy::cast_possible_truncation)]
+        {
+            res.energy = lin.energy as f32;
+        }
+        if let StatePolicy::Assign { thresholds } = policy {
+            if lin.energy > thresholds[t] {
+                res.state = ResidualState::Outlier;
+                continue;
+            }
+            res.state = ResidualState::Inlier;
+        }
+        #[allow(clippy::cast_possible_truncation)]
+        {
+            *slot = Slot::Inlier(lin, t as u8);
+        }
+    }
 }
 
 /// Residual energy only (no system), for tests and diagnostics: `½ Σ` of the inliers.
