@@ -114,6 +114,9 @@ pub struct Reduced {
 }
 
 /// What one residual contributes to the system, decided in the parallel phase.
+// The slots live in one buffer reused across calls: boxing the large variant would allocate
+// per residual instead.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, Default)]
 enum Slot {
     /// Nothing (not in the window, not an inlier, or an outlier).
