@@ -508,8 +508,8 @@ mod tests {
             patch: HostPatch {
                 u,
                 v,
-                colors: [0.0; crate::residual::PATTERN_SIZE],
-                weights: [1.0; crate::residual::PATTERN_SIZE],
+                colors: [0.0; crate::photometric::PATTERN_SIZE],
+                weights: [1.0; crate::photometric::PATTERN_SIZE],
                 gradient_hessian: [0.0; 3],
             },
             idepth: 1.0,
