@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -64,6 +67,21 @@ def test_a_forward_corridor_initialises_into_the_right_basin(
     assert s["lost"] == 0
     assert s["tracked"] >= 10, s
     assert s["ate_percent_of_length"] < 0.3, s
+
+
+def test_results_do_not_depend_on_the_thread_count(room: Path, tmp_path: Path) -> None:
+    # Linearisation and tracing run on rayon's pool in fixed-size tasks summed in point
+    # order, so the bytes out must not change with the pool's size (a process each: the pool
+    # is sized once per process).
+    outputs = []
+    for threads in (1, 2):
+        out = tmp_path / f"traj_{threads}.txt"
+        env = dict(os.environ, RAYON_NUM_THREADS=str(threads))
+        cmd = [sys.executable, "-m", "srvo", "vo", str(room), "--out", str(out)]
+        subprocess.run([*cmd, "--max-frames", "30"], env=env, check=True, capture_output=True)
+        outputs.append(out.read_bytes())
+    assert outputs[0] == outputs[1]
+    assert len(outputs[0].splitlines()) >= 25
 
 
 def test_every_pose_is_rigid(room: Path) -> None:
