@@ -248,8 +248,8 @@ def _add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument(
         "--frames",
         type=int_range(2, 10_000),
-        default=60,
-        help="sequence length (default 60: the odometry drifts on longer runs, being fixed)",
+        default=120,
+        help="sequence length (default 120, about 2 minutes of demo on 2 cores)",
     )
     p.add_argument("--seed", type=int_range(0), default=0)
     p.set_defaults(func=_run_demo)

@@ -96,7 +96,7 @@ def demo_table(rows: list[DemoRow]) -> str:
 def run_demo(
     out: str | Path = "out/demo",
     *,
-    frames: int = 60,
+    frames: int = 120,
     seed: int = 0,
     echo: Any = print,
 ) -> list[DemoRow]:
