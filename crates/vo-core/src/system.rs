@@ -22,7 +22,7 @@ use crate::camera::Pinhole;
 use crate::depth::{trace, TraceGeometry, TraceParams};
 use crate::error::{Result, VoError};
 use crate::frame::{FrameRecord, FrameState, FrameStatus, Keyframe, KeyframeId};
-use crate::geometry::renormalized;
+use crate::geometry::{renormalized, scale_pose};
 use crate::init::{InitProgress, Initializer};
 use crate::keyframe::{frames_to_marginalize, keyframe_decision, WindowFrameInfo};
 use crate::odometry_config::OdometryConfig;
@@ -323,6 +323,8 @@ impl System {
     }
 
     fn start_init(&mut self, pyramid: Pyramid, index: usize, timestamp: f64, exposure: f64) {
+        // Frames of an earlier try will get no pose (see `backfill_initialization`).
+        self.backlog.clear();
         let pixels = match self.init_selector.select(&pyramid) {
             Ok(p) => p.to_vec(),
             Err(_) => {
@@ -340,10 +342,13 @@ impl System {
         self.init_first_time = (timestamp, exposure);
     }
 
-    /// Gives the frames seen while initialising their poses, each tracked against the first
-    /// keyframe's map (see [`crate::backlog`]); the frames after it in order, then those
-    /// before it (from failed tries) backwards, each chain from the last one's motion and
-    /// stopped at the first frame that does not track. Such a frame stays `Initializing`.
+    /// Gives the frames of the successful initialisation try their poses, each tracked
+    /// against the first keyframe's map (see [`crate::backlog`]) in order, from the last
+    /// one's motion, stopping at the first frame that does not track (it and the rest stay
+    /// `Initializing`). Frames of earlier, failed tries get none: tracked backwards from the
+    /// first keyframe they gave garbage (the frames where initialisation failed are the hard
+    /// ones; measured on a 320×240 render: 30–80 mm per-frame errors, ATE 428 mm instead of
+    /// 31 mm).
     fn backfill_initialization(&mut self, handover_index: usize) {
         let pending = self.backlog.take();
         let Some(kf0) = self.window.first() else {
@@ -362,38 +367,56 @@ impl System {
         let Ok(reference) = reference else {
             return;
         };
-        let after = pending
+        // The hand-over keyframe's pose relative to the first: the frames in between lie on
+        // that path, so its constant-velocity interpolation is the first guess, and a result
+        // far off it (more than half the baseline) is taken for a wrong basin and stops the
+        // chain. Measured on a fast 320×240 render: tracked from rest alone, the first frames
+        // converged to near-zero motion (0.3 mm for a 33 mm step) and the run's ATE tripled.
+        let Some(kf1) = self.window.iter().find(|k| k.frame_index == handover_index) else {
+            return;
+        };
+        let kf1_from_kf0 =
+            renormalized(kf1.state.cam_from_world * kf0_state.cam_from_world.inverse());
+        let baseline = kf1_from_kf0.translation.vector.norm();
+        #[allow(clippy::cast_precision_loss)]
+        let span = (handover_index - kf0_index) as f64;
+        let after: Vec<&crate::backlog::PendingFrame> = pending
             .iter()
-            .filter(|f| f.index > kf0_index && f.index < handover_index);
-        let before = pending.iter().rev().filter(|f| f.index < kf0_index);
-        let chains: [Vec<&crate::backlog::PendingFrame>; 2] = [after.collect(), before.collect()];
-        for chain in chains {
-            let mut last = Isometry3::identity();
-            let mut motion = Isometry3::identity();
-            for f in chain {
-                let Ok(pyramid) = Pyramid::from_f32(&self.camera, &f.image()) else {
-                    break;
-                };
-                let prior = TrackingPrior {
-                    affine: AffineBrightness::default(),
-                    exposure_ratio: f.exposure / kf0_exposure,
-                    last_rmse: None,
-                };
-                let hypotheses = motion_hypotheses(&last, &motion);
-                let tracked = self
-                    .tracker
-                    .track(&reference, &pyramid, &hypotheses, &prior);
-                let Ok(r) = tracked else {
-                    break;
-                };
-                if !(r.is_good() && self.plausible(&r)) {
-                    break;
-                }
-                let pose = renormalized(r.target_from_reference);
-                motion = renormalized(pose * last.inverse());
-                last = pose;
-                self.set_backfilled(f.index, kf0_id, pose, &kf0_state);
+            .filter(|f| f.index > kf0_index && f.index < handover_index)
+            .collect();
+        let mut last = Isometry3::identity();
+        let mut motion = Isometry3::identity();
+        for f in after {
+            let Ok(pyramid) = Pyramid::from_f32(&self.camera, &f.image()) else {
+                break;
+            };
+            let prior = TrackingPrior {
+                affine: AffineBrightness::default(),
+                exposure_ratio: f.exposure / kf0_exposure,
+                last_rmse: None,
+            };
+            #[allow(clippy::cast_precision_loss)]
+            let alpha = (f.index - kf0_index) as f64 / span;
+            let guess = renormalized(scale_pose(&kf1_from_kf0, alpha));
+            let mut hypotheses = vec![guess];
+            hypotheses.extend(motion_hypotheses(&last, &motion));
+            let tracked = self
+                .tracker
+                .track(&reference, &pyramid, &hypotheses, &prior);
+            let Ok(r) = tracked else {
+                break;
+            };
+            if !(r.is_good() && self.plausible(&r)) {
+                break;
             }
+            let pose = renormalized(r.target_from_reference);
+            let off_path = (pose.translation.vector - guess.translation.vector).norm();
+            if !(off_path <= 0.5 * baseline) {
+                break;
+            }
+            motion = renormalized(pose * last.inverse());
+            last = pose;
+            self.set_backfilled(f.index, kf0_id, pose, &kf0_state);
         }
     }
 
