@@ -26,7 +26,7 @@ pub mod warp;
 use nalgebra::{SMatrix, SVector};
 
 pub use affine::AffineBrightness;
-pub use pattern::{PATTERN, PATTERN_CENTRE, PATTERN_RADIUS, PATTERN_SIZE};
+pub use pattern::{PATTERN, PATTERN_CENTRE, PATTERN_SIZE};
 pub use point_set::PointSet;
 pub use robust::{gradient_weight, huber_weight, Energy, ResidualParams};
 pub use warp::{WarpModel, SAMPLE_MARGIN};

@@ -17,5 +17,3 @@ pub const PATTERN: [[f32; 2]; PATTERN_SIZE] = [
 ];
 /// Index of the `(0, 0)` offset in [`PATTERN`].
 pub const PATTERN_CENTRE: usize = 4;
-/// Largest offset of the pattern, pixels.
-pub const PATTERN_RADIUS: f32 = 2.0;

@@ -75,16 +75,6 @@ impl WarpModel {
         self.kt
     }
 
-    /// The 2×2 upper-left block of `K R K⁻¹` (how the pattern's offsets rotate and scale).
-    #[must_use]
-    #[inline]
-    pub fn krki_2x2(&self) -> [[f32; 2]; 2] {
-        [
-            [self.krki[0][0], self.krki[0][1]],
-            [self.krki[1][0], self.krki[1][1]],
-        ]
-    }
-
     /// The brightness offset `b` of `I_t ≈ a_rel I_r + b`, intensity units.
     #[must_use]
     #[inline]
