@@ -18,7 +18,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["PRESETS", "VoRun", "run_odometry", "trajectory_from_matrices", "write_ply"]
+__all__ = [
+    "PRESETS",
+    "VoRun",
+    "final_statuses",
+    "run_odometry",
+    "trajectory_from_matrices",
+    "write_ply",
+]
 
 #: Odometry presets: ``default`` (DSO preset 0) and ``fast`` (DSO preset 2's point budget).
 PRESETS = ("default", "fast")
@@ -55,6 +62,23 @@ def trajectory_from_matrices(timestamps: NDArray[np.float64], poses: NDArray[np.
     if len(timestamps) == 0:
         return Trajectory(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 4)))
     return trajectory_from_poses(timestamps, poses)
+
+
+def final_statuses(odometry: Any, streamed: list[str]) -> tuple[list[str], int]:
+    """Every frame's final status and how many frames were backfilled.
+
+    Frames seen while initialising read ``"initializing"`` in their ``track`` result but get a
+    pose once the map exists (tracked against the first keyframe); the engine's
+    ``statuses()`` says so. Returns those statuses and the count of frames that changed from
+    ``"initializing"`` to ``"tracking"``.
+    """
+    final: list[str] = list(odometry.statuses())
+    if len(final) != len(streamed):
+        raise ValueError(f"{len(final)} engine statuses for {len(streamed)} frames tracked")
+    backfilled = sum(
+        1 for a, b in zip(streamed, final, strict=True) if a == "initializing" and b == "tracking"
+    )
+    return final, backfilled
 
 
 def write_ply(path: str | Path, points: NDArray[np.float32]) -> None:
@@ -131,15 +155,7 @@ def run_odometry(
         wall = time.perf_counter() - start
         if progress:
             print(file=sys.stderr)
-        # Frames seen while initialising get poses once the map exists (tracked against the
-        # first keyframe): count them as tracked, and say how many there were.
-        final = odometry.statuses()
-        backfilled = sum(
-            1
-            for a, b in zip(statuses, final, strict=True)
-            if a == "initializing" and b == "tracking"
-        )
-        statuses = final
+        statuses, backfilled = final_statuses(odometry, statuses)
         _, t, poses = odometry.trajectory()
         _, kt, kposes = odometry.keyframes()
         run = VoRun(

@@ -128,7 +128,7 @@ def run(
     """
     from srvo._srvo import Odometry
     from srvo.outputs import AtomicDir
-    from srvo.vo import PRESETS, trajectory_from_matrices
+    from srvo.vo import PRESETS, final_statuses, trajectory_from_matrices
 
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; expected one of {', '.join(PRESETS)}")
@@ -165,14 +165,13 @@ def run(
                     )
 
             rows, times = stream_frames(source, odometry, queue_size=queue_size, on_row=report)
-            # Final statuses: frames seen while initialising are tracked once the map exists.
-            final = odometry.statuses()
-            if len(final) == len(rows):
-                rows = [dataclasses.replace(r, status=s) for r, s in zip(rows, final, strict=True)]
+            final, backfilled = final_statuses(odometry, [r.status for r in rows])
+            rows = [dataclasses.replace(r, status=s) for r, s in zip(rows, final, strict=True)]
             _, stamps, poses = odometry.trajectory()
             trajectory = trajectory_from_matrices(stamps, poses)
             groundtruth = source.sequence.groundtruth
             summary = _summary(sequence, source, rows, times, preset, sr, size, queue_size)
+            summary["backfilled"] = backfilled
         finally:
             source.close()
         result = PipelineResult(trajectory, groundtruth, rows, times, summary)
