@@ -96,10 +96,10 @@ fn pattern_energy(
     let (u, v) = (u as f32, v as f32);
     let mut e = 0.0;
     for k in 0..PATTERN_SIZE {
-        let Some(s) = level.sample(u + offsets[k][0], v + offsets[k][1], 0.0) else {
+        let Some(i) = level.sample_intensity(u + offsets[k][0], v + offsets[k][1], 0.0) else {
             return f32::INFINITY;
         };
-        let r = s[0] - (geo.a_th * point.patch.colors[k] + geo.b_th);
+        let r = i - (geo.a_th * point.patch.colors[k] + geo.b_th);
         let hw = huber_weight(r, huber);
         e += hw * r * r * (2.0 - hw);
     }
@@ -256,7 +256,7 @@ pub fn trace(
         let (mut h, mut g, mut e) = (0.0f64, 0.0f64, 0.0f32);
         let mut ok = true;
         for k in 0..PATTERN_SIZE {
-            let Some(smp) = level.sample(u + offsets[k][0], v + offsets[k][1], 0.0) else {
+            let Some(smp) = level.sample_compact(u + offsets[k][0], v + offsets[k][1], 0.0) else {
                 ok = false;
                 break;
             };

@@ -41,9 +41,29 @@ pub fn pyramid_level_count(width: usize, height: usize) -> usize {
 pub struct PyramidLevel {
     camera: Pinhole,
     data: Vec<[f32; 4]>,
+    /// `(width − 1, height − 1)` as `f32`: the sampling bounds, converted once (a `usize` →
+    /// `f32` conversion per sample is a dozen instructions on baseline x86-64).
+    limits: (f32, f32),
+    /// The intensities alone, row-major: a quarter of `data`'s bytes. The window's bundle
+    /// adjustment and the epipolar search read scattered patterns from many frames; from
+    /// `data` a 640×480 window of eight keyframes is 39 MB, more than the last-level cache,
+    /// from here 10 MB (gradients are recomputed from the 4×4 neighbourhood, bit for bit).
+    plane: Vec<f32>,
 }
 
 impl PyramidLevel {
+    /// A level of `camera`'s size from its `(I, gx, gy, |∇I|²)` pixels, row-major.
+    fn new(camera: Pinhole, data: Vec<[f32; 4]>, plane: Vec<f32>) -> Self {
+        #[allow(clippy::cast_precision_loss)]
+        let limits = (camera.width as f32 - 1.0, camera.height as f32 - 1.0);
+        Self {
+            camera,
+            data,
+            limits,
+            plane,
+        }
+    }
+
     /// Width, pixels.
     #[must_use]
     pub fn width(&self) -> usize {
@@ -89,12 +109,28 @@ impl PyramidLevel {
     #[must_use]
     #[inline]
     pub fn bilinear_unchecked(&self, x: f32, y: f32) -> [f32; 4] {
-        // Truncation is the floor: callers pass non-negative coordinates.
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-        let (ix, iy) = (x as usize, y as usize);
-        #[allow(clippy::cast_precision_loss)]
+        let (index, fx, fy) = self.tap(x, y);
+        self.interpolate(index, fx, fy)
+    }
+
+    /// The upper-left tap's index and the fractions of `(x, y)`. Truncation is the floor for
+    /// the non-negative coordinates callers pass; through `i32` (one instruction each way,
+    /// where `usize` ↔ `f32` takes a dozen), exact below 2³¹. A negative coordinate wraps to
+    /// an index past the buffer, which [`PyramidLevel::interpolate`] answers with NaN.
+    #[inline(always)]
+    #[allow(
+        clippy::cast_possible_truncation,
+        clippy::cast_sign_loss,
+        clippy::cast_precision_loss,
+        clippy::cast_possible_wrap
+    )]
+    fn tap(&self, x: f32, y: f32) -> (usize, f32, f32) {
+        let (ix, iy) = (x as i32, y as i32);
         let (fx, fy) = (x - ix as f32, y - iy as f32);
-        self.interpolate(iy * self.camera.width + ix, fx, fy)
+        let index = (iy as usize)
+            .wrapping_mul(self.camera.width)
+            .wrapping_add(ix as usize);
+        (index, fx, fy)
     }
 
     /// Bilinear interpolation of all four channels between pixel `index` (row-major), its
@@ -127,12 +163,79 @@ impl PyramidLevel {
     #[inline]
     #[allow(clippy::cast_precision_loss)]
     pub fn sample(&self, x: f32, y: f32, margin: f32) -> Option<[f32; 3]> {
+        self.inside(x, y, margin)
+            .then(|| self.sample_unchecked(x, y))
+    }
+
+    /// The bilinear intensity alone (what the epipolar search compares), under the bounds of
+    /// [`PyramidLevel::sample`]; the same value as `sample(..)[0]`.
+    #[must_use]
+    #[inline]
+    pub fn sample_intensity(&self, x: f32, y: f32, margin: f32) -> Option<f32> {
+        if !self.inside(x, y, margin) {
+            return None;
+        }
+        let (index, fx, fy) = self.tap(x, y);
+        let w = self.camera.width;
+        let window = self.plane.get(index..index + w + 2)?;
+        let (p00, p10, p01, p11) = (window[0], window[1], window[w], window[w + 1]);
+        Some(
+            (1.0 - fx) * (1.0 - fy) * p00
+                + fx * (1.0 - fy) * p10
+                + (1.0 - fx) * fy * p01
+                + fx * fy * p11,
+        )
+    }
+
+    /// [`PyramidLevel::sample`] read from the intensity plane: the same values (the same
+    /// float operations), from a quarter of the memory. The gradients of the four taps are
+    /// the central differences of their 4×4 neighbourhood; within a pixel of the border,
+    /// where the stored gradients are one-sided, it reads those instead.
+    #[must_use]
+    #[inline]
+    pub fn sample_compact(&self, x: f32, y: f32, margin: f32) -> Option<[f32; 3]> {
+        if !self.inside(x, y, margin) {
+            return None;
+        }
+        if !(x >= 1.0 && y >= 1.0 && x < self.limits.0 - 1.0 && y < self.limits.1 - 1.0) {
+            return Some(self.sample_unchecked(x, y));
+        }
+        let (index, fx, fy) = self.tap(x, y);
+        let w = self.camera.width;
+        // Rows iy − 1 ..= iy + 2, columns ix − 1 ..= ix + 2 (both ≥ 1 here).
+        let base = index.wrapping_sub(w + 1);
+        let block = self.plane.get(base..base.wrapping_add(3 * w + 4))?;
+        let at = |r: usize, c: usize| block[r * w + c];
+        let taps = [(1, 1), (1, 2), (2, 1), (2, 2)];
+        let pixel = |(r, c): (usize, usize)| {
+            [
+                at(r, c),
+                0.5 * (at(r, c + 1) - at(r, c - 1)),
+                0.5 * (at(r + 1, c) - at(r - 1, c)),
+            ]
+        };
+        let (p00, p10, p01, p11) = (
+            pixel(taps[0]),
+            pixel(taps[1]),
+            pixel(taps[2]),
+            pixel(taps[3]),
+        );
+        let (w00, w10, w01, w11) = (
+            (1.0 - fx) * (1.0 - fy),
+            fx * (1.0 - fy),
+            (1.0 - fx) * fy,
+            fx * fy,
+        );
+        Some(std::array::from_fn(|c| {
+            w00 * p00[c] + w10 * p10[c] + w01 * p01[c] + w11 * p11[c]
+        }))
+    }
+
+    /// Whether `(x, y)` lies at least `margin` (clamped at 0) inside the sampling bounds.
+    #[inline(always)]
+    fn inside(&self, x: f32, y: f32, margin: f32) -> bool {
         let margin = margin.max(0.0);
-        let inside = x >= margin
-            && y >= margin
-            && x < self.camera.width as f32 - 1.0 - margin
-            && y < self.camera.height as f32 - 1.0 - margin;
-        inside.then(|| self.sample_unchecked(x, y))
+        x >= margin && y >= margin && x < self.limits.0 - margin && y < self.limits.1 - margin
     }
 }
 
@@ -186,10 +289,16 @@ impl Pyramid {
         for l in 0..count {
             let cam = camera.level(l)?;
             let data = with_gradients(&intensity, cam.width, cam.height);
-            if l + 1 < count {
-                intensity = halve(&intensity, cam.width, cam.height);
-            }
-            levels.push(PyramidLevel { camera: cam, data });
+            let next = if l + 1 < count {
+                halve(&intensity, cam.width, cam.height)
+            } else {
+                Vec::new()
+            };
+            levels.push(PyramidLevel::new(
+                cam,
+                data,
+                std::mem::replace(&mut intensity, next),
+            ));
         }
         Ok(Self { levels })
     }
@@ -293,6 +402,38 @@ mod tests {
         assert_eq!(pyramid_level_count(424, 320), 4);
         assert_eq!(pyramid_level_count(641, 480), 1);
         assert_eq!(pyramid_level_count(100, 50), 1);
+    }
+
+    #[test]
+    fn compact_and_intensity_samples_equal_the_interleaved_ones_bit_for_bit() {
+        let (w, h) = (320, 240);
+        let img: Vec<f32> = (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as f32, (i / w) as f32);
+                100.0 + 50.0 * (0.37 * x).sin() * (0.23 * y).cos() + 0.01 * (x * y)
+            })
+            .collect();
+        let pyr = Pyramid::from_f32(&camera(w, h), &img).unwrap();
+        let mut checked = 0;
+        for level in pyr.levels() {
+            let (lw, lh) = (level.width() as f32, level.height() as f32);
+            // Coordinates on a fine grid across the whole level, borders and outside included.
+            for j in -4..(lh as i32 * 3 / 2 + 4) {
+                for i in -4..(lw as i32 * 3 / 2 + 4) {
+                    let (x, y) = (i as f32 * 0.69 - 0.3, j as f32 * 0.67 - 0.3);
+                    for margin in [0.0, 1.0, 2.5] {
+                        let full = level.sample(x, y, margin);
+                        let compact = level.sample_compact(x, y, margin);
+                        let bits = |s: Option<[f32; 3]>| s.map(|v| v.map(f32::to_bits));
+                        assert_eq!(bits(full), bits(compact), "({x}, {y}) margin {margin}");
+                        let intensity = level.sample_intensity(x, y, margin);
+                        assert_eq!(full.map(|v| v[0].to_bits()), intensity.map(f32::to_bits));
+                        checked += usize::from(full.is_some());
+                    }
+                }
+            }
+        }
+        assert!(checked > 10_000);
     }
 
     #[test]

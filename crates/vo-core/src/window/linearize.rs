@@ -74,7 +74,7 @@ fn sample_pattern(
         if !(z > 0.0) {
             return None;
         }
-        let s = target.sample(tu, tv, SAMPLE_MARGIN)?;
+        let s = target.sample_compact(tu, tv, SAMPLE_MARGIN)?;
         // `b` is b_th = b_t − a_th b_h, so this is I_t − a_th (c − b_h) − b_t.
         r[k] = s[0] - (a * patch.colors[k] + b);
         g[k] = [s[1], s[2]];

@@ -24,7 +24,7 @@ use crate::frame::FrameState;
 use crate::geometry::{exp_se3, renormalized};
 use crate::points::{ActivePoint, ResidualState};
 pub use marginalize::{MarginalPrior, FRAME_DOF};
-use schur::{idepth_step, linearize_window, solve_damped, window_index, PairModels};
+use schur::{idepth_step, linearize_window, solve_damped, window_index, PairModels, PairSteps};
 pub use schur::{ProblemFrame, Reduced, StatePolicy};
 
 /// Settings of one window optimisation.
@@ -146,21 +146,8 @@ pub fn frame_thresholds(
         }
     }
     energies
-        .into_iter()
-        .map(|mut e| {
-            if e.is_empty() {
-                return 8.0 * 8.0 * 8.0;
-            }
-            #[allow(
-                clippy::cast_possible_truncation,
-                clippy::cast_sign_loss,
-                clippy::cast_precision_loss
-            )]
-            let k = ((e.len() as f64 * 0.7) as usize).min(e.len() - 1);
-            e.select_nth_unstable_by(k, f32::total_cmp);
-            let q = f64::from(e[k]).sqrt();
-            (0.5 * 26.0 + 0.5 * 1.5 * q).powi(2)
-        })
+        .iter_mut()
+        .map(|e| schur::dso_threshold(e))
         .collect()
 }
 
@@ -215,8 +202,9 @@ fn apply_step(
         s.affine.a += dx[o + 6];
         s.affine.b += dx[o + 7];
     }
+    let steps = PairSteps::new(models, dx);
     for (p, point) in points.iter_mut().enumerate() {
-        let step = idepth_step(reduced, models, p, dx);
+        let step = idepth_step(reduced, &steps, p);
         // Keep inverse depths positive: a point pushed behind its host is removed later.
         point.idepth = (point.idepth + step).max(1e-6);
     }
@@ -224,7 +212,8 @@ fn apply_step(
 
 /// Optimises `states` (window order, ids `ids`) and the inverse depths of `points`.
 ///
-/// Residual states are assigned once at the start (outliers by [`frame_thresholds`]); the
+/// Residual states are assigned once at the start (outliers by DSO's per-keyframe thresholds,
+/// [`frame_thresholds`], taken from the first linearisation's energies); the
 /// step is LM on the reduced system with `prior` (which must be over `ids`, or empty).
 #[allow(clippy::too_many_arguments)]
 pub fn optimize(
@@ -236,19 +225,16 @@ pub fn optimize(
     params: &BaParams,
     scratch: &mut Reduced,
 ) -> BaReport {
-    let thresholds = frame_thresholds(ids, frames, states, points, params.huber);
     linearize_window(
         ids,
         frames,
         states,
         points,
         params.huber,
-        StatePolicy::Assign {
-            thresholds: &thresholds,
-        },
+        StatePolicy::AssignDso,
         scratch,
     );
-    let penalty = thresholds.iter().copied().fold(0.0, f64::max);
+    let penalty = scratch.thresholds.iter().copied().fold(0.0, f64::max);
     let (mut h, mut g, mut energy) = assemble(scratch, states, prior, params);
     let mut report = BaReport {
         energy_before: energy,

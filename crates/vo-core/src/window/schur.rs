@@ -111,6 +111,9 @@ pub struct Reduced {
     pair_sg: Vec<Vector8>,
     /// Scratch: what each residual contributes, filled in parallel (see [`linearize_window`]).
     slots: Vec<Slot>,
+    /// The per-keyframe outlier thresholds the last [`StatePolicy::AssignDso`] linearisation
+    /// derived (window order; empty after the other policies).
+    pub thresholds: Vec<f64>,
 }
 
 /// What one residual contributes to the system, decided in the parallel phase.
@@ -126,6 +129,9 @@ enum Slot {
     Penalty,
     /// An inlier linearised against target `t` (window index).
     Inlier(ResidualLinearization, u8),
+    /// Linearised against target `t`, its state decided after the parallel phase from the
+    /// thresholds of all energies ([`StatePolicy::AssignDso`]).
+    Candidate(ResidualLinearization, u8),
 }
 
 /// Points per parallel task. Fixed, so the split (and with it every result) does not depend
@@ -141,6 +147,11 @@ pub enum StatePolicy<'a> {
         /// Energy threshold per keyframe (window order).
         thresholds: &'a [f64],
     },
+    /// Decide each residual's state like `Assign`, with DSO's per-keyframe thresholds
+    /// ([`dso_threshold`]) taken from the energies of this same linearisation: the same
+    /// thresholds as [`super::frame_thresholds`] at these states, without a separate pass
+    /// over the residuals. They are left in [`Reduced::thresholds`].
+    AssignDso,
     /// Keep the states; an inlier that left the image counts `penalty` energy.
     Keep {
         /// Energy charged for an inlier that left the image.
@@ -230,6 +241,17 @@ pub fn linearize_window(
             }
         });
     }
+    out.thresholds.clear();
+    if policy == StatePolicy::AssignDso {
+        let mut energies: Vec<Vec<f32>> = vec![Vec::new(); n];
+        for slot in &slots {
+            if let Slot::Candidate(lin, t) = slot {
+                #[allow(clippy::cast_possible_truncation)]
+                energies[*t as usize].push(lin.energy as f32);
+            }
+        }
+        out.thresholds = energies.iter_mut().map(|e| dso_threshold(e)).collect();
+    }
     // Phase 2, in point order: the sums (the same float operations in the same order as a
     // serial pass, so the result does not depend on the thread count).
     let mut k = 0;
@@ -249,7 +271,7 @@ pub fn linearize_window(
         let mut h_dd = point.idepth_prior;
         let mut g_d = point.idepth_prior * (point.idepth - point.idepth_prior_mean);
         out.energy += 0.5 * point.idepth_prior * (point.idepth - point.idepth_prior_mean).powi(2);
-        for slot in point_slots {
+        for (res, slot) in point.residuals.iter_mut().zip(point_slots) {
             match slot {
                 Slot::Skip => {}
                 Slot::Penalty => {
@@ -257,7 +279,11 @@ pub fn linearize_window(
                         out.energy += 0.5 * penalty;
                     }
                 }
-                Slot::Inlier(lin, t8) => {
+                Slot::Candidate(lin, t8) if lin.energy > out.thresholds[*t8 as usize] => {
+                    res.state = ResidualState::Outlier;
+                }
+                Slot::Inlier(lin, t8) | Slot::Candidate(lin, t8) => {
+                    res.state = ResidualState::Inlier;
                     let t = *t8 as usize;
                     out.energy += 0.5 * lin.energy;
                     out.num_inliers += 1;
@@ -390,7 +416,9 @@ fn linearize_point_residuals(
         );
         let Some(lin) = lin else {
             match policy {
-                StatePolicy::Assign { .. } => res.state = ResidualState::OutOfBounds,
+                StatePolicy::Assign { .. } | StatePolicy::AssignDso => {
+                    res.state = ResidualState::OutOfBounds;
+                }
                 StatePolicy::Keep { .. } => *slot = Slot::Penalty,
             }
             continue;
@@ -398,6 +426,13 @@ fn linearize_point_residuals(
         #[allow(clippy::cast_possible_truncation)]
         {
             res.energy = lin.energy as f32;
+        }
+        if policy == StatePolicy::AssignDso {
+            #[allow(clippy::cast_possible_truncation)]
+            {
+                *slot = Slot::Candidate(lin, t as u8);
+            }
+            continue;
         }
         if let StatePolicy::Assign { thresholds } = policy {
             if lin.energy > thresholds[t] {
@@ -411,6 +446,25 @@ fn linearize_point_residuals(
             *slot = Slot::Inlier(lin, t as u8);
         }
     }
+}
+
+/// DSO's outlier threshold of one keyframe from the energies of the residuals into it:
+/// `(0.5 · 26 + 0.5 · 1.5 · √e₇₀)²` with `e₇₀` the 70th percentile (`8³` when there are none).
+/// The order of `energies` does not matter (it is reordered).
+#[must_use]
+pub fn dso_threshold(energies: &mut [f32]) -> f64 {
+    if energies.is_empty() {
+        return 8.0 * 8.0 * 8.0;
+    }
+    #[allow(
+        clippy::cast_possible_truncation,
+        clippy::cast_sign_loss,
+        clippy::cast_precision_loss
+    )]
+    let k = ((energies.len() as f64 * 0.7) as usize).min(energies.len() - 1);
+    energies.select_nth_unstable_by(k, f32::total_cmp);
+    let q = f64::from(energies[k]).sqrt();
+    (0.5 * 26.0 + 0.5 * 1.5 * q).powi(2)
 }
 
 /// Residual energy only (no system), for tests and diagnostics: `½ Σ` of the inliers.
@@ -468,24 +522,46 @@ pub fn solve_damped(h: &DMatrix<f64>, g: &DVector<f64>, lambda: f64) -> Option<D
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
+/// The relative step `y = J_h δx_h + δx_t` of every (host, target) pair for a frame step `dx`
+/// (window order): what each residual's back-substitution dots with its `h_yd`, formed once
+/// per pair instead of once per residual.
+#[derive(Debug, Clone)]
+pub struct PairSteps {
+    n: usize,
+    y: Vec<Vector8>,
+}
+
+impl PairSteps {
+    /// The pair steps of `dx` through the Jacobians of `models`.
+    #[must_use]
+    pub fn new(models: &PairModels, dx: &DVector<f64>) -> Self {
+        let n = models.n;
+        let x = |f: usize| Vector8::from_fn(|k, _| dx[f * FRAME_DOF + k]);
+        let mut y = Vec::with_capacity(n * n);
+        for h in 0..n {
+            let xh = x(h);
+            for t in 0..n {
+                y.push(models.jacobian(h, t).host * xh + x(t));
+            }
+        }
+        Self { n, y }
+    }
+}
+
 /// Back-substitutes the inverse-depth step of point `p`: `δd = −(g_d + cᵀ δx) / h_dd`, with
-/// `c` rebuilt from the point's residual blocks and the pair Jacobians of `models`.
+/// `cᵀ δx = Σ h_ydᵀ y` over the point's residuals (`y` from [`PairSteps`]).
 #[must_use]
-pub fn idepth_step(reduced: &Reduced, models: &PairModels, p: usize, dx: &DVector<f64>) -> f64 {
+pub fn idepth_step(reduced: &Reduced, steps: &PairSteps, p: usize) -> f64 {
     let h_dd = reduced.h_dd[p];
     if !(h_dd > 1e-12) {
         return 0.0;
     }
     let h = reduced.host[p];
     let (b, e) = reduced.res_range[p];
-    let xh = Vector8::from_fn(|i, _| dx[h * FRAME_DOF + i]);
     let mut dot = 0.0;
     for i in b as usize..e as usize {
         let t = reduced.res_target[i] as usize;
-        let xt = Vector8::from_fn(|k, _| dx[t * FRAME_DOF + k]);
-        let j = models.jacobian(h, t);
-        let y = j.host * xh + xt;
-        dot += reduced.res_h_yd[i].dot(&y);
+        dot += reduced.res_h_yd[i].dot(&steps.y[h * steps.n + t]);
     }
     -(reduced.g_d[p] + dot) / h_dd
 }
@@ -517,9 +593,16 @@ mod tests {
 
     /// The Schur-reduced system and back-substitution equal a plainly assembled dense f64
     /// system over all frames and inverse depths, eliminated by dense linear algebra.
-    #[test]
-    fn schur_reduction_equals_the_dense_reference() {
-        let levels = [level(0.0), level(0.3), level(0.7)];
+    /// Three keyframes (window ids 10–12) and 40 points hosted round-robin, a residual into
+    /// each other keyframe.
+    fn problem(
+        levels: &[PyramidLevel; 3],
+    ) -> (
+        Vec<ProblemFrame<'_>>,
+        Vec<FrameState>,
+        [u64; 3],
+        Vec<ActivePoint>,
+    ) {
         let frames: Vec<ProblemFrame<'_>> = levels
             .iter()
             .map(|l| ProblemFrame {
@@ -570,6 +653,47 @@ mod tests {
                     .collect(),
             });
         }
+        (frames, states, ids, points)
+    }
+
+    #[test]
+    fn dso_thresholds_from_the_linearisation_equal_the_separate_pass() {
+        let levels = [level(0.0), level(0.3), level(0.7)];
+        let (frames, states, ids, points) = problem(&levels);
+        let thresholds = super::super::frame_thresholds(&ids, &frames, &states, &points, 9.0);
+        let (mut by_pass, mut fused) = (points.clone(), points);
+        let (mut a, mut b) = (Reduced::default(), Reduced::default());
+        let assign = StatePolicy::Assign {
+            thresholds: &thresholds,
+        };
+        linearize_window(&ids, &frames, &states, &mut by_pass, 9.0, assign, &mut a);
+        linearize_window(
+            &ids,
+            &frames,
+            &states,
+            &mut fused,
+            9.0,
+            StatePolicy::AssignDso,
+            &mut b,
+        );
+        assert_eq!(b.thresholds, thresholds);
+        assert_eq!((&a.h, &a.g, a.energy), (&b.h, &b.g, b.energy));
+        let states_of = |pts: &[ActivePoint]| -> Vec<ResidualState> {
+            pts.iter()
+                .flat_map(|p| p.residuals.iter().map(|r| r.state))
+                .collect()
+        };
+        let fused_states = states_of(&fused);
+        assert_eq!(states_of(&by_pass), fused_states);
+        // Both outcomes occur, so the thresholds decided something.
+        assert!(fused_states.contains(&ResidualState::Outlier));
+        assert!(fused_states.contains(&ResidualState::Inlier));
+    }
+
+    #[test]
+    fn schur_reduction_equals_the_dense_reference() {
+        let levels = [level(0.0), level(0.3), level(0.7)];
+        let (frames, states, ids, mut points) = problem(&levels);
         let mut reduced = Reduced::default();
         let thresholds = [f64::INFINITY; 3];
         linearize_window(
@@ -672,7 +796,7 @@ mod tests {
             );
         }
         for p in 0..np {
-            let d = idepth_step(&reduced, &models, p, &dx);
+            let d = idepth_step(&reduced, &PairSteps::new(&models, &dx), p);
             assert!(
                 (d - full[nf + p]).abs() <= 1e-6 * (1.0 + full[nf + p].abs()),
                 "point {p}: {d} vs {}",
