@@ -64,6 +64,9 @@ fn config_from(config: Option<&Bound<'_, PyAny>>) -> PyResult<OdometryConfig> {
             }
             "optimize_affine" => c.tracker.optimize_affine = value.extract().map_err(bad)?,
             "lost_rmse_factor" => c.lost_rmse_factor = value.extract().map_err(bad)?,
+            "min_inlier_fraction" => c.min_inlier_fraction = value.extract().map_err(bad)?,
+            "recovery_frames" => c.recovery_frames = value.extract().map_err(bad)?,
+            "recovery_keyframes" => c.recovery_keyframes = value.extract().map_err(bad)?,
             "init_snap_translation" => c.init_snap_translation = value.extract().map_err(bad)?,
             "init_frames_after_snap" => c.init_frames_after_snap = value.extract().map_err(bad)?,
             "max_frames_between_keyframes" => {
@@ -73,7 +76,8 @@ fn config_from(config: Option<&Bound<'_, PyAny>>) -> PyResult<OdometryConfig> {
                 return Err(PyValueError::new_err(format!(
                     "config: unknown key {other:?}; known: preset, active_points, immature_points, \
                      min_keyframes, max_keyframes, ba_iterations, keyframe_weight, huber, \
-                     optimize_affine, lost_rmse_factor, marginalization_weight, init_snap_translation, \
+                     optimize_affine, lost_rmse_factor, min_inlier_fraction, recovery_frames, \
+                     recovery_keyframes, marginalization_weight, init_snap_translation, \
                      init_frames_after_snap, max_frames_between_keyframes"
                 )))
             }
@@ -131,13 +135,27 @@ impl OdometryResult {
     fn tracking_rmse(&self) -> f64 {
         self.inner.tracking_rmse
     }
+    /// The frame's trajectory segment: 0 for the first map, one more for each new map started
+    /// after tracking was given up (segments share no scale).
+    #[getter]
+    fn segment(&self) -> usize {
+        self.inner.segment
+    }
+    /// Why the frame could not be tracked (`"energy_jump"`, `"too_few_inliers"`,
+    /// `"not_tracked"`, ...), or `None`. Set on lost frames and on the frame that starts a new
+    /// segment's initialisation.
+    #[getter]
+    fn loss_reason(&self) -> Option<&'static str> {
+        self.inner.loss.map(vo_core::LossReason::name)
+    }
 
     fn __repr__(&self) -> String {
         let t = self.inner.world_from_cam.translation.vector;
         format!(
-            "OdometryResult(index={}, status='{}', keyframe={}, points={}, position=[{:.4}, {:.4}, {:.4}], ms={:.2})",
+            "OdometryResult(index={}, status='{}', segment={}, keyframe={}, points={}, position=[{:.4}, {:.4}, {:.4}], ms={:.2})",
             self.inner.index,
             self.status(),
+            self.inner.segment,
             if self.inner.is_keyframe { "True" } else { "False" },
             self.inner.active_points,
             t.x,
@@ -239,15 +257,31 @@ impl Odometry {
         let t = self.system.trajectory();
         let idx: Vec<i64> = t
             .iter()
-            .map(|(i, _, _)| i64::try_from(*i).unwrap_or(i64::MAX))
+            .map(|p| i64::try_from(p.index).unwrap_or(i64::MAX))
             .collect();
-        let ts: Vec<f64> = t.iter().map(|(_, s, _)| *s).collect();
-        let poses: Vec<Isometry3<f64>> = t.iter().map(|(_, _, p)| *p).collect();
+        let ts: Vec<f64> = t.iter().map(|p| p.timestamp).collect();
+        let poses: Vec<Isometry3<f64>> = t.iter().map(|p| p.world_from_cam).collect();
         Ok((
             PyArray1::from_vec(py, idx).into_any(),
             PyArray1::from_vec(py, ts).into_any(),
             poses_array(py, &poses)?,
         ))
+    }
+
+    /// The segment of every row of :meth:`trajectory`, `(N,)` int64.
+    fn trajectory_segments<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        let s: Vec<i64> = self
+            .system
+            .trajectory()
+            .iter()
+            .map(|p| i64::try_from(p.segment).unwrap_or(i64::MAX))
+            .collect();
+        PyArray1::from_vec(py, s).into_any()
+    }
+
+    /// Every frame's segment, in order since the last reset (aligned with :meth:`statuses`).
+    fn segments(&self) -> Vec<usize> {
+        self.system.frames().iter().map(|f| f.segment).collect()
     }
 
     /// Every frame's status now, in order since the last reset: `"initializing"`,
@@ -288,7 +322,7 @@ impl Odometry {
         array_2d(py, p.into_iter().flatten().collect::<Vec<f32>>(), n, 3)
     }
 
-    /// Forgets the map; the next frame starts a new initialisation.
+    /// Forgets the map; the next frame starts a new initialisation in a new segment.
     fn reset(&mut self) {
         self.system.reset();
     }
@@ -297,6 +331,12 @@ impl Odometry {
     #[getter]
     fn is_initialized(&self) -> bool {
         self.system.is_initialized()
+    }
+
+    /// The current trajectory segment.
+    #[getter]
+    fn segment(&self) -> usize {
+        self.system.segment()
     }
 
     /// Frames processed since the last reset.

@@ -55,6 +55,10 @@ pub struct FrameRecord {
     pub cam_from_world: Isometry3<f64>,
     /// Whether it became a keyframe.
     pub is_keyframe: bool,
+    /// The trajectory segment it belongs to: 0 for the first map, one more for every map
+    /// started after tracking was given up (see [`crate::system`]). Poses of different
+    /// segments share no scale.
+    pub segment: usize,
 }
 
 /// The optimised state of a keyframe: pose and affine brightness.

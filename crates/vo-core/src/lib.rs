@@ -45,8 +45,8 @@ pub use photometric::AffineBrightness;
 pub use pyramid::{Pyramid, PyramidLevel};
 pub use rectify::Rectifier;
 pub use select::{select_pixels, PixelSelector, SelectedPixel};
-pub use system::{FrameResult, KeyframePose, System};
+pub use system::{FrameResult, KeyframePose, System, TrajectoryPose};
 pub use track::{
-    motion_hypotheses, FlowIndicators, Tracker, TrackerScratch, TrackingPrior, TrackingQuality,
-    TrackingReference, TrackingResult,
+    motion_hypotheses, FlowIndicators, LossReason, Tracker, TrackerScratch, TrackingPrior,
+    TrackingQuality, TrackingReference, TrackingResult,
 };

@@ -87,6 +87,17 @@ pub struct OdometryConfig {
     pub init_max_rmse: f64,
     /// Tracking: a frame is lost when its RMSE exceeds this multiple of the last good frame's.
     pub lost_rmse_factor: f64,
+    /// Tracking: ... or when fewer than this fraction of the reference points end as inliers
+    /// (inside the frame, residual within the tracker's nominal cutoff) (0.3; see
+    /// [`crate::track::loss`]).
+    pub min_inlier_fraction: f64,
+    /// Recovery: lost frames re-tracked against the recent keyframes before the map is given
+    /// up and a new trajectory segment initialised (30, a second at 30 Hz: a 320×240 render
+    /// re-tracks into its old map after 20 black frames; 0 reinitialises on the first lost
+    /// frame).
+    pub recovery_frames: usize,
+    /// Recovery: how many of the newest keyframes a lost frame is re-tracked against (2).
+    pub recovery_keyframes: usize,
 }
 
 impl Default for OdometryConfig {
@@ -134,6 +145,9 @@ impl OdometryConfig {
             init_max_frames: 60,
             init_max_rmse: 12.0,
             lost_rmse_factor: 3.0,
+            min_inlier_fraction: 0.3,
+            recovery_frames: 30,
+            recovery_keyframes: 2,
         }
     }
 
@@ -225,6 +239,12 @@ impl OdometryConfig {
         .all(non_negative)
         {
             return bad("priors and fractions must be finite and non-negative");
+        }
+        if !(0.0..=1.0).contains(&self.min_inlier_fraction) {
+            return bad("min_inlier_fraction must be in [0, 1]");
+        }
+        if self.recovery_keyframes == 0 {
+            return bad("recovery_keyframes must be positive");
         }
         if self.init_max_frames < 2 {
             return bad("init_max_frames must be at least 2");

@@ -7,6 +7,15 @@
 //! immature point into the frame → on a keyframe: residuals into it, activation, window BA,
 //! outlier removal, point and keyframe marginalisation, new immature points, a new tracking
 //! reference. A lost frame changes nothing but the frame list.
+//!
+//! Loss and recovery: a frame is lost when the tracker fails or its result fails the tests of
+//! [`crate::track::loss`] (non-finite, an energy jump against the last good frame, too few
+//! inliers). The frames after a lost one are re-tracked against the newest keyframes from
+//! motion hypotheses spread over the gap ([`recovery`]); after
+//! [`OdometryConfig::recovery_frames`] lost frames in a row the map is dropped and a new
+//! initialisation starts a new trajectory *segment* at the last good pose. Every frame says
+//! its segment; a monocular map fixes its scale at initialisation, so segments share no scale
+//! and are evaluated (Sim(3)-aligned) separately.
 
 // `!(x > t)` is the NaN-safe test (a NaN fails it) used on every input-derived value;
 // index loops mirror the maths over fixed 8-pixel patterns and 8-DoF blocks.
@@ -30,10 +39,15 @@ use crate::photometric::AffineBrightness;
 use crate::points::{ActivePoint, ImmaturePoint, PointId, PointResidual, ResidualState};
 use crate::pyramid::Pyramid;
 use crate::select::PixelSelector;
-use crate::track::{motion_hypotheses, Tracker, TrackingPrior, TrackingReference, TrackingResult};
+use crate::track::{
+    loss_reason, motion_hypotheses, LossReason, LossTest, Tracker, TrackingPrior,
+    TrackingReference, TrackingResult,
+};
 use crate::window::linearize::{linearize_residual, PairJacobian};
 use crate::window::schur::{linearize_window, PairModels, StatePolicy};
 use crate::window::{optimize, BaParams, MarginalPrior, ProblemFrame, Reduced};
+
+mod recovery;
 
 /// Activation grid cell (level-0 pixels) at the start; adapted toward the point target.
 const INITIAL_ACTIVATION_DISTANCE: f64 = 6.0;
@@ -64,6 +78,24 @@ pub struct FrameResult {
     pub tracking_rmse: f64,
     /// Wall-clock time spent on the frame, milliseconds.
     pub milliseconds: f64,
+    /// The trajectory segment of the frame (see [`FrameRecord::segment`]).
+    pub segment: usize,
+    /// Why tracking the frame failed: set for every lost frame, and for the frame on which a
+    /// new segment's initialisation starts after a loss (its status is then `Initializing`).
+    pub loss: Option<LossReason>,
+}
+
+/// One pose of [`System::trajectory`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrajectoryPose {
+    /// Index of the frame in the stream.
+    pub index: usize,
+    /// Timestamp, seconds.
+    pub timestamp: f64,
+    /// Camera-to-world, through the frame's keyframe's latest estimate.
+    pub world_from_cam: Isometry3<f64>,
+    /// The frame's trajectory segment.
+    pub segment: usize,
 }
 
 /// A keyframe pose for output.
@@ -112,6 +144,15 @@ pub struct System {
     init_first_time: (f64, f64),
     backlog: InitBacklog,
     scratch: Reduced,
+    /// The current trajectory segment.
+    segment: usize,
+    /// `cam_from_world` at which the next map's first keyframe starts (the last good pose
+    /// when a segment follows a loss, so a trajectory stays continuous in position).
+    segment_origin: Isometry3<f64>,
+    /// Frames lost in a row since the last good one (0 while tracking).
+    lost_streak: usize,
+    /// Index of the last frame tracked (the base of the recovery hypotheses).
+    last_good_index: usize,
 }
 
 impl System {
@@ -164,6 +205,10 @@ impl System {
             init_first_time: (0.0, 1.0),
             backlog: InitBacklog::new(INIT_BACKLOG_FRAMES),
             scratch: Reduced::default(),
+            segment: 0,
+            segment_origin: Isometry3::identity(),
+            lost_streak: 0,
+            last_good_index: 0,
         })
     }
 
@@ -179,21 +224,28 @@ impl System {
         &self.camera
     }
 
-    /// Forgets everything: the next frame starts a new initialisation. Frame indices go on.
+    /// Forgets everything: the next frame starts a new initialisation in a new segment.
+    /// Frame indices and segment numbers go on.
     pub fn reset(&mut self) {
         let frames_seen = self.index_offset + self.frames.len();
+        let segment = self.segment + usize::from(!self.frames.is_empty());
         let config = self.config;
         let camera = self.camera;
         if let Ok(fresh) = Self::new(camera, config) {
             *self = fresh;
         }
+        self.segment = segment;
         // Keep indices monotonic across a reset: the frame list restarts empty, indices count on.
         self.init_first_index = frames_seen;
         self.index_offset = frames_seen;
     }
 
-    /// Drops the map (window, points, prior) but keeps the frame list and keyframe history.
+    /// Drops the map (window, points, prior) but keeps the frame list and keyframe history;
+    /// the next map is a new segment, starting at the last good pose.
     fn reset_map(&mut self) {
+        self.segment += 1;
+        self.segment_origin = renormalized(self.last_world_from_cam.inverse());
+        self.lost_streak = 0;
         self.initialized = false;
         self.init = None;
         self.window.clear();
@@ -289,6 +341,8 @@ impl System {
             active_points: 0,
             tracking_rmse: f64::NAN,
             milliseconds: 0.0,
+            segment: rec.segment,
+            loss: None,
         }
     }
 
@@ -305,8 +359,9 @@ impl System {
             status: FrameStatus::Initializing,
             reference: None,
             frame_from_reference: Isometry3::identity(),
-            cam_from_world: Isometry3::identity(),
+            cam_from_world: self.segment_origin,
             is_keyframe: false,
+            segment: self.segment,
         };
         let progress = match self.init.as_mut() {
             None => None,
@@ -406,7 +461,13 @@ impl System {
             let Ok(r) = tracked else {
                 break;
             };
-            if !(r.is_good() && self.plausible(&r)) {
+            // The lost test without the inlier rule (the backfill's own path test below
+            // guards against a wrong basin).
+            let test = LossTest {
+                min_inlier_fraction: 0.0,
+                ..self.loss_test()
+            };
+            if loss_reason(&r, &test).is_some() {
                 break;
             }
             let pose = renormalized(r.target_from_reference);
@@ -452,7 +513,7 @@ impl System {
         exposure: f64,
     ) -> FrameResult {
         let Some(init) = self.init.take() else {
-            return self.lost(index, timestamp);
+            return self.lost(index, timestamp, LossReason::NotTracked);
         };
         let result = init.result();
         let first_pyramid = init.first().clone();
@@ -463,7 +524,7 @@ impl System {
             t0,
             e0,
             FrameState {
-                cam_from_world: Isometry3::identity(),
+                cam_from_world: self.segment_origin,
                 affine: AffineBrightness::default(),
             },
         );
@@ -493,7 +554,7 @@ impl System {
         }
         self.initialized = true;
         let state = FrameState {
-            cam_from_world: result.last_from_first,
+            cam_from_world: renormalized(result.last_from_first * self.segment_origin),
             affine: result.last_affine,
         };
         self.last_motion = Isometry3::identity();
@@ -538,7 +599,8 @@ impl System {
         self.window.iter().map(|k| k.id).collect()
     }
 
-    fn lost(&mut self, index: usize, timestamp: f64) -> FrameResult {
+    /// Records a lost frame (at the last good pose); the map is not touched.
+    fn lost(&mut self, index: usize, timestamp: f64, reason: LossReason) -> FrameResult {
         let rec = FrameRecord {
             index,
             timestamp,
@@ -547,8 +609,40 @@ impl System {
             frame_from_reference: Isometry3::identity(),
             cam_from_world: self.last_world_from_cam.inverse(),
             is_keyframe: false,
+            segment: self.segment,
         };
-        self.record(rec)
+        let mut r = self.record(rec);
+        r.loss = Some(reason);
+        r
+    }
+
+    /// The thresholds of the lost test against the last good frame.
+    fn loss_test(&self) -> LossTest {
+        LossTest {
+            last_rmse: self.last_rmse,
+            rmse_factor: self.config.lost_rmse_factor,
+            min_inlier_fraction: self.config.min_inlier_fraction,
+        }
+    }
+
+    /// A frame that failed: lost, or (past the recovery budget) the first frame of a new
+    /// segment's initialisation.
+    fn failed(
+        &mut self,
+        pyramid: Pyramid,
+        index: usize,
+        timestamp: f64,
+        exposure: f64,
+        reason: LossReason,
+    ) -> FrameResult {
+        self.lost_streak += 1;
+        if self.lost_streak <= self.config.recovery_frames {
+            return self.lost(index, timestamp, reason);
+        }
+        self.reset_map();
+        let mut r = self.initialize(pyramid, index, timestamp, exposure);
+        r.loss = Some(reason);
+        r
     }
 
     fn track_initialized(
@@ -558,11 +652,11 @@ impl System {
         timestamp: f64,
         exposure: f64,
     ) -> FrameResult {
-        let Some(kf) = self.window.last() else {
-            return self.lost(index, timestamp);
-        };
-        let Some(reference) = self.reference.as_ref() else {
-            return self.lost(index, timestamp);
+        if self.lost_streak > 0 {
+            return self.recover(pyramid, index, timestamp, exposure);
+        }
+        let (Some(kf), Some(reference)) = (self.window.last(), self.reference.as_ref()) else {
+            return self.failed(pyramid, index, timestamp, exposure, LossReason::NotTracked);
         };
         let hypotheses = motion_hypotheses(&self.last_frame_from_kf, &self.last_motion);
         let prior = TrackingPrior {
@@ -571,19 +665,45 @@ impl System {
             last_rmse: self.last_rmse,
         };
         let tracked = self.tracker.track(reference, &pyramid, &hypotheses, &prior);
-        let good = match &tracked {
-            Ok(r) => r.is_good() && self.plausible(r),
-            Err(_) => false,
+        let verdict = match tracked {
+            Ok(r) => match loss_reason(&r, &self.loss_test()) {
+                None => Ok(r),
+                Some(reason) => Err(reason),
+            },
+            Err(_) => Err(LossReason::NotTracked),
         };
-        let Ok(result) = tracked else {
-            return self.lost(index, timestamp);
-        };
-        if !good {
-            return self.lost(index, timestamp);
+        match verdict {
+            Ok(result) => {
+                let newest = self.window.len() - 1;
+                self.accept(pyramid, index, timestamp, exposure, newest, &result)
+            }
+            Err(reason) => self.failed(pyramid, index, timestamp, exposure, reason),
         }
+    }
+
+    /// Takes a frame tracked against the window's keyframe at `kf_pos` into the system:
+    /// motion model, tracing, and a keyframe when the rule says so (always when the
+    /// reference is not the newest keyframe: a recovery against an older one).
+    fn accept(
+        &mut self,
+        pyramid: Pyramid,
+        index: usize,
+        timestamp: f64,
+        exposure: f64,
+        kf_pos: usize,
+        result: &TrackingResult,
+    ) -> FrameResult {
+        let newest = kf_pos + 1 == self.window.len();
+        let Some(kf) = self.window.get(kf_pos) else {
+            return self.failed(pyramid, index, timestamp, exposure, LossReason::NotTracked);
+        };
         let kf_state = kf.state;
         let kf_exposure = kf.exposure;
         let kf_id = kf.id;
+        let newest_cam_from_world = self
+            .window
+            .last()
+            .map_or(kf_state.cam_from_world, |k| k.state.cam_from_world);
         let rmse = result.rmse_per_level.first().copied().unwrap_or(f64::NAN);
         let frame_from_kf = renormalized(result.target_from_reference);
         let cam_from_world = renormalized(frame_from_kf * kf_state.cam_from_world);
@@ -593,21 +713,36 @@ impl System {
             a: kf_state.affine.a + result.affine.a,
             b: result.affine.b + a_th * kf_state.affine.b,
         };
-        self.last_motion = renormalized(frame_from_kf * self.last_frame_from_kf.inverse());
-        self.last_frame_from_kf = frame_from_kf;
-        self.last_affine = result.affine;
+        #[allow(clippy::cast_precision_loss)]
+        let gap = index.saturating_sub(self.last_good_index).max(1) as f64;
+        self.last_motion = if newest && self.lost_streak == 0 {
+            renormalized(frame_from_kf * self.last_frame_from_kf.inverse())
+        } else {
+            // After a gap: the mean motion per frame over it.
+            renormalized(scale_pose(
+                &(cam_from_world * self.last_world_from_cam),
+                1.0 / gap,
+            ))
+        };
+        if newest {
+            self.last_frame_from_kf = frame_from_kf;
+            self.last_affine = result.affine;
+        } else {
+            self.last_frame_from_kf =
+                renormalized(cam_from_world * newest_cam_from_world.inverse());
+            self.last_affine = AffineBrightness::default();
+        }
         self.last_world_from_cam = cam_from_world.inverse();
-        let first_rmse = {
-            let kf = self.window.last_mut();
-            match kf {
-                Some(k) => *k.first_tracking_rmse.get_or_insert(rmse),
-                None => rmse,
-            }
+        self.last_good_index = index;
+        self.lost_streak = 0;
+        let first_rmse = match self.window.get_mut(kf_pos) {
+            Some(k) if newest => *k.first_tracking_rmse.get_or_insert(rmse),
+            _ => rmse,
         };
         self.last_rmse = Some(rmse);
         self.frames_since_keyframe += 1;
         let decision = keyframe_decision(
-            &result,
+            result,
             Some(first_rmse),
             self.frames_since_keyframe,
             self.camera.width,
@@ -615,7 +750,7 @@ impl System {
             &self.config,
         );
         self.trace_into(&pyramid, &cam_from_world, affine, exposure);
-        if decision.needed {
+        if decision.needed || !newest {
             let state = FrameState {
                 cam_from_world,
                 affine,
@@ -632,26 +767,11 @@ impl System {
             frame_from_reference: frame_from_kf,
             cam_from_world,
             is_keyframe: false,
+            segment: self.segment,
         };
         let mut r = self.record(rec);
         r.tracking_rmse = rmse;
         r
-    }
-
-    /// The lost test beyond the tracker's own: a finite pose and no energy jump.
-    fn plausible(&self, r: &TrackingResult) -> bool {
-        let finite = r
-            .target_from_reference
-            .to_homogeneous()
-            .iter()
-            .all(|v| v.is_finite())
-            && r.affine.a.is_finite()
-            && r.affine.b.is_finite();
-        let rmse = r.rmse_per_level.first().copied().unwrap_or(f64::INFINITY);
-        let jump = self
-            .last_rmse
-            .is_some_and(|last| rmse > self.config.lost_rmse_factor * last.max(1.0));
-        finite && rmse.is_finite() && !jump
     }
 
     /// Traces every immature point of the window into a new frame.
@@ -702,6 +822,8 @@ impl System {
         state: FrameState,
         rmse: f64,
     ) -> FrameResult {
+        // The frame's segment (`build_reference` below may give up the map).
+        let segment = self.segment;
         let new_id = self.push_keyframe(pyramid, index, timestamp, exposure, state);
         // Residuals of every active point into the new keyframe.
         for p in &mut self.active {
@@ -765,6 +887,7 @@ impl System {
             .find(|k| k.id == new_id)
             .map_or(state.cam_from_world, |k| k.state.cam_from_world);
         self.last_world_from_cam = cam_from_world.inverse();
+        self.last_good_index = index;
         let rec = FrameRecord {
             index,
             timestamp,
@@ -773,6 +896,7 @@ impl System {
             frame_from_reference: Isometry3::identity(),
             cam_from_world,
             is_keyframe: true,
+            segment,
         };
         let mut r = self.record(rec);
         r.tracking_rmse = rmse;
@@ -1112,21 +1236,32 @@ impl System {
 
     /// The coarse tracker's reference: every active point projected into the newest keyframe.
     fn build_reference(&mut self) {
-        let Some(newest) = self.window.last() else {
-            self.reference = None;
-            return;
-        };
-        let state = newest.state;
+        self.reference = self
+            .window
+            .len()
+            .checked_sub(1)
+            .and_then(|newest| self.reference_for(newest));
+        if self.reference.is_none() {
+            // Nothing to track against: start over (a new initialisation).
+            self.reset_map();
+        }
+    }
+
+    /// A tracking reference on the window's keyframe at `pos`: the active points seen in it
+    /// (hosted there or with an inlier residual into it), projected into it.
+    fn reference_for(&self, pos: usize) -> Option<TrackingReference> {
+        let kf = self.window.get(pos)?;
+        let state = kf.state;
         let mut pts = Vec::with_capacity(self.active.len());
         let mut depths = Vec::with_capacity(self.active.len());
-        let newest_id = newest.id;
+        let kf_id = kf.id;
         for p in &self.active {
-            // DSO's rule: only points seen (an inlier residual) in the newest keyframe; an
-            // occluded point would pull the tracker toward the occluder's motion.
-            let seen = p.host == newest_id
+            // DSO's rule: only points seen (an inlier residual) in the keyframe; an occluded
+            // point would pull the tracker toward the occluder's motion.
+            let seen = p.host == kf_id
                 || p.residuals
                     .iter()
-                    .any(|r| r.target == newest_id && r.state == ResidualState::Inlier);
+                    .any(|r| r.target == kf_id && r.state == ResidualState::Inlier);
             if !seen {
                 continue;
             }
@@ -1139,11 +1274,7 @@ impl System {
                 }
             }
         }
-        self.reference = TrackingReference::new(&newest.pyramid, &pts, &depths).ok();
-        if self.reference.is_none() {
-            // Nothing to track against: start over (a new initialisation).
-            self.reset_map();
-        }
+        TrackingReference::new(&kf.pyramid, &pts, &depths).ok()
     }
 
     /// Every frame processed so far, in order.
@@ -1153,9 +1284,9 @@ impl System {
     }
 
     /// Camera-to-world pose of every tracked frame (initialising and lost frames have none),
-    /// each through its keyframe's latest estimate: `(index, timestamp, world_from_cam)`.
+    /// each through its keyframe's latest estimate, with its segment.
     #[must_use]
-    pub fn trajectory(&self) -> Vec<(usize, f64, Isometry3<f64>)> {
+    pub fn trajectory(&self) -> Vec<TrajectoryPose> {
         let mut out = Vec::with_capacity(self.frames.len());
         for f in &self.frames {
             if f.status != FrameStatus::Tracking {
@@ -1179,8 +1310,12 @@ impl System {
             let Some(kf) = kf_cam_from_world else {
                 continue;
             };
-            let world_from_cam = (f.frame_from_reference * kf).inverse();
-            out.push((f.index, f.timestamp, world_from_cam));
+            out.push(TrajectoryPose {
+                index: f.index,
+                timestamp: f.timestamp,
+                world_from_cam: (f.frame_from_reference * kf).inverse(),
+                segment: f.segment,
+            });
         }
         out
     }
@@ -1215,6 +1350,12 @@ impl System {
     #[must_use]
     pub fn is_initialized(&self) -> bool {
         self.initialized
+    }
+
+    /// The current trajectory segment (0 until tracking is first given up).
+    #[must_use]
+    pub fn segment(&self) -> usize {
+        self.segment
     }
 }
 

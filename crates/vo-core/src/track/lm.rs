@@ -348,6 +348,8 @@ fn track_one(
     let log_ratio = prior.exposure_ratio.ln();
     let mean_depth_scale = reference.mean_inverse_depth;
     let mut aborted = false;
+    // Level-0 inliers at the nominal cutoff (see `TrackingResult::inlier_fraction`).
+    let mut inliers0 = 0usize;
     for l in (0..levels).rev() {
         let (Some(points), Some(level), Some(camera)) = (
             reference.levels.get(l),
@@ -473,6 +475,17 @@ fn track_one(
         }
         rmse_per_level[l] = lin.energy.rmse();
         iterations_per_level[l] = iterations;
+        if l == 0 {
+            #[allow(clippy::float_cmp)]
+            let nominal = if cutoff == c.cutoff {
+                lin.energy
+            } else {
+                // The cutoff was raised: re-warp the accepted state and weigh at the nominal one.
+                sample(samples, &state);
+                samples.weigh(&params(c.cutoff))
+            };
+            inliers0 = nominal.num_terms.saturating_sub(nominal.num_saturated);
+        }
         last_energy = Some(lin.energy);
         let finite = state.pose.to_homogeneous().iter().all(|v| v.is_finite())
             && state.a.is_finite()
@@ -496,6 +509,12 @@ fn track_one(
         quality = TrackingQuality::AffineOutOfRange;
     }
     let total0 = reference.levels.first().map_or(0, CoarsePoints::len);
+    #[allow(clippy::cast_precision_loss)]
+    let inlier_fraction = if total0 > 0 {
+        inliers0 as f64 / total0 as f64
+    } else {
+        0.0
+    };
     let (valid_fraction, saturated_fraction) = match last_energy {
         #[allow(clippy::cast_precision_loss)]
         Some(e) if total0 > 0 => (e.num_terms as f64 / total0 as f64, e.saturated_fraction()),
@@ -524,6 +543,7 @@ fn track_one(
             flow,
             valid_fraction,
             saturated_fraction,
+            inlier_fraction,
             hypotheses_tried: 1,
             quality,
         },

@@ -11,15 +11,18 @@
 //!   [`TrackingQuality`], [`FlowIndicators`], [`TrackingPrior`]); the keyframe side, its
 //!   points per pyramid level ([`mod@reference`]: [`TrackingReference`]); the initial poses to try
 //!   ([`hypotheses`]: [`motion_hypotheses`]); and the Levenberg–Marquardt loop over them
-//!   ([`lm`]: [`Tracker`], [`TrackerScratch`]).
+//!   ([`lm`]: [`Tracker`], [`TrackerScratch`]); and whether a result may be used at all
+//!   ([`loss`]: [`loss_reason`]).
 
 pub mod hypotheses;
 pub mod lm;
+pub mod loss;
 pub mod reference;
 pub mod result;
 
 pub use hypotheses::{motion_hypotheses, ROTATION_PERTURBATION};
 pub use lm::{Tracker, TrackerScratch};
+pub use loss::{loss_reason, LossReason, LossTest};
 pub use reference::TrackingReference;
 pub use result::{
     FlowIndicators, TrackingPrior, TrackingQuality, TrackingResult, KF_AFFINE_WEIGHT,

@@ -83,6 +83,10 @@ pub struct TrackingResult {
     pub valid_fraction: f64,
     /// Fraction of level-0 residuals above the (final) cutoff.
     pub saturated_fraction: f64,
+    /// Fraction of the level-0 reference points that are inliers at the end: inside the
+    /// target and with a residual within the tracker's nominal cutoff (not the raised one, so
+    /// a cutoff widened to fit a wrong image does not make its residuals inliers).
+    pub inlier_fraction: f64,
     /// Number of motion hypotheses tried.
     pub hypotheses_tried: usize,
     /// How the call ended.
