@@ -4,6 +4,11 @@ Frames are read with the data layer (photometric calibration applied when the fo
 ``pcalib.txt`` / ``vignette.png``, rectified to the output pinhole camera, exposures from
 ``times.txt``) and fed one by one to the Rust engine :class:`srvo._srvo.Odometry`. Outputs are
 written atomically (a temporary sibling renamed into place).
+
+When tracking is given up the engine starts a new map, a new trajectory *segment* with its own
+scale. ``srvo vo`` writes each trajectory row's segment to a sidecar next to the TUM file
+(``traj.txt`` → ``traj.segments.txt``, rows ``timestamp segment``; see
+:mod:`srvo.eval.segments`), and the ATE in the summary aligns every segment on its own.
 """
 
 from __future__ import annotations
@@ -43,6 +48,7 @@ class VoRun:
             or ``"lost"`` (frames seen while initialising read ``"tracking"`` once they were
             tracked against the first keyframe; ``summary["backfilled"]`` counts them).
         milliseconds: Per input frame, wall-clock time in the engine.
+        segments: ``(N,)`` int64, the trajectory segment of every row of ``trajectory``.
         summary: Counts, timings and (with ground truth) the Sim(3) ATE.
     """
 
@@ -51,6 +57,7 @@ class VoRun:
     points: NDArray[np.float32]
     statuses: list[str]
     milliseconds: NDArray[np.float64]
+    segments: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     summary: dict[str, Any] = field(default_factory=dict)
 
 
@@ -110,9 +117,11 @@ def run_odometry(
         progress: Print a progress line to stderr.
 
     Returns:
-        The :class:`VoRun`; ``summary`` holds frames tracked, keyframes, lost frames, fps, ms
-        per frame and, when the folder has ground truth, ``ate_sim3_m`` and its percentage of
-        the trajectory length.
+        The :class:`VoRun`; ``summary`` holds frames tracked, keyframes, lost frames, the
+        number of trajectory segments, fps, ms per frame and, when the folder has ground
+        truth, ``ate_sim3_m`` (every segment Sim(3)-aligned on its own, errors pooled) and its
+        percentage of the trajectory length, the same for the longest segment
+        (``ate_longest_segment_m``) and the completeness over all frames.
 
     Raises:
         ValueError: Unknown preset, a non-positive ``max_frames``, or a sequence too short to
@@ -158,13 +167,16 @@ def run_odometry(
         statuses, backfilled = final_statuses(odometry, statuses)
         _, t, poses = odometry.trajectory()
         _, kt, kposes = odometry.keyframes()
+        segments = np.asarray(odometry.trajectory_segments(), dtype=np.int64)
         run = VoRun(
             trajectory=trajectory_from_matrices(t, poses),
             keyframes=trajectory_from_matrices(kt, kposes),
             points=odometry.points(),
             statuses=statuses,
             milliseconds=ms,
+            segments=segments,
         )
+        ids, counts = np.unique(segments, return_counts=True)
         run.summary = {
             "sequence": str(sequence),
             "preset": preset,
@@ -173,6 +185,8 @@ def run_odometry(
             "initializing": statuses.count("initializing"),
             "backfilled": backfilled,
             "lost": statuses.count("lost"),
+            "segments": len(ids),
+            "longest_segment_frames": int(counts.max()) if len(counts) else 0,
             "keyframes": keyframes,
             "points": len(run.points),
             "wall_seconds": wall,
@@ -182,28 +196,41 @@ def run_odometry(
         }
         gt = seq.groundtruth
         if gt is not None and len(run.trajectory) >= 3:
-            run.summary.update(_ate_summary(gt, run.trajectory))
+            run.summary.update(_ate_summary(gt, run.trajectory, segments))
         return run
     finally:
         seq.close()
 
 
-def _ate_summary(gt: Any, est: Any) -> dict[str, Any]:
-    from srvo.eval import ate
+def _path_length(positions: NDArray[np.float64]) -> float:
+    return float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum())
+
+
+def _ate_summary(gt: Any, est: Any, segments: NDArray[np.int64]) -> dict[str, Any]:
+    from srvo.eval import segmented_ate
     from srvo.eval.errors import AlignmentError
 
     try:
-        result = ate(gt, est, align_method="sim3", min_completeness=0.0)
+        result = segmented_ate(gt, est, segments, min_completeness=0.0)
     except AlignmentError as error:
         return {"ate_error": str(error)}
-    length = float(np.linalg.norm(np.diff(gt.positions, axis=0), axis=1).sum())
-    rmse = float(result.stats.rmse)
+    length = _path_length(gt.positions)
+    rmse = float(result.pooled_rmse)
+    longest = result.per_segment.get(result.longest)
+    # The longest segment against the ground-truth path it covers.
+    longest_length = _path_length(longest.gt_positions) if longest is not None else 0.0
+    longest_rmse = float(result.longest_rmse)
     return {
         "ate_sim3_m": rmse,
         "ate_percent_of_length": 100.0 * rmse / length if length > 0 else float("nan"),
         "trajectory_length_m": length,
-        "ate_pairs": int(result.pairs),
+        "ate_pairs": sum(r.pairs for r in result.per_segment.values()),
         "completeness": float(result.completeness),
+        "ate_longest_segment_m": longest_rmse,
+        "ate_longest_segment_percent": (
+            100.0 * longest_rmse / longest_length if longest_length > 0 else float("nan")
+        ),
+        "ate_per_segment_m": {str(k): float(r.rmse) for k, r in result.per_segment.items()},
     }
 
 
@@ -232,7 +259,7 @@ def add_vo_subcommand(sub: Any) -> None:
 
 
 def _run_vo(args: Any) -> int:
-    from srvo.eval import write_tum
+    from srvo.eval import segments_path, write_segments, write_tum
 
     run = run_odometry(
         args.sequence,
@@ -241,6 +268,8 @@ def _run_vo(args: Any) -> int:
         progress=not args.json and sys.stderr.isatty(),
     )
     write_tum(args.out, run.trajectory)
+    sidecar = segments_path(args.out)
+    write_segments(sidecar, run.trajectory.timestamps_secs, run.segments)
     if args.keyframes_out is not None:
         write_tum(args.keyframes_out, run.keyframes)
     if args.points_out is not None:
@@ -251,14 +280,23 @@ def _run_vo(args: Any) -> int:
         return 0
     line = (
         f"{args.sequence}: {s['tracked']}/{s['frames']} frames tracked, "
-        f"{s['keyframes']} keyframes, {s['lost']} lost, {s['initializing']} initialising; "
+        f"{s['keyframes']} keyframes, {s['lost']} lost, {s['initializing']} initialising, "
+        f"{s['segments']} segment{'s' if s['segments'] != 1 else ''}; "
         f"{s['fps']:.1f} frames/s ({s['ms_per_frame_mean']:.1f} ms/frame)"
     )
     print(line)
     if "ate_sim3_m" in s:
+        per = " per segment" if s["segments"] > 1 else ""
         print(
-            f"  ATE (Sim(3)) {1000 * s['ate_sim3_m']:.1f} mm = {s['ate_percent_of_length']:.3f} % "
-            f"of {s['trajectory_length_m']:.2f} m over {s['ate_pairs']} frames"
+            f"  ATE (Sim(3){per}) {1000 * s['ate_sim3_m']:.1f} mm = "
+            f"{s['ate_percent_of_length']:.3f} % of {s['trajectory_length_m']:.2f} m over "
+            f"{s['ate_pairs']} frames, {100 * s['completeness']:.1f} % complete"
         )
-    print(f"  trajectory -> {args.out}")
+        if s["segments"] > 1:
+            print(
+                f"  longest segment ({s['longest_segment_frames']} frames): "
+                f"{1000 * s['ate_longest_segment_m']:.1f} mm = "
+                f"{s['ate_longest_segment_percent']:.3f} % of its path"
+            )
+    print(f"  trajectory -> {args.out} (segments -> {sidecar})")
     return 0

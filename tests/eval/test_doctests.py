@@ -9,7 +9,14 @@ import pytest
 
 
 @pytest.mark.parametrize(
-    "module", ["srvo.eval", "srvo.eval.trajectory", "srvo.eval.align", "srvo.eval.metrics"]
+    "module",
+    [
+        "srvo.eval",
+        "srvo.eval.trajectory",
+        "srvo.eval.align",
+        "srvo.eval.metrics",
+        "srvo.eval.segments",
+    ],
 )
 def test_docstring_examples(module: str) -> None:
     result = doctest.testmod(importlib.import_module(module), optionflags=doctest.ELLIPSIS)

@@ -1,4 +1,5 @@
-"""Trajectory evaluation: TUM files, association, alignment, ATE/RPE/drift metrics and plots.
+"""Trajectory evaluation: TUM files, association, alignment, ATE/RPE/drift metrics and plots;
+segmented runs (every segment Sim(3)-aligned on its own) in :mod:`srvo.eval.segments`.
 
 Pure Python + numpy (matplotlib for :mod:`srvo.eval.plots`, imported on demand). The numbers
 match evo 1.38 (``evo_ape`` / ``evo_rpe``) and the TUM monoVO evaluation code; evo itself is
@@ -35,6 +36,14 @@ from srvo.eval.metrics import (
     ranking_key,
     rpe,
 )
+from srvo.eval.segments import (
+    SEGMENTS_HEADER,
+    SegmentedAteResult,
+    read_segments,
+    segmented_ate,
+    segments_path,
+    write_segments,
+)
 from srvo.eval.trajectory import (
     TUM_HEADER,
     GroundTruthSync,
@@ -49,6 +58,7 @@ __all__ = [
     "DEFAULT_MIN_COMPLETENESS",
     "EVO_MAX_DIFF_SECS",
     "MONOVO_MAX_DIFF_SECS",
+    "SEGMENTS_HEADER",
     "TUM_HEADER",
     "AlignMethod",
     "Alignment",
@@ -60,6 +70,7 @@ __all__ = [
     "ErrorStats",
     "GroundTruthSync",
     "RpeResult",
+    "SegmentedAteResult",
     "Trajectory",
     "TrajectoryFormatError",
     "align",
@@ -72,7 +83,11 @@ __all__ = [
     "monovo_drift",
     "ranking_key",
     "read_groundtruth_sync",
+    "read_segments",
     "read_tum",
     "rpe",
+    "segmented_ate",
+    "segments_path",
+    "write_segments",
     "write_tum",
 ]

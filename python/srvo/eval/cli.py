@@ -14,10 +14,13 @@ import logging
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from srvo.cliutil import float_range, positive_int
 from srvo.eval.align import ALIGN_METHODS
 from srvo.eval.associate import EVO_MAX_DIFF_SECS
 from srvo.eval.metrics import DEFAULT_MIN_COMPLETENESS, ErrorStats, ate, rpe
+from srvo.eval.segments import read_segments, segmented_ate
 from srvo.eval.trajectory import DUPLICATE_POLICIES, read_tum
 
 __all__ = ["add_eval_subcommands", "run_ate", "run_rpe"]
@@ -85,6 +88,13 @@ def add_eval_subcommands(
         "(default: %(default)s)",
     )
     ate_parser.add_argument(
+        "--segments",
+        type=Path,
+        metavar="TXT",
+        help="segment sidecar of EST ('timestamp segment' rows, as srvo vo writes): align "
+        "every segment on its own with Sim(3) and report each, the longest and all pooled",
+    )
+    ate_parser.add_argument(
         "--plot",
         type=Path,
         metavar="PNG",
@@ -133,6 +143,8 @@ def run_ate(args: argparse.Namespace) -> int:
     Returns:
         0 on success, 1 if the evaluation failed (reason on stderr).
     """
+    if args.segments is not None:
+        return _run_segmented_ate(args)
     try:
         gt = read_tum(args.gt, duplicate_timestamps=args.duplicate_timestamps)
         result = ate(
@@ -165,6 +177,45 @@ def run_ate(args: argparse.Namespace) -> int:
         )
     )
     print(f"{'pairs':>10}  {result.pairs} (max. diff. {args.max_diff} s)")
+    status = "FAILED" if result.failed else "ok"
+    print(f"{'complete':>10}  {result.completeness:.4f} ({status})")
+    return 0
+
+
+def _run_segmented_ate(args: argparse.Namespace) -> int:
+    """``srvo ate GT EST --segments TXT``: every segment Sim(3)-aligned on its own."""
+    try:
+        gt = read_tum(args.gt, duplicate_timestamps=args.duplicate_timestamps)
+        est = read_tum(args.est, duplicate_timestamps=args.duplicate_timestamps)
+        stamps, segments = read_segments(args.segments)
+        if len(stamps) != len(est) or not np.allclose(stamps, est.timestamps_secs, atol=1e-6):
+            raise ValueError(f"{args.segments}: its timestamps are not those of {args.est}")
+        if args.align != "sim3" or args.plot is not None:
+            raise ValueError("--segments aligns with sim3 and does not plot")
+        result = segmented_ate(
+            gt,
+            est,
+            segments,
+            max_diff_secs=args.max_diff,
+            min_completeness=args.min_completeness,
+        )
+    except _EVAL_ERRORS as error:
+        return _fail("ate", error)
+    if args.json:
+        summary = {"gt": str(args.gt), "est": str(args.est), **result.to_dict()}
+        print(json.dumps(summary, allow_nan=False))
+        return 0
+    print("ATE w.r.t. translation (m), every segment sim3-aligned on its own")
+    for segment, frames in sorted(result.frames_per_segment.items()):
+        seg = result.per_segment.get(segment)
+        rmse = (
+            "not aligned"
+            if seg is None
+            else f"rmse {seg.rmse:.6f} m, scale {seg.alignment.scale:.6f}"
+        )
+        print(f"{'segment':>10}  {segment}: {frames} frames, {rmse}")
+    print(f"{'longest':>10}  segment {result.longest}: rmse {result.longest_rmse:.6f} m")
+    print(f"{'pooled':>10}  rmse {result.pooled_rmse:.6f} m")
     status = "FAILED" if result.failed else "ok"
     print(f"{'complete':>10}  {result.completeness:.4f} ({status})")
     return 0
