@@ -116,22 +116,22 @@ pub struct Reduced {
     pub thresholds: Vec<f64>,
 }
 
-/// What one residual contributes to the system, decided in the parallel phase.
+/// What the parallel phase found for one (target, point) pair; the states and sums follow in
+/// the serial phase.
 // The slots live in one buffer reused across calls: boxing the large variant would allocate
 // per residual instead.
 #[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, Default)]
 enum Slot {
-    /// Nothing (not in the window, not an inlier, or an outlier).
+    /// The point has no residual into this target (or its host is not in the window).
     #[default]
+    Absent,
+    /// A residual the `Keep` policy does not linearise (not an inlier).
     Skip,
-    /// An inlier that left the image: the `Keep` policy's penalty.
-    Penalty,
-    /// An inlier linearised against target `t` (window index).
-    Inlier(ResidualLinearization, u8),
-    /// Linearised against target `t`, its state decided after the parallel phase from the
-    /// thresholds of all energies ([`StatePolicy::AssignDso`]).
-    Candidate(ResidualLinearization, u8),
+    /// The residual left the target image or went behind its camera.
+    Failed,
+    /// The residual's linearisation at the current states.
+    Linearized(ResidualLinearization),
 }
 
 /// Points per parallel task. Fixed, so the split (and with it every result) does not depend
@@ -210,55 +210,58 @@ pub fn linearize_window(
     out.touched.resize(n * n * n, false);
     out.pair_sg.clear();
     out.pair_sg.resize(n * n, Vector8::zeros());
-    // Phase 1, in parallel: every residual's linearisation and state (each point on its own).
+    // Phase 1, in parallel and pure: every residual's linearisation, target-major. Slot
+    // `t·P + p` holds point `p`'s residual into keyframe `t`, so a task reads one target image
+    // for 64 consecutive points (mostly of one host, in raster order): their patterns land
+    // close together, and one target's intensity plane stays in cache while it is swept.
+    let num_points = points.len();
     let mut slots = std::mem::take(&mut out.slots);
     slots.clear();
-    slots.resize(points.iter().map(|p| p.residuals.len()).sum(), Slot::Skip);
+    slots.resize(n * num_points, Slot::Absent);
     {
-        let mut tasks: Vec<(&mut [ActivePoint], &mut [Slot])> = Vec::new();
-        let mut rest_slots: &mut [Slot] = &mut slots;
-        for chunk in points.chunks_mut(POINTS_PER_TASK) {
-            let len = chunk.iter().map(|p| p.residuals.len()).sum();
-            let (mine, rest) = rest_slots.split_at_mut(len);
-            rest_slots = rest;
-            tasks.push((chunk, mine));
+        let points: &[ActivePoint] = points;
+        let mut tasks: Vec<(usize, usize, &mut [Slot])> = Vec::new();
+        for (t, target_slots) in slots.chunks_mut(num_points.max(1)).enumerate() {
+            for (c, chunk) in target_slots.chunks_mut(POINTS_PER_TASK).enumerate() {
+                tasks.push((t, c * POINTS_PER_TASK, chunk));
+            }
         }
-        tasks.par_iter_mut().for_each(|(chunk, task_slots)| {
-            let mut k = 0;
-            for point in chunk.iter_mut() {
-                let n_res = point.residuals.len();
-                linearize_point_residuals(
+        tasks.par_iter_mut().for_each(|(t, first, task_slots)| {
+            for (k, slot) in task_slots.iter_mut().enumerate() {
+                *slot = linearize_into_target(
                     ids,
                     frames,
                     states,
                     &models,
-                    point,
+                    &points[*first + k],
+                    *t,
                     huber,
                     policy,
-                    &mut task_slots[k..k + n_res],
                 );
-                k += n_res;
             }
         });
     }
     out.thresholds.clear();
     if policy == StatePolicy::AssignDso {
-        let mut energies: Vec<Vec<f32>> = vec![Vec::new(); n];
-        for slot in &slots {
-            if let Slot::Candidate(lin, t) = slot {
+        out.thresholds = slots
+            .chunks(num_points.max(1))
+            .map(|target_slots| {
                 #[allow(clippy::cast_possible_truncation)]
-                energies[*t as usize].push(lin.energy as f32);
-            }
-        }
-        out.thresholds = energies.iter_mut().map(|e| dso_threshold(e)).collect();
+                let mut energies: Vec<f32> = target_slots
+                    .iter()
+                    .filter_map(|slot| match slot {
+                        Slot::Linearized(lin) => Some(lin.energy as f32),
+                        _ => None,
+                    })
+                    .collect();
+                dso_threshold(&mut energies)
+            })
+            .collect();
+        out.thresholds.resize(n, dso_threshold(&mut []));
     }
-    // Phase 2, in point order: the sums (the same float operations in the same order as a
-    // serial pass, so the result does not depend on the thread count).
-    let mut k = 0;
-    for point in points.iter_mut() {
-        let n_res = point.residuals.len();
-        let point_slots = &slots[k..k + n_res];
-        k += n_res;
+    // Phase 2, in point order: states and sums (the same float operations in the same order
+    // as a serial pass, so the result does not depend on the thread count).
+    for (p, point) in points.iter_mut().enumerate() {
         #[allow(clippy::cast_possible_truncation)]
         let begin = out.res_target.len() as u32;
         let Some(h) = window_index(ids, point.host) else {
@@ -271,30 +274,55 @@ pub fn linearize_window(
         let mut h_dd = point.idepth_prior;
         let mut g_d = point.idepth_prior * (point.idepth - point.idepth_prior_mean);
         out.energy += 0.5 * point.idepth_prior * (point.idepth - point.idepth_prior_mean).powi(2);
-        for (res, slot) in point.residuals.iter_mut().zip(point_slots) {
-            match slot {
-                Slot::Skip => {}
-                Slot::Penalty => {
-                    if let StatePolicy::Keep { penalty } = policy {
-                        out.energy += 0.5 * penalty;
-                    }
-                }
-                Slot::Candidate(lin, t8) if lin.energy > out.thresholds[*t8 as usize] => {
-                    res.state = ResidualState::Outlier;
-                }
-                Slot::Inlier(lin, t8) | Slot::Candidate(lin, t8) => {
-                    res.state = ResidualState::Inlier;
-                    let t = *t8 as usize;
-                    out.energy += 0.5 * lin.energy;
-                    out.num_inliers += 1;
-                    pair_h[h * n + t] += lin.h_yy;
-                    pair_g[h * n + t] += lin.g_y;
-                    h_dd += lin.h_dd;
-                    g_d += lin.g_d;
-                    out.res_target.push(*t8);
-                    out.res_h_yd.push(lin.h_yd);
-                }
+        // Targets already met: a second residual into one keyframe has no slot of its own.
+        let mut seen = 0u64;
+        for res in &mut point.residuals {
+            let Some(t) = window_index(ids, res.target) else {
+                res.state = ResidualState::OutOfBounds;
+                continue;
+            };
+            if seen & (1 << t) != 0 {
+                continue;
             }
+            seen |= 1 << t;
+            let lin = match &slots[t * num_points + p] {
+                Slot::Absent | Slot::Skip => continue,
+                Slot::Failed => {
+                    match policy {
+                        StatePolicy::Keep { penalty } => out.energy += 0.5 * penalty,
+                        StatePolicy::Assign { .. } | StatePolicy::AssignDso => {
+                            res.state = ResidualState::OutOfBounds;
+                        }
+                    }
+                    continue;
+                }
+                Slot::Linearized(lin) => lin,
+            };
+            #[allow(clippy::cast_possible_truncation)]
+            {
+                res.energy = lin.energy as f32;
+            }
+            let threshold = match policy {
+                StatePolicy::Assign { thresholds } => Some(thresholds[t]),
+                StatePolicy::AssignDso => Some(out.thresholds[t]),
+                StatePolicy::Keep { .. } => None,
+            };
+            if let Some(threshold) = threshold {
+                if lin.energy > threshold {
+                    res.state = ResidualState::Outlier;
+                    continue;
+                }
+                res.state = ResidualState::Inlier;
+            }
+            out.energy += 0.5 * lin.energy;
+            out.num_inliers += 1;
+            pair_h[h * n + t] += lin.h_yy;
+            pair_g[h * n + t] += lin.g_y;
+            h_dd += lin.h_dd;
+            g_d += lin.g_d;
+            #[allow(clippy::cast_possible_truncation)]
+            out.res_target.push(t as u8);
+            out.res_h_yd.push(lin.h_yd);
         }
         point.idepth_hessian = h_dd - point.idepth_prior;
         #[allow(clippy::cast_possible_truncation)]
@@ -375,77 +403,38 @@ pub fn linearize_window(
     out.h = sym;
 }
 
-/// Phase 1 of [`linearize_window`] for one point: each residual's linearisation and state
-/// into `slots` (one per residual, in order).
+/// Phase 1 of [`linearize_window`] for one (point, target) pair: the linearisation of the
+/// point's residual into window keyframe `t`, if it has one the policy linearises.
 #[allow(clippy::too_many_arguments)]
-fn linearize_point_residuals(
+fn linearize_into_target(
     ids: &[u64],
     frames: &[ProblemFrame<'_>],
     states: &[FrameState],
     models: &PairModels,
-    point: &mut ActivePoint,
+    point: &ActivePoint,
+    t: usize,
     huber: f32,
     policy: StatePolicy<'_>,
-    slots: &mut [Slot],
-) {
+) -> Slot {
     let Some(h) = window_index(ids, point.host) else {
-        return;
+        return Slot::Absent;
     };
-    #[allow(clippy::cast_possible_truncation)]
-    let d = point.idepth as f32;
-    let b_host = states[h].affine.b;
-    for (res, slot) in point.residuals.iter_mut().zip(slots.iter_mut()) {
-        *slot = Slot::Skip;
-        let Some(t) = window_index(ids, res.target) else {
-            res.state = ResidualState::OutOfBounds;
-            continue;
-        };
-        if let StatePolicy::Keep { .. } = policy {
-            if res.state != ResidualState::Inlier {
-                continue;
-            }
-        }
-        #[allow(clippy::cast_possible_truncation)]
-        let lin = linearize_residual(
-            &point.patch,
-            d,
-            frames[t].level,
-            models.warp(h, t),
-            b_host as f32,
-            huber,
-        );
-        let Some(lin) = lin else {
-            match policy {
-                StatePolicy::Assign { .. } | StatePolicy::AssignDso => {
-                    res.state = ResidualState::OutOfBounds;
-                }
-                StatePolicy::Keep { .. } => *slot = Slot::Penalty,
-            }
-            continue;
-        };
-        #[allow(clippy::cast_possible_truncation)]
-        {
-            res.energy = lin.energy as f32;
-        }
-        if policy == StatePolicy::AssignDso {
-            #[allow(clippy::cast_possible_truncation)]
-            {
-                *slot = Slot::Candidate(lin, t as u8);
-            }
-            continue;
-        }
-        if let StatePolicy::Assign { thresholds } = policy {
-            if lin.energy > thresholds[t] {
-                res.state = ResidualState::Outlier;
-                continue;
-            }
-            res.state = ResidualState::Inlier;
-        }
-        #[allow(clippy::cast_possible_truncation)]
-        {
-            *slot = Slot::Inlier(lin, t as u8);
-        }
+    let Some(res) = point.residuals.iter().find(|r| r.target == ids[t]) else {
+        return Slot::Absent;
+    };
+    if matches!(policy, StatePolicy::Keep { .. }) && res.state != ResidualState::Inlier {
+        return Slot::Skip;
     }
+    #[allow(clippy::cast_possible_truncation)]
+    linearize_residual(
+        &point.patch,
+        point.idepth as f32,
+        frames[t].level,
+        models.warp(h, t),
+        states[h].affine.b as f32,
+        huber,
+    )
+    .map_or(Slot::Failed, Slot::Linearized)
 }
 
 /// DSO's outlier threshold of one keyframe from the energies of the residuals into it:
