@@ -32,7 +32,7 @@ use crate::points::HostPatch;
 use crate::pyramid::PyramidLevel;
 
 /// The linearised residual of one (point, target) pair in relative unknowns.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ResidualLinearization {
     /// Robust (Huber) energy `Σ w_k ρ(r_k)`.
     pub energy: f64,
@@ -115,7 +115,25 @@ pub fn linearize_residual(
     b_host: f32,
     huber: f32,
 ) -> Option<ResidualLinearization> {
-    let (r, grad, (cu, cv, cz)) = sample_pattern(patch, idepth, target, model, b_host)?;
+    let mut out = ResidualLinearization::default();
+    linearize_residual_into(patch, idepth, target, model, b_host, huber, &mut out).then_some(out)
+}
+
+/// [`linearize_residual`] written into `out` in place (the window fills a buffer of them);
+/// `false`, with `out` unspecified, when the residual leaves the target.
+#[must_use]
+pub fn linearize_residual_into(
+    patch: &HostPatch,
+    idepth: f32,
+    target: &PyramidLevel,
+    model: &WarpModel,
+    b_host: f32,
+    huber: f32,
+    out: &mut ResidualLinearization,
+) -> bool {
+    let Some((r, grad, (cu, cv, cz))) = sample_pattern(patch, idepth, target, model, b_host) else {
+        return false;
+    };
     let a_rel = model.a_rel();
     let (mut s_gg, mut s_ga, mut s_gr) = ([0.0f32; 3], [0.0f32; 2], [0.0f32; 2]);
     let mut s_gb = [0.0f32; 2];
@@ -144,7 +162,7 @@ pub fn linearize_residual(
         s_br += w * jb * r[k];
     }
     if !energy.is_finite() {
-        return None;
+        return false;
     }
     let geo = model.geometric_jacobian(cu, cv, idepth, cz);
     let kt = model.kt();
@@ -165,7 +183,7 @@ pub fn linearize_residual(
     let h_pp = gt_gg * geo;
     let h_pa = geo.transpose() * ga;
     let h_pb = geo.transpose() * gb;
-    let mut h_yy = Matrix8::zeros();
+    let h_yy = &mut out.h_yy;
     h_yy.fixed_view_mut::<6, 6>(0, 0).copy_from(&h_pp);
     for i in 0..6 {
         h_yy[(i, 6)] = h_pa[i];
@@ -178,24 +196,20 @@ pub fn linearize_residual(
     h_yy[(7, 6)] = f64::from(s_ab);
     h_yy[(7, 7)] = f64::from(s_bb);
     let g_p = geo.transpose() * gr;
-    let mut g_y = Vector8::zeros();
+    let g_y = &mut out.g_y;
     g_y.fixed_rows_mut::<6>(0).copy_from(&g_p);
     g_y[6] = f64::from(s_ar);
     g_y[7] = f64::from(s_br);
     let h_pd = gt_gg * gd;
-    let mut h_yd = Vector8::zeros();
+    let h_yd = &mut out.h_yd;
     h_yd.fixed_rows_mut::<6>(0).copy_from(&h_pd);
     h_yd[6] = ga.dot(&gd);
     h_yd[7] = gb.dot(&gd);
-    Some(ResidualLinearization {
-        energy: f64::from(energy),
-        h_yy,
-        g_y,
-        h_yd,
-        h_dd: gd.dot(&(gg * gd)),
-        g_d: gd.dot(&gr),
-        centre: (cu, cv),
-    })
+    out.energy = f64::from(energy);
+    out.h_dd = gd.dot(&(gg * gd));
+    out.g_d = gd.dot(&gr);
+    out.centre = (cu, cv);
+    true
 }
 
 /// The Jacobian of the relative unknowns `y` of a (host, target) pair with respect to the

@@ -15,7 +15,9 @@ use nalgebra::{DMatrix, DVector, Isometry3};
 
 use rayon::prelude::*;
 
-use super::linearize::{linearize_residual, residual_energy, PairJacobian, ResidualLinearization};
+use super::linearize::{
+    linearize_residual_into, residual_energy, PairJacobian, ResidualLinearization,
+};
 use super::marginalize::FRAME_DOF;
 use crate::frame::FrameState;
 use crate::photometric::{AffineBrightness, Matrix8, Vector8, WarpModel};
@@ -215,8 +217,9 @@ pub fn linearize_window(
     // for 64 consecutive points (mostly of one host, in raster order): their patterns land
     // close together, and one target's intensity plane stays in cache while it is swept.
     let num_points = points.len();
+    // Not cleared: every slot is rewritten below, and a slot still holding a linearisation
+    // from the last call is refilled in place (no 680-byte enum copied per residual).
     let mut slots = std::mem::take(&mut out.slots);
-    slots.clear();
     slots.resize(n * num_points, Slot::Absent);
     {
         let points: &[ActivePoint] = points;
@@ -228,7 +231,7 @@ pub fn linearize_window(
         }
         tasks.par_iter_mut().for_each(|(t, first, task_slots)| {
             for (k, slot) in task_slots.iter_mut().enumerate() {
-                *slot = linearize_into_target(
+                linearize_into_target(
                     ids,
                     frames,
                     states,
@@ -237,6 +240,7 @@ pub fn linearize_window(
                     *t,
                     huber,
                     policy,
+                    slot,
                 );
             }
         });
@@ -404,7 +408,7 @@ pub fn linearize_window(
 }
 
 /// Phase 1 of [`linearize_window`] for one (point, target) pair: the linearisation of the
-/// point's residual into window keyframe `t`, if it has one the policy linearises.
+/// point's residual into window keyframe `t`, if it has one the policy linearises, into `slot`.
 #[allow(clippy::too_many_arguments)]
 fn linearize_into_target(
     ids: &[u64],
@@ -415,26 +419,39 @@ fn linearize_into_target(
     t: usize,
     huber: f32,
     policy: StatePolicy<'_>,
-) -> Slot {
+    slot: &mut Slot,
+) {
     let Some(h) = window_index(ids, point.host) else {
-        return Slot::Absent;
+        *slot = Slot::Absent;
+        return;
     };
     let Some(res) = point.residuals.iter().find(|r| r.target == ids[t]) else {
-        return Slot::Absent;
+        *slot = Slot::Absent;
+        return;
     };
     if matches!(policy, StatePolicy::Keep { .. }) && res.state != ResidualState::Inlier {
-        return Slot::Skip;
+        *slot = Slot::Skip;
+        return;
     }
+    if !matches!(slot, Slot::Linearized(_)) {
+        *slot = Slot::Linearized(ResidualLinearization::default());
+    }
+    let Slot::Linearized(lin) = slot else {
+        return;
+    };
     #[allow(clippy::cast_possible_truncation)]
-    linearize_residual(
+    let ok = linearize_residual_into(
         &point.patch,
         point.idepth as f32,
         frames[t].level,
         models.warp(h, t),
         states[h].affine.b as f32,
         huber,
-    )
-    .map_or(Slot::Failed, Slot::Linearized)
+        lin,
+    );
+    if !ok {
+        *slot = Slot::Failed;
+    }
 }
 
 /// DSO's outlier threshold of one keyframe from the energies of the residuals into it:
@@ -557,6 +574,7 @@ pub fn idepth_step(reduced: &Reduced, steps: &PairSteps, p: usize) -> f64 {
 
 #[cfg(test)]
 mod tests {
+    use super::super::linearize::linearize_residual;
     use super::*;
     use crate::camera::Pinhole;
     use crate::geometry::exp_se3;
