@@ -265,6 +265,39 @@ impl Pyramid {
         Self::build(camera, image.to_vec())
     }
 
+    /// Rebuilds this pyramid in place from a new image of the same camera, reusing its buffers
+    /// (the odometry builds one pyramid per frame: fresh 6 MB allocations at 640×480 would
+    /// fault in every page again). The same values as [`Pyramid::from_f32`].
+    ///
+    /// # Errors
+    /// As [`Pyramid::from_f32`]; the pyramid is left unspecified (but valid to refill) then.
+    pub fn refill_f32(&mut self, camera: &Pinhole, image: &[f32]) -> Result<()> {
+        if self.levels.first().is_none_or(|l| l.camera != *camera) {
+            *self = Self::from_f32(camera, image)?;
+            return Ok(());
+        }
+        check_size(camera, image.len())?;
+        if let Some(index) = image.iter().position(|v| !v.is_finite()) {
+            return Err(VoError::NonFinite {
+                what: "image",
+                index,
+                value: f64::from(image[index]),
+            });
+        }
+        self.levels[0].plane.clear();
+        self.levels[0].plane.extend_from_slice(image);
+        for l in 0..self.levels.len() {
+            let (done, rest) = self.levels.split_at_mut(l);
+            let level = &mut rest[0];
+            let (w, h) = (level.camera.width, level.camera.height);
+            if let Some(finer) = done.last() {
+                halve_into(&finer.plane, finer.camera.width, finer.camera.height, &mut level.plane);
+            }
+            gradients_into(&level.plane, w, h, &mut level.data);
+        }
+        Ok(())
+    }
+
     /// Builds the pyramid of an 8-bit image (intensities 0–255), row-major.
     ///
     /// # Errors
@@ -349,8 +382,15 @@ fn check_size(camera: &Pinhole, len: usize) -> Result<()> {
 
 /// The 2×2 box average of a `w × h` image (`w`, `h` even).
 fn halve(src: &[f32], w: usize, h: usize) -> Vec<f32> {
+    let mut out = Vec::new();
+    halve_into(src, w, h, &mut out);
+    out
+}
+
+/// [`halve`] into `out` (resized, every element written).
+fn halve_into(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
     let (wh, hh) = (w / 2, h / 2);
-    let mut out = vec![0.0; wh * hh];
+    out.resize(wh * hh, 0.0);
     for (y, row) in out.chunks_exact_mut(wh).enumerate() {
         let top = &src[2 * y * w..(2 * y + 1) * w];
         let bottom = &src[(2 * y + 1) * w..(2 * y + 2) * w];
@@ -358,12 +398,18 @@ fn halve(src: &[f32], w: usize, h: usize) -> Vec<f32> {
             *o = 0.25 * (top[2 * x] + top[2 * x + 1] + bottom[2 * x] + bottom[2 * x + 1]);
         }
     }
-    out
 }
 
 /// Interleaves intensity, central-difference gradients and their squared norm.
 fn with_gradients(img: &[f32], w: usize, h: usize) -> Vec<[f32; 4]> {
-    let mut out = vec![[0.0; 4]; w * h];
+    let mut out = Vec::new();
+    gradients_into(img, w, h, &mut out);
+    out
+}
+
+/// [`with_gradients`] into `out` (resized, every element written).
+fn gradients_into(img: &[f32], w: usize, h: usize, out: &mut Vec<[f32; 4]>) {
+    out.resize(w * h, [0.0; 4]);
     for y in 0..h {
         let row = &img[y * w..(y + 1) * w];
         let up = &img[y.saturating_sub(1) * w..(y.saturating_sub(1) + 1) * w];
@@ -376,7 +422,6 @@ fn with_gradients(img: &[f32], w: usize, h: usize) -> Vec<[f32; 4]> {
             out_row[x] = [row[x], gx, gy, gx * gx + gy * gy];
         }
     }
-    out
 }
 
 #[cfg(test)]
@@ -434,6 +479,35 @@ mod tests {
             }
         }
         assert!(checked > 10_000);
+    }
+
+    #[test]
+    fn a_refilled_pyramid_equals_a_new_one() {
+        let (w, h) = (320, 240);
+        let image = |phase: f32| -> Vec<f32> {
+            (0..w * h)
+                .map(|i| {
+                    let (x, y) = ((i % w) as f32, (i / w) as f32);
+                    120.0 + 60.0 * (0.11 * x + phase).sin() * (0.07 * y - phase).cos()
+                })
+                .collect()
+        };
+        let cam = camera(w, h);
+        let mut pyr = Pyramid::from_f32(&cam, &image(0.0)).unwrap();
+        pyr.refill_f32(&cam, &image(1.3)).unwrap();
+        assert!(pyr == Pyramid::from_f32(&cam, &image(1.3)).unwrap());
+        // Bad input is an error and leaves a pyramid that refills correctly afterwards.
+        let mut bad = image(2.0);
+        bad[77] = f32::NAN;
+        assert!(pyr.refill_f32(&cam, &bad).is_err());
+        assert!(pyr.refill_f32(&cam, &bad[..100]).is_err());
+        pyr.refill_f32(&cam, &image(2.0)).unwrap();
+        assert!(pyr == Pyramid::from_f32(&cam, &image(2.0)).unwrap());
+        // Another camera: rebuilt for it.
+        let small = camera(160, 120 * 2);
+        let img: Vec<f32> = (0..160 * 240).map(|i| (i % 251) as f32).collect();
+        pyr.refill_f32(&small, &img).unwrap();
+        assert!(pyr == Pyramid::from_f32(&small, &img).unwrap());
     }
 
     #[test]

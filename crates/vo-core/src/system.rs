@@ -143,6 +143,9 @@ pub struct System {
     index_offset: usize,
     init_first_time: (f64, f64),
     backlog: InitBacklog,
+    /// A pyramid no longer in use (a frame that did not become a keyframe, or a marginalised
+    /// keyframe), refilled for the next frame instead of allocating one.
+    spare_pyramid: Option<Pyramid>,
     scratch: Reduced,
     /// The current trajectory segment.
     segment: usize,
@@ -204,6 +207,7 @@ impl System {
             index_offset: 0,
             init_first_time: (0.0, 1.0),
             backlog: InitBacklog::new(INIT_BACKLOG_FRAMES),
+            spare_pyramid: None,
             scratch: Reduced::default(),
             segment: 0,
             segment_origin: Isometry3::identity(),
@@ -299,7 +303,13 @@ impl System {
             Some(_) => {}
         }
         let exposure = exposure_ms.map_or(1.0, |e| e / 1000.0);
-        let pyramid = Pyramid::from_f32(&self.camera, image)?;
+        let pyramid = match self.spare_pyramid.take() {
+            Some(mut p) => {
+                p.refill_f32(&self.camera, image)?;
+                p
+            }
+            None => Pyramid::from_f32(&self.camera, image)?,
+        };
         let index = self.index_offset + self.frames.len();
         let mut result = if self.initialized {
             self.track_initialized(pyramid, index, timestamp, exposure)
@@ -759,6 +769,7 @@ impl System {
             r.tracking_rmse = rmse;
             return r;
         }
+        self.spare_pyramid = Some(pyramid);
         let rec = FrameRecord {
             index,
             timestamp,
@@ -1003,7 +1014,10 @@ impl System {
     fn marginalize_keyframe(&mut self, id: KeyframeId) {
         let states = self.window_states();
         self.prior.marginalize_frame(id, &states);
-        self.window.retain(|k| k.id != id);
+        if let Some(pos) = self.window.iter().position(|k| k.id == id) {
+            let gone = self.window.remove(pos);
+            self.spare_pyramid.get_or_insert(gone.pyramid);
+        }
         for p in &mut self.active {
             p.residuals.retain(|r| r.target != id);
         }
