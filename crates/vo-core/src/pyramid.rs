@@ -291,7 +291,12 @@ impl Pyramid {
             let level = &mut rest[0];
             let (w, h) = (level.camera.width, level.camera.height);
             if let Some(finer) = done.last() {
-                halve_into(&finer.plane, finer.camera.width, finer.camera.height, &mut level.plane);
+                halve_into(
+                    &finer.plane,
+                    finer.camera.width,
+                    finer.camera.height,
+                    &mut level.plane,
+                );
             }
             gradients_into(&level.plane, w, h, &mut level.data);
         }
@@ -416,10 +421,29 @@ fn gradients_into(img: &[f32], w: usize, h: usize, out: &mut Vec<[f32; 4]>) {
         let yd = (y + 1).min(h - 1);
         let down = &img[yd * w..(yd + 1) * w];
         let out_row = &mut out[y * w..(y + 1) * w];
-        for x in 0..w {
+        let pixel = |x: usize| {
             let gx = 0.5 * (row[(x + 1).min(w - 1)] - row[x.saturating_sub(1)]);
             let gy = 0.5 * (down[x] - up[x]);
-            out_row[x] = [row[x], gx, gy, gx * gx + gy * gy];
+            [row[x], gx, gy, gx * gx + gy * gy]
+        };
+        if w < 3 {
+            for (x, o) in out_row.iter_mut().enumerate() {
+                *o = pixel(x);
+            }
+            continue;
+        }
+        out_row[0] = pixel(0);
+        out_row[w - 1] = pixel(w - 1);
+        // The interior without index clamping or bounds checks, so it vectorises: the same
+        // operations per pixel as `pixel`.
+        let interior = out_row[1..w - 1]
+            .iter_mut()
+            .zip(row.windows(3))
+            .zip(up[1..].iter().zip(&down[1..]));
+        for ((o, r), (&u, &d)) in interior {
+            let gx = 0.5 * (r[2] - r[0]);
+            let gy = 0.5 * (d - u);
+            *o = [r[1], gx, gy, gx * gx + gy * gy];
         }
     }
 }
@@ -508,6 +532,39 @@ mod tests {
         let img: Vec<f32> = (0..160 * 240).map(|i| (i % 251) as f32).collect();
         pyr.refill_f32(&small, &img).unwrap();
         assert!(pyr == Pyramid::from_f32(&small, &img).unwrap());
+    }
+
+    /// The gradients written plainly: clamped neighbours, halved one-sided at the border.
+    fn gradients_reference(img: &[f32], w: usize, h: usize) -> Vec<[f32; 4]> {
+        let at = |x: usize, y: usize| img[y * w + x];
+        let mut out = Vec::with_capacity(w * h);
+        for y in 0..h {
+            for x in 0..w {
+                let gx = 0.5 * (at((x + 1).min(w - 1), y) - at(x.saturating_sub(1), y));
+                let gy = 0.5 * (at(x, (y + 1).min(h - 1)) - at(x, y.saturating_sub(1)));
+                out.push([at(x, y), gx, gy, gx * gx + gy * gy]);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn gradients_equal_the_plain_reference_bit_for_bit() {
+        for (w, h) in [(1, 1), (2, 5), (3, 3), (17, 9), (64, 48)] {
+            let img: Vec<f32> = (0..w * h)
+                .map(|i| ((i * 7919) % 257) as f32 * 0.37 - 11.0)
+                .collect();
+            let mut fast = Vec::new();
+            gradients_into(&img, w, h, &mut fast);
+            let bits = |v: &[[f32; 4]]| -> Vec<[u32; 4]> {
+                v.iter().map(|p| p.map(f32::to_bits)).collect()
+            };
+            assert_eq!(
+                bits(&fast),
+                bits(&gradients_reference(&img, w, h)),
+                "{w}x{h}"
+            );
+        }
     }
 
     #[test]
