@@ -83,7 +83,6 @@ fn inside(level: &PyramidLevel, u: f64, v: f64) -> bool {
 }
 
 /// Pattern energy at target pixel `(u, v)` with the rotated offsets.
-#[allow(clippy::cast_possible_truncation)]
 fn pattern_energy(
     point: &ImmaturePoint,
     level: &PyramidLevel,
@@ -92,6 +91,22 @@ fn pattern_energy(
     u: f64,
     v: f64,
     huber: f32,
+) -> f32 {
+    bounded_pattern_energy(point, level, geo, offsets, (u, v), huber, f32::INFINITY)
+}
+
+/// [`pattern_energy`], abandoned with `INFINITY` as soon as the partial sum exceeds `bound`
+/// (the terms are non-negative, so the full energy would exceed it too); below the bound the
+/// same value.
+#[allow(clippy::cast_possible_truncation)]
+fn bounded_pattern_energy(
+    point: &ImmaturePoint,
+    level: &PyramidLevel,
+    geo: &TraceGeometry,
+    offsets: &[[f32; 2]; PATTERN_SIZE],
+    (u, v): (f64, f64),
+    huber: f32,
+    bound: f32,
 ) -> f32 {
     let (u, v) = (u as f32, v as f32);
     let mut e = 0.0;
@@ -102,6 +117,9 @@ fn pattern_energy(
         let r = i - (geo.a_th * point.patch.colors[k] + geo.b_th);
         let hw = huber_weight(r, huber);
         e += hw * r * r * (2.0 - hw);
+        if e > bound {
+            return f32::INFINITY;
+        }
     }
     e
 }
@@ -223,19 +241,28 @@ pub fn trace(
     let step = dist / steps as f64;
     let mut energies = [f32::INFINITY; MAX_STEPS + 1];
     let (mut best, mut best_i) = (f32::INFINITY, 0usize);
-    for (i, e_slot) in energies.iter_mut().enumerate().take(steps + 1) {
+    // Only the best energy and the best one more than `TEST_RADIUS` steps from it are used.
+    // Any two steps more than `2 TEST_RADIUS` apart bound the latter from above (one of
+    // them lies outside the radius of the final best), so a step whose partial energy
+    // passes the smallest such bound can be abandoned without changing either result.
+    let (mut bound, mut lagged_min) = (f32::INFINITY, f32::INFINITY);
+    for i in 0..=steps {
+        if i > 2 * TEST_RADIUS {
+            lagged_min = lagged_min.min(energies[i - 2 * TEST_RADIUS - 1]);
+        }
         #[allow(clippy::cast_precision_loss)]
         let s = step * i as f64;
-        let e = pattern_energy(
+        let e = bounded_pattern_energy(
             point,
             level,
             geo,
             &offsets,
-            u0 + dx * s,
-            v0 + dy * s,
+            (u0 + dx * s, v0 + dy * s),
             params.huber,
+            bound,
         );
-        *e_slot = e;
+        energies[i] = e;
+        bound = bound.min(lagged_min.max(e));
         if e < best {
             best = e;
             best_i = i;
