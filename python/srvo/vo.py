@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 __all__ = [
     "PRESETS",
     "VoRun",
+    "ate_summary",
     "final_statuses",
     "run_odometry",
     "trajectory_from_matrices",
@@ -196,7 +197,7 @@ def run_odometry(
         }
         gt = seq.groundtruth
         if gt is not None and len(run.trajectory) >= 3:
-            run.summary.update(_ate_summary(gt, run.trajectory, segments))
+            run.summary.update(ate_summary(gt, run.trajectory, segments))
         return run
     finally:
         seq.close()
@@ -206,7 +207,15 @@ def _path_length(positions: NDArray[np.float64]) -> float:
     return float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum())
 
 
-def _ate_summary(gt: Any, est: Any, segments: NDArray[np.int64]) -> dict[str, Any]:
+def ate_summary(gt: Any, est: Any, segments: NDArray[np.int64]) -> dict[str, Any]:
+    """The segmented ATE keys of the ``srvo vo`` summary (also in ``srvo run``'s metrics).
+
+    Every segment is Sim(3)-aligned on its own (:func:`srvo.eval.segmented_ate`):
+    ``ate_sim3_m`` pools their errors and ``ate_percent_of_length`` relates it to the ground
+    truth's path length; ``ate_longest_segment_m`` / ``_percent`` are the longest segment's,
+    against the path it covers; ``completeness`` is over all frames; ``ate_per_segment_m``
+    maps segment id to RMSE. When no segment can be aligned, only ``ate_error`` is set.
+    """
     from srvo.eval import segmented_ate
     from srvo.eval.errors import AlignmentError
 

@@ -29,3 +29,23 @@ def degraded(render: Path) -> Path:
     out = render.parent / "88x66"
     degrade_sequence(render, out, DEGRADE)
     return out
+
+
+#: Frames written black in :func:`blackout` (a 40-frame 176x132 room, seed 1).
+BLACK = range(12, 20)
+
+
+@pytest.fixture(scope="session")
+def blackout(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """40 frames of the room at 176x132 with frames 12-19 black (tracking is lost there)."""
+    import cv2
+    import numpy as np
+
+    out = tmp_path_factory.mktemp("pipeline") / "blackout"
+    synthesize(out, SynthConfig(frames=40, width=176, height=132, scene="room", seed=1))
+    for i in BLACK:
+        path = out / "images" / f"{i:05d}.png"
+        image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        assert image is not None
+        assert cv2.imwrite(str(path), np.zeros_like(image))
+    return out

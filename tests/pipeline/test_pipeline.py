@@ -20,12 +20,14 @@ from srvo.cli import main
 from srvo.data.degrade import plan_resize
 from srvo.data.sequence import Sequence
 from srvo.errors import OutputExistsError
-from srvo.pipeline import FRAME_COLUMNS, FrameSource, run
+from srvo.eval import ate, read_segments, read_tum, segmented_ate
+from srvo.pipeline import FRAME_COLUMNS, FrameSource, run, trajectory_metrics
+from srvo.pipeline.cli import format_summary
 from srvo.sr.infer import ModelLoadError
 from srvo.sr.sequence import super_resolve_sequence
 from srvo.vo import run_odometry
 
-from .conftest import DEGRADE
+from .conftest import BLACK, DEGRADE
 
 
 def _same_poses(a: object, b: object) -> None:
@@ -51,6 +53,7 @@ def test_outputs(render: Path, tmp_path: Path) -> None:
         "metrics.json",
         "run.json",
         "trajectory.png",
+        "trajectory.segments.txt",
         "trajectory.txt",
     ]
     with (out / "frames.csv").open() as handle:
@@ -59,11 +62,16 @@ def test_outputs(render: Path, tmp_path: Path) -> None:
     assert [int(r["index"]) for r in rows] == list(range(12))
     assert all(int(r["queue_depth"]) <= 2 for r in rows)
     assert {r["status"] for r in rows} <= {"initializing", "tracking", "lost"}
+    assert {r["segment"] for r in rows} == {"0"}
+    assert all(r["loss_reason"] == "" for r in rows if r["status"] != "lost")
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["gt_frames"] == 12
     assert metrics["estimated_frames"] == len(result.trajectory)
     assert metrics["completeness"] == pytest.approx(len(result.trajectory) / 12)
-    assert metrics["ate_sim3"]["rmse"] == metrics["ate_rmse_m"]
+    assert metrics["segments"] == 1 and metrics["ate_scope"] == "whole run"
+    # One segment: the per-segment score is the plain Sim(3) ATE of the whole run.
+    assert metrics["ate_sim3"]["rmse"] == pytest.approx(metrics["ate_rmse_m"], rel=1e-12)
+    assert metrics["ate_longest_segment_m"] == pytest.approx(metrics["ate_rmse_m"], rel=1e-12)
     assert metrics["ate_paper"]["rmse"] >= metrics["ate_sim3"]["rmse"] - 1e-12  # Sim(3) is LSQ
     assert "trans" in metrics["rpe"]
     summary = json.loads((out / "run.json").read_text())
@@ -74,6 +82,9 @@ def test_outputs(render: Path, tmp_path: Path) -> None:
     assert summary["fps_end_to_end"] <= summary["fps_odometry"] * 1.001
     lines = (out / "trajectory.txt").read_text().splitlines()
     assert lines[0].startswith("# timestamp") and len(lines) == 1 + len(result.trajectory)
+    stamps, segments = read_segments(out / "trajectory.segments.txt")
+    np.testing.assert_allclose(stamps, result.trajectory.timestamps_secs, atol=1e-9)
+    assert segments.tolist() == [0] * len(result.trajectory)
 
 
 def test_sr_run_equals_srvo_sr_then_vo(degraded: Path, tmp_path: Path) -> None:
@@ -180,3 +191,65 @@ def test_a_run_that_never_initialises_is_a_failed_run(render: Path) -> None:
     assert result.metrics is not None
     assert result.metrics["failed"] and result.metrics["completeness"] == 0.0
     assert "did not initialise" in result.metrics["error"]
+
+
+def test_a_run_that_restarts_is_scored_per_segment(
+    blackout: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import srvo._srvo as engine
+
+    real = engine.Odometry
+    # A recovery budget of 3 frames: the 8 black frames make the engine give its map up.
+    monkeypatch.setattr(
+        engine, "Odometry", lambda camera, preset: real(camera, {"recovery_frames": 3})
+    )
+    out = tmp_path / "run"
+    result = run(blackout, out)
+    with (out / "frames.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    statuses = [r["status"] for r in rows]
+    assert statuses[:12] == ["tracking"] * 12
+    assert statuses[12:15] == ["lost"] * 3  # the budget, then a new initialisation
+    assert statuses.count("lost") == 3
+    assert {r["loss_reason"] for r in rows[12:15]} == {"not_tracked"}
+    # The frame that gives the map up says why, and starts segment 1 initialising.
+    assert (rows[15]["status"], rows[15]["loss_reason"]) == ("initializing", "not_tracked")
+    assert all(r["loss_reason"] == "" for r in rows[16:])
+    frame_segments = [int(r["segment"]) for r in rows]
+    assert frame_segments == [0] * 15 + [1] * 25
+    # The sidecar: one row per trajectory row, black and lost frames have none.
+    trajectory = read_tum(out / "trajectory.txt")
+    stamps, segments = read_segments(out / "trajectory.segments.txt")
+    np.testing.assert_array_equal(stamps, trajectory.timestamps_secs)
+    assert segments.tolist() == [0] * 12 + [1] * 20
+    assert not set(np.rint(stamps * 30).astype(int)) & set(BLACK)
+    np.testing.assert_array_equal(result.segments, segments)
+    metrics = json.loads((out / "metrics.json").read_text())
+    summary = json.loads((out / "run.json").read_text())
+    assert summary["segments"] == metrics["segments"] == 2
+    assert summary["longest_segment_frames"] == metrics["longest_segment_frames"] == 20
+    assert metrics["ate_scope"] == "longest segment (1)"
+    assert metrics["completeness"] == pytest.approx(32 / 40)
+    gt = Sequence(blackout).groundtruth
+    assert gt is not None
+    expected = segmented_ate(gt, result.trajectory, segments, min_completeness=0.0)
+    assert metrics["ate_rmse_m"] == pytest.approx(expected.pooled_rmse, rel=1e-9)
+    assert metrics["ate_longest_segment_m"] == pytest.approx(expected.longest_rmse, rel=1e-9)
+    assert metrics["ate_sim3"]["rmse"] == pytest.approx(expected.longest_rmse, rel=1e-9)
+    assert set(metrics["ate_per_segment_m"]) == {"0", "1"}
+    # One Sim(3) over both segments (two scales) would charge the run for a scale it never
+    # claimed; the per-segment score does not.
+    whole = ate(gt, result.trajectory, align_method="sim3", min_completeness=0.0).rmse
+    assert whole > 2 * metrics["ate_rmse_m"], (whole, metrics["ate_rmse_m"])
+    assert metrics["failed"]  # 80 % complete: below the 90 % threshold
+    lines = format_summary(summary, metrics)
+    assert "3 lost" in lines[0] and "2 segments" in lines[0]
+    assert "Sim(3) per segment" in lines[2]
+    assert lines[3].startswith("  longest segment (20 frames): ")
+
+
+def test_segments_must_match_the_estimate(render: Path) -> None:
+    result = run(render)
+    assert result.groundtruth is not None
+    with pytest.raises(ValueError, match="segment ids for"):
+        trajectory_metrics(result.groundtruth, result.trajectory, segments=[0, 0])

@@ -22,8 +22,9 @@ def add_run_subcommand(sub: argparse._SubParsersAction[argparse.ArgumentParser])
         "run",
         help="super-resolve and track a sequence (SR and odometry streamed on two threads)",
         description="Run SEQ through optional on-the-fly degradation, super-resolution and the "
-        "odometry; write DIR/trajectory.txt (TUM), frames.csv, run.json, trajectory.png and, "
-        "with ground truth, metrics.json.",
+        "odometry; write DIR/trajectory.txt (TUM), trajectory.segments.txt (its rows' "
+        "trajectory segments), frames.csv, run.json, trajectory.png and, with ground truth, "
+        "metrics.json (ATE with every segment Sim(3)-aligned on its own).",
     )
     p.add_argument("sequence", type=Path, metavar="SEQ", help="sequence folder (TUM monoVO)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="run folder to write")
@@ -53,11 +54,17 @@ def add_run_subcommand(sub: argparse._SubParsersAction[argparse.ArgumentParser])
 
 
 def format_summary(summary: dict[str, Any], metrics: dict[str, Any] | None) -> list[str]:
-    """The lines ``srvo run`` prints: counts, fps of each stage, and the ATE."""
+    """The lines ``srvo run`` prints: counts, fps of each stage, and the ATE.
+
+    As ``srvo vo``: the ATE aligns every trajectory segment on its own (Sim(3)) and pools the
+    errors; with several segments a line for the longest one follows.
+    """
     s = summary
+    segments = int(s.get("segments", 1))
     lines = [
         f"{s['sequence']}: {s['tracked']}/{s['frames']} frames tracked, {s['keyframes']} "
-        f"keyframes, {s['lost']} lost, {s['initializing']} initialising "
+        f"keyframes, {s['lost']} lost, {s['initializing']} initialising, {segments} "
+        f"segment{'s' if segments != 1 else ''} "
         f"(odometry at {s['odometry_size'][0]}x{s['odometry_size'][1]}, sr {s['sr']})",
     ]
     fps = f"  fps (wall clock): end to end {s['fps_end_to_end']:.1f}"
@@ -67,12 +74,22 @@ def format_summary(summary: dict[str, Any], metrics: dict[str, Any] | None) -> l
     lines.append(fps)
     if metrics is None:
         lines.append("  no ground truth: metrics skipped")
-    elif "ate_sim3" in metrics:
+    elif "ate_sim3_m" in metrics:
+        m = metrics
+        per = " per segment" if segments > 1 else ""
+        paper = "longest segment, " if segments > 1 else ""
         lines.append(
-            f"  ATE RMSE {metrics['ate_rmse_m']:.4f} m (Sim(3)), "
-            f"{metrics['ate_paper_rmse_m']:.4f} m (paper Eq. 1-4); completeness "
-            f"{100 * metrics['completeness']:.0f} %{' (FAILED)' if metrics['failed'] else ''}"
+            f"  ATE RMSE {m['ate_rmse_m']:.4f} m (Sim(3){per}) = "
+            f"{m['ate_percent_of_length']:.3f} % of {m['trajectory_length_m']:.2f} m, "
+            f"{m['ate_paper_rmse_m']:.4f} m ({paper}paper Eq. 1-4); completeness "
+            f"{100 * m['completeness']:.0f} %{' (FAILED)' if m['failed'] else ''}"
         )
+        if segments > 1:
+            lines.append(
+                f"  longest segment ({m['longest_segment_frames']} frames): "
+                f"{1000 * m['ate_longest_segment_m']:.1f} mm = "
+                f"{m['ate_longest_segment_percent']:.3f} % of its path"
+            )
     else:
         lines.append(f"  failed: {metrics.get('error')}")
     return lines

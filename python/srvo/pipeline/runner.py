@@ -4,8 +4,10 @@ Outputs of a run folder (written atomically through :class:`srvo.outputs.AtomicD
 appears complete or not at all):
 
 - ``trajectory.txt``: camera-to-world poses of every tracked frame (TUM);
-- ``frames.csv``: per frame, status, active points, keyframe, read / SR / preparation / odometry
-  milliseconds and the queue depth;
+- ``trajectory.segments.txt``: the trajectory segment of every row of ``trajectory.txt`` (rows
+  ``timestamp segment``, :mod:`srvo.eval.segments`), as ``srvo vo`` writes next to its TUM file;
+- ``frames.csv``: per frame, status, segment, loss reason, active points, keyframe, read / SR /
+  preparation / odometry milliseconds and the queue depth;
 - ``metrics.json``: with ground truth only (:mod:`srvo.pipeline.metrics`);
 - ``trajectory.png``: the estimate (Sim(3)-aligned when there is ground truth) over the ground
   truth, top view and 3D;
@@ -27,6 +29,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 from srvo.data.degrade import DegradeConfig
 from srvo.pipeline.metrics import trajectory_metrics
 from srvo.pipeline.source import NO_SR, FrameSource
@@ -46,6 +51,7 @@ class PipelineResult:
 
     Attributes:
         trajectory: Poses of the tracked frames (:class:`srvo.eval.Trajectory`).
+        segments: ``(N,)`` int64, the trajectory segment of every row of ``trajectory``.
         groundtruth: The sequence's ground truth, if any.
         rows: One :class:`~srvo.pipeline.stream.FrameRow` per frame.
         times: Wall-clock timings.
@@ -61,6 +67,7 @@ class PipelineResult:
     summary: dict[str, Any] = field(default_factory=dict)
     metrics: dict[str, Any] | None = None
     out: Path | None = None
+    segments: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
 
 def _fps(frames: int, secs: float) -> float:
@@ -166,20 +173,28 @@ def run(
 
             rows, times = stream_frames(source, odometry, queue_size=queue_size, on_row=report)
             final, backfilled = final_statuses(odometry, [r.status for r in rows])
-            rows = [dataclasses.replace(r, status=s) for r, s in zip(rows, final, strict=True)]
+            frame_segments = list(odometry.segments())
+            rows = [
+                dataclasses.replace(r, status=s, segment=int(g))
+                for r, s, g in zip(rows, final, frame_segments, strict=True)
+            ]
             _, stamps, poses = odometry.trajectory()
             trajectory = trajectory_from_matrices(stamps, poses)
+            segments = np.asarray(odometry.trajectory_segments(), dtype=np.int64)
             groundtruth = source.sequence.groundtruth
             summary = _summary(sequence, source, rows, times, preset, sr, size, queue_size)
             summary["backfilled"] = backfilled
+            ids, counts = np.unique(segments, return_counts=True)
+            summary["segments"] = len(ids)
+            summary["longest_segment_frames"] = int(counts.max()) if len(counts) else 0
         finally:
             source.close()
-        result = PipelineResult(trajectory, groundtruth, rows, times, summary)
+        result = PipelineResult(trajectory, groundtruth, rows, times, summary, segments=segments)
         if groundtruth is not None:
             if max_frames is not None and max_frames < len(groundtruth):
                 groundtruth = groundtruth.select(_first_frames(groundtruth, rows))
                 result.groundtruth = groundtruth
-            result.metrics = trajectory_metrics(groundtruth, trajectory)
+            result.metrics = trajectory_metrics(groundtruth, trajectory, segments=segments)
         else:
             logger.warning("%s has no ground truth: metrics skipped", sequence)
         if staging is not None:
@@ -194,8 +209,6 @@ def run(
 
 
 def _first_frames(groundtruth: Any, rows: list[FrameRow]) -> Any:
-    import numpy as np
-
     last = rows[-1].timestamp_secs if rows else -math.inf
     return np.flatnonzero(groundtruth.timestamps_secs <= last + 1e-6)
 
@@ -254,6 +267,8 @@ def write_frames_csv(rows: list[FrameRow], path: str | Path) -> None:
                     r.index,
                     f"{r.timestamp_secs:.9f}",
                     r.status,
+                    r.segment,
+                    r.loss_reason,
                     r.points,
                     int(r.keyframe),
                     f"{r.read_ms:.3f}",
@@ -267,9 +282,14 @@ def write_frames_csv(rows: list[FrameRow], path: str | Path) -> None:
 
 
 def _write(folder: Path, result: PipelineResult, *, plot: bool) -> None:
-    from srvo.eval import write_tum
+    from srvo.eval import segments_path, write_segments, write_tum
 
     write_tum(folder / "trajectory.txt", result.trajectory)
+    write_segments(
+        segments_path(folder / "trajectory.txt"),
+        result.trajectory.timestamps_secs,
+        result.segments,
+    )
     write_frames_csv(result.rows, folder / "frames.csv")
     if result.metrics is not None:
         (folder / "metrics.json").write_text(json.dumps(result.metrics, indent=2) + "\n")
@@ -280,7 +300,6 @@ def _write(folder: Path, result: PipelineResult, *, plot: bool) -> None:
 
 def save_trajectory_plot(result: PipelineResult, path: Path) -> bool:
     """Writes the trajectory figure; returns ``False`` (and writes nothing) with < 2 poses."""
-    from srvo.eval import AlignmentError, ate
     from srvo.eval.plots import trajectory_figure
 
     est = result.trajectory
@@ -290,16 +309,17 @@ def save_trajectory_plot(result: PipelineResult, path: Path) -> bool:
     label = f"{result.summary['sr']} ({result.summary['tracked']}/{result.summary['frames']})"
     gt = result.groundtruth
     title = f"{Path(result.summary['sequence']).name}: odometry on {result.summary['sr']} frames"
+    metrics = result.metrics or {}
+    if math.isfinite(metrics.get("ate_rmse_m", math.nan)):
+        per = " per segment" if metrics.get("segments", 1) > 1 else ""
+        title += f", ATE {metrics['ate_rmse_m']:.4f} m (Sim(3){per})"
     if gt is not None:
-        try:
-            aligned = ate(gt, est, align_method="sim3", min_completeness=0.0)
-            positions = aligned.alignment.apply_to_positions(est.positions)
-            title += f", ATE {aligned.rmse:.4f} m (Sim(3))"
-            figure = trajectory_figure(gt.positions, {label: positions}, plane="xy", title=title)
-        except (AlignmentError, ValueError):
-            figure = trajectory_figure(
-                gt.positions, {label: est.positions}, plane="xy", title=title
-            )
+        figure = trajectory_figure(
+            gt.positions,
+            _aligned_segments(gt, est, result.segments, label),
+            plane="xy",
+            title=title,
+        )
     else:
         from matplotlib.figure import Figure
 
@@ -314,3 +334,24 @@ def save_trajectory_plot(result: PipelineResult, path: Path) -> bool:
         figure.suptitle(title)
     figure.savefig(path, dpi=120)
     return True
+
+
+def _aligned_segments(
+    gt: Any, est: Any, segments: NDArray[np.int64], label: str
+) -> dict[str, NDArray[np.float64]]:
+    """Label → positions, every segment Sim(3)-aligned on its own (raw where it cannot be)."""
+    from srvo.eval import AlignmentError, AssociationError, ate
+
+    ids = segments if len(segments) == len(est) else np.zeros(len(est), dtype=np.int64)
+    unique = np.unique(ids)
+    out: dict[str, NDArray[np.float64]] = {}
+    for segment in unique:
+        rows = np.flatnonzero(ids == segment).astype(np.intp)
+        part = est if len(unique) == 1 else est.select(rows)
+        name = label if len(unique) == 1 else f"{label}, segment {segment}"
+        try:
+            aligned = ate(gt, part, align_method="sim3", min_completeness=0.0)
+            out[name] = aligned.alignment.apply_to_positions(part.positions)
+        except (AlignmentError, AssociationError, ValueError):
+            out[f"{name} (not aligned)"] = part.positions
+    return out

@@ -40,6 +40,12 @@ class FrameRow:
         status: ``"initializing"``, ``"tracking"`` or ``"lost"`` (the run's final word: a
             frame seen while initialising reads ``"tracking"`` once it was tracked against
             the first keyframe).
+        segment: The trajectory segment the frame belongs to (a new one starts each time the
+            odometry gives its map up and reinitialises).
+        loss_reason: Why a lost frame was lost (``"not_tracked"``, ``"non_finite"``,
+            ``"energy_jump"``, ``"too_few_inliers"``), and on the frame that gave the map up
+            (status ``"initializing"``, the first of a new segment) why it was; empty for any
+            other frame.
         points: Active points after the frame.
         keyframe: Whether it became a keyframe.
         read_ms: Reading and on-the-fly degradation time.
@@ -52,6 +58,8 @@ class FrameRow:
     index: int
     timestamp_secs: float
     status: str
+    segment: int
+    loss_reason: str
     points: int
     keyframe: bool
     read_ms: float
@@ -152,6 +160,8 @@ def stream_frames(
                 item.index,
                 item.timestamp_secs,
                 str(result.status),
+                int(result.segment),
+                result.loss_reason or "",
                 int(result.active_points),
                 bool(result.is_keyframe),
                 item.read_ms,
