@@ -108,6 +108,7 @@ def run_odometry(
     preset: str = "default",
     max_frames: int | None = None,
     progress: bool = False,
+    photometric: bool = True,
 ) -> VoRun:
     """Runs the odometry over a sequence folder (TUM monoVO layout).
 
@@ -116,6 +117,9 @@ def run_odometry(
         preset: ``"default"`` or ``"fast"``.
         max_frames: Process only the first ``max_frames`` frames.
         progress: Print a progress line to stderr.
+        photometric: Apply the folder's ``pcalib.txt`` / ``vignette.png`` (when it has them);
+            ``False`` feeds the raw frames, as from a camera without calibration files
+            (exposures from ``times.txt`` are still used).
 
     Returns:
         The :class:`VoRun`; ``summary`` holds frames tracked, keyframes, lost frames, the
@@ -149,7 +153,7 @@ def run_odometry(
         keyframes = 0
         start = time.perf_counter()
         for i in range(n):
-            image = seq.rectified(i)
+            image = seq.rectified(i, photometric=photometric)
             exposure = None if exposures is None else float(exposures[i])
             result = odometry.track(image, float(stamps[i]), exposure)
             statuses.append(result.status)
@@ -181,6 +185,10 @@ def run_odometry(
         run.summary = {
             "sequence": str(sequence),
             "preset": preset,
+            "photometric_calibration": photometric
+            and (
+                seq.photometric.inverse_response is not None or seq.photometric.vignette is not None
+            ),
             "frames": n,
             "tracked": statuses.count("tracking"),
             "initializing": statuses.count("initializing"),
@@ -261,6 +269,11 @@ def add_vo_subcommand(sub: Any) -> None:
     p.add_argument("--out", type=Path, required=True, help="trajectory to write (TUM)")
     p.add_argument("--preset", choices=PRESETS, default="default")
     p.add_argument("--max-frames", type=positive, default=None)
+    p.add_argument(
+        "--no-photometric",
+        action="store_true",
+        help="ignore the folder's pcalib.txt / vignette.png (run as without calibration files)",
+    )
     p.add_argument("--keyframes-out", type=Path, default=None, help="keyframe poses (TUM)")
     p.add_argument("--points-out", type=Path, default=None, help="map points (PLY)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -275,6 +288,7 @@ def _run_vo(args: Any) -> int:
         preset=args.preset,
         max_frames=args.max_frames,
         progress=not args.json and sys.stderr.isatty(),
+        photometric=not args.no_photometric,
     )
     write_tum(args.out, run.trajectory)
     sidecar = segments_path(args.out)

@@ -52,3 +52,23 @@ def test_tiny_suite_builds_deterministically(tmp_path: Path) -> None:
         build_suite("tiny", tmp_path / "a")
     short = build_suite("tiny", tmp_path / "short", frames=3)
     assert short["frames_override"] == 3
+
+
+def test_a_subset_keeps_each_inputs_seed_and_bytes(tmp_path: Path) -> None:
+    full = build_suite("tiny", tmp_path / "full", frames=3)
+    part = build_suite(
+        "tiny", tmp_path / "part", frames=3, inputs=lambda i: i.preset == "mild", subset="mild"
+    )
+    assert part["subset"] == "mild" and "subset" not in full
+    (entry,) = part["sequences"]  # type: ignore[attr-defined]
+    (mild,) = entry["inputs"]
+    assert mild["preset"] == "mild"
+    # The second input of the full suite: its seed, so the same frames.
+    assert mild["seed"] == full["sequences"][0]["inputs"][1]["seed"]  # type: ignore[index]
+    a, b = Sequence(tmp_path / "full" / mild["path"]), Sequence(tmp_path / "part" / mild["path"])
+    assert all((a.frame(i) == b.frame(i)).all() for i in range(3))
+    assert not (tmp_path / "part" / entry["name"] / "88x66_paper").exists()
+    with pytest.raises(ValueError, match="needs a `subset` description"):
+        build_suite("tiny", tmp_path / "x", inputs=lambda i: True)
+    with pytest.raises(ValueError, match="leaves none"):
+        build_suite("tiny", tmp_path / "y", sequences=lambda s: False, subset="none")

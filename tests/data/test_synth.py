@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from srvo._srvo import Camera, Renderer
-from srvo.data.camera_path import path_for_scene
+from srvo.data.camera_path import PanPath, path_for_scene
 from srvo.data.scene import SCENES, build_scene
 from srvo.data.sequence import Sequence
 from srvo.data.synth import SynthConfig, synthesize
@@ -164,3 +164,31 @@ def test_motion_blur_smooths_the_frame(tmp_path: Path) -> None:
 def test_bad_settings(tmp_path: Path, kwargs: dict[str, object], fragment: str) -> None:
     with pytest.raises(ValueError, match=fragment):
         synthesize(tmp_path / "x", SynthConfig(**kwargs))  # type: ignore[arg-type]
+
+
+def test_pan_path_turns_at_its_peak_rate_after_the_start(tmp_path: Path) -> None:
+    spec = build_scene("room", 1)
+    base = path_for_scene(spec, 1)
+    pan = PanPath(base, peak_rate_rad_per_s=np.pi, period_secs=4.0, start_secs=1.0)
+    times = np.arange(150) / 30.0
+    poses, plain = pan.poses(times), base.poses(times)
+    np.testing.assert_array_equal(poses[:, :3, 3], plain[:, :3, 3])  # the same positions
+    np.testing.assert_array_equal(poses[:31], plain[:31])  # no pan before start_secs
+    # Turn of the camera between consecutive frames, on top of the base path's own turn.
+    relative = np.einsum("nji,njk->nik", poses[:-1, :3, :3], poses[1:, :3, :3])
+    base_rel = np.einsum("nji,njk->nik", plain[:-1, :3, :3], plain[1:, :3, :3])
+
+    def angle_deg(r: np.ndarray) -> np.ndarray:
+        cos = np.clip((np.trace(r, axis1=1, axis2=2) - 1) / 2, -1, 1)
+        return np.degrees(np.arccos(cos))
+
+    assert angle_deg(relative).max() > 6.0  # the pan peaks at 6 degrees per frame
+    assert angle_deg(relative).max() < 6.0 + angle_deg(base_rel).max() + 1e-6
+    assert pan.pan_rad(1.0 + 2.0) == pytest.approx(4.0)  # out to 2 ω_max / ω at half a period
+    summary = synthesize(
+        tmp_path / "pan", SynthConfig(frames=3, width=64, height=48), camera_path=pan
+    )
+    assert summary.frames == 3
+    assert '"camera_path"' in (tmp_path / "pan" / "synth.json").read_text()
+    with pytest.raises(ValueError, match="period_secs"):
+        PanPath(base, 1.0, period_secs=0.0)

@@ -213,3 +213,31 @@ def test_srvo_vo_rejects_bad_options(room: Path, tmp_path: Path) -> None:
     with pytest.raises(SystemExit):
         main(["vo", str(room), "--out", str(tmp_path / "t.txt"), "--max-frames", "0"])
     assert main(["vo", str(tmp_path / "missing"), "--out", str(tmp_path / "t.txt")]) == 1
+
+
+def test_no_photometric_ignores_the_calibration_files(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from srvo.data.degrade import DegradeConfig, degrade_sequence
+
+    render = tmp_path / "render"
+    synthesize(render, SynthConfig(frames=16, width=176, height=132, scene="room", seed=1))
+    seq = tmp_path / "vignette"
+    degrade_sequence(render, seq, DegradeConfig(176, 132, seed=3, camera="vignette"))
+    assert (seq / "vignette.png").is_file()
+    calibrated = run_odometry(seq)
+    raw = run_odometry(seq, photometric=False)
+    assert calibrated.summary["photometric_calibration"] is True
+    assert raw.summary["photometric_calibration"] is False
+    # The raw frames keep their 20 % corner fall-off: a different input, other poses.
+    assert len(calibrated.trajectory) and len(raw.trajectory)
+    assert not np.array_equal(calibrated.trajectory.positions[-1], raw.trajectory.positions[-1])
+    out = tmp_path / "t.txt"
+    assert main(["vo", str(seq), "--out", str(out), "--no-photometric", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["photometric_calibration"] is False
+    rows = [line for line in out.read_text().splitlines() if not line.startswith("#")]
+    assert len(rows) == len(raw.trajectory)
+    np.testing.assert_allclose(
+        [float(v) for v in rows[-1].split()[1:4]], raw.trajectory.positions[-1], atol=1e-8
+    )

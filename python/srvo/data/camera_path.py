@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from srvo.data.scene import SceneSpec
 
-__all__ = ["CameraPath", "path_for_scene", "world_from_camera_from_angles"]
+__all__ = ["CameraPath", "PanPath", "path_for_scene", "world_from_camera_from_angles"]
 
 _UP = np.array([0.0, 0.0, 1.0])
 
@@ -83,6 +83,54 @@ class CameraPath:
         pitch = pitch_a * math.sin(0.6 * t_secs + p[3])
         roll = roll_a * math.sin(0.8 * t_secs + p[4])
         return world_from_camera_from_angles(np.array([x, y, z]), yaw, pitch, roll)
+
+    def poses(self, times_secs: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Poses at many instants, ``(n, 4, 4)``."""
+        return np.stack([self.world_from_camera(float(t)) for t in times_secs])
+
+
+@dataclass(frozen=True)
+class PanPath:
+    """A base path whose view pans about the world's vertical axis (z), as a hand-held turn.
+
+    After ``start_secs`` of the base path alone (time for a monocular start-up), the yaw
+    offset is ``ψ(t) = (ω_max / ω)(1 − cos ω(t − start))`` with ``ω = 2π / period_secs``:
+    the camera turns out and back once per period, at a rate ``ω_max sin ω(t − start)``
+    that peaks at ``peak_rate_rad_per_s``.
+
+    Attributes:
+        base: The path the camera moves along.
+        peak_rate_rad_per_s: Largest turn rate (6° per frame at 30 fps is π rad/s).
+        period_secs: Period of the out-and-back turn.
+        start_secs: Time before the pan starts.
+    """
+
+    base: CameraPath
+    peak_rate_rad_per_s: float
+    period_secs: float = 4.0
+    start_secs: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.peak_rate_rad_per_s) and self.peak_rate_rad_per_s >= 0):
+            raise ValueError(f"peak_rate_rad_per_s must be >= 0, got {self.peak_rate_rad_per_s}")
+        if not (math.isfinite(self.period_secs) and self.period_secs > 0):
+            raise ValueError(f"period_secs must be positive, got {self.period_secs}")
+        if not (math.isfinite(self.start_secs) and self.start_secs >= 0):
+            raise ValueError(f"start_secs must be >= 0, got {self.start_secs}")
+
+    def pan_rad(self, t_secs: float) -> float:
+        """The yaw offset ``ψ(t)``, radians."""
+        tau = max(0.0, t_secs - self.start_secs)
+        omega = 2 * math.pi / self.period_secs
+        return self.peak_rate_rad_per_s / omega * (1.0 - math.cos(omega * tau))
+
+    def world_from_camera(self, t_secs: float) -> NDArray[np.float64]:
+        """The 4×4 camera-to-world pose at time ``t_secs``."""
+        pose = self.base.world_from_camera(t_secs)
+        c, s = math.cos(self.pan_rad(t_secs)), math.sin(self.pan_rad(t_secs))
+        turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        pose[:3, :3] = turn @ pose[:3, :3]
+        return pose
 
     def poses(self, times_secs: NDArray[np.float64]) -> NDArray[np.float64]:
         """Poses at many instants, ``(n, 4, 4)``."""

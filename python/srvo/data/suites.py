@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -165,7 +166,14 @@ def suite(name: str) -> Suite:
 
 
 def build_suite(
-    name: str, out: str | Path, *, frames: int | None = None, overwrite: bool = False
+    name: str,
+    out: str | Path,
+    *,
+    frames: int | None = None,
+    overwrite: bool = False,
+    sequences: Callable[[SuiteSequence], bool] | None = None,
+    inputs: Callable[[SuiteInput], bool] | None = None,
+    subset: str | None = None,
 ) -> dict[str, object]:
     """Renders and records suite ``name`` under ``out``; returns its manifest plus the total
     ``seconds`` it took.
@@ -175,6 +183,12 @@ def build_suite(
         out: Output folder.
         frames: Overrides every sequence's frame count (recorded in the manifest).
         overwrite: Replace an existing suite folder (one srvo wrote).
+        sequences: Build only the sequences this returns true for (default: all).
+        inputs: Record only the inputs this returns true for (default: all). An input keeps
+            the degradation seed it has in the full suite, so a subset's folders are
+            byte-identical to the full suite's.
+        subset: How the subset was chosen, recorded in the manifest as ``"subset"``; required
+            when ``sequences`` or ``inputs`` is given.
 
     The whole suite is built in a temporary sibling and moved into place when complete, so an
     interrupted run never leaves a manifest describing a mix of old and new recordings.
@@ -187,19 +201,31 @@ def build_suite(
     definition = suite(name)
     if frames is not None and frames < 1:
         raise ValueError(f"frames must be >= 1, got {frames}")
+    if (sequences is not None or inputs is not None) and not subset:
+        raise ValueError("a filtered suite needs a `subset` description for its manifest")
+    chosen = tuple(s for s in definition.sequences if sequences is None or sequences(s))
+    if not chosen:
+        raise ValueError(f"the filter leaves none of the {name!r} suite's sequences")
     out = Path(out)
     with AtomicDir(out, kind="suite", overwrite=overwrite) as staging:
-        manifest, seconds = _build_suite(definition, staging.staging, frames)
+        manifest, seconds = _build_suite(
+            definition, chosen, staging.staging, frames, inputs, subset
+        )
     return {**manifest, "seconds": seconds}
 
 
 def _build_suite(
-    definition: Suite, out: Path, frames: int | None
+    definition: Suite,
+    chosen: tuple[SuiteSequence, ...],
+    out: Path,
+    frames: int | None,
+    keep: Callable[[SuiteInput], bool] | None,
+    subset: str | None,
 ) -> tuple[dict[str, object], float]:
     start = time.perf_counter()
     entries = []
     timings: dict[str, float] = {}
-    for seq in definition.sequences:
+    for seq in chosen:
         n = frames or seq.frames
         root = out / seq.name
         t0 = time.perf_counter()
@@ -218,6 +244,8 @@ def _build_suite(
         timings[f"{seq.name}/render"] = round(time.perf_counter() - t0, 3)
         inputs = []
         for k, rec in enumerate(seq.inputs):
+            if keep is not None and not keep(rec):
+                continue  # skipped, but k stays the full suite's: the same seed
             t1 = time.perf_counter()
             config = DegradeConfig(
                 rec.width, rec.height, seed=1000 * seq.seed + k, camera=rec.preset
@@ -247,6 +275,8 @@ def _build_suite(
         "frames_override": frames,
         "sequences": entries,
     }
+    if subset is not None:
+        manifest["subset"] = subset
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     timings["total"] = round(time.perf_counter() - start, 3)
     (out / "timings.json").write_text(json.dumps(timings, indent=2) + "\n")

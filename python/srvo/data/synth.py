@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from srvo._srvo import Camera, Renderer
 from srvo.data.camera_file import CameraCalibration
-from srvo.data.camera_path import CameraPath, path_for_scene
+from srvo.data.camera_path import CameraPath, PanPath, path_for_scene
 from srvo.data.photometric import PhotometricCalibration
 from srvo.data.scene import SCENES, build_scene
 from srvo.data.sequence import SequenceWriter
@@ -165,15 +165,24 @@ def _exposure_ms(cfg: SynthConfig, t: float, phase: float) -> float:
     return float(cfg.exposure_ms * 2.0**drift)
 
 
-def _path_length(path: CameraPath, times: NDArray[np.float64]) -> float:
+def _path_length(path: CameraPath | PanPath, times: NDArray[np.float64]) -> float:
     positions = path.poses(times)[:, :3, 3]
     return float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum())
 
 
-def synthesize(out: str | Path, config: SynthConfig, *, overwrite: bool = False) -> SynthSummary:
+def synthesize(
+    out: str | Path,
+    config: SynthConfig,
+    *,
+    overwrite: bool = False,
+    camera_path: CameraPath | PanPath | None = None,
+) -> SynthSummary:
     """Renders ``config`` into the sequence folder ``out``.
 
     The folder appears complete or not at all (see :mod:`srvo.outputs`).
+
+    ``camera_path`` replaces the scene's seeded path (``speed_mps`` and ``rotation_scale`` are
+    then unused); ``synth.json`` records it under ``"camera_path"``.
 
     Raises:
         ValueError: Invalid settings.
@@ -189,7 +198,7 @@ def synthesize(out: str | Path, config: SynthConfig, *, overwrite: bool = False)
         speed = config.speed_mps or 0.8
         corridor_length = max(30.0, speed * times[-1] + 6.0)
     scene_spec = build_scene(config.scene, config.seed, corridor_length=corridor_length)
-    path = path_for_scene(
+    path: CameraPath | PanPath = camera_path or path_for_scene(
         scene_spec, config.seed, speed_mps=config.speed_mps, rotation_scale=config.rotation_scale
     )
     path_probe = path
@@ -238,7 +247,7 @@ def synthesize(out: str | Path, config: SynthConfig, *, overwrite: bool = False)
                 depth=depth,
                 world_from_camera=pose,
             )
-        writer.path("synth.json").write_text(_config_json(config) + "\n")
+        writer.path("synth.json").write_text(_config_json(config, camera_path) + "\n")
     seconds = time.perf_counter() - start
     summary = SynthSummary(
         Path(out),
@@ -254,7 +263,10 @@ def synthesize(out: str | Path, config: SynthConfig, *, overwrite: bool = False)
     return summary
 
 
-def _config_json(config: SynthConfig) -> str:
+def _config_json(config: SynthConfig, camera_path: CameraPath | PanPath | None = None) -> str:
     import json
 
-    return json.dumps(asdict(config), indent=2, sort_keys=True)
+    record: dict[str, object] = asdict(config)
+    if camera_path is not None:  # only then: the default renders' bytes stay as they were
+        record["camera_path"] = {"type": type(camera_path).__name__, **asdict(camera_path)}
+    return json.dumps(record, indent=2, sort_keys=True)
