@@ -51,6 +51,7 @@ class VoRun:
         milliseconds: Per input frame, wall-clock time in the engine.
         segments: ``(N,)`` int64, the trajectory segment of every row of ``trajectory``.
         summary: Counts, timings and (with ground truth) the Sim(3) ATE.
+        vignette: The online vignette estimate (:mod:`srvo.vignetting`), when one was made.
     """
 
     trajectory: Any
@@ -60,6 +61,7 @@ class VoRun:
     milliseconds: NDArray[np.float64]
     segments: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     summary: dict[str, Any] = field(default_factory=dict)
+    vignette: Any = None
 
 
 def trajectory_from_matrices(timestamps: NDArray[np.float64], poses: NDArray[np.float64]) -> Any:
@@ -109,6 +111,7 @@ def run_odometry(
     max_frames: int | None = None,
     progress: bool = False,
     photometric: bool = True,
+    online_vignette: bool = False,
 ) -> VoRun:
     """Runs the odometry over a sequence folder (TUM monoVO layout).
 
@@ -120,6 +123,9 @@ def run_odometry(
         photometric: Apply the folder's ``pcalib.txt`` / ``vignette.png`` (when it has them);
             ``False`` feeds the raw frames, as from a camera without calibration files
             (exposures from ``times.txt`` are still used).
+        online_vignette: When no ``vignette.png`` is applied, estimate the vignetting from
+            the tracked points (:class:`srvo.vignetting.OnlineVignette`) and correct the
+            frames once it has converged; ``summary["vignette"]`` reports it.
 
     Returns:
         The :class:`VoRun`; ``summary`` holds frames tracked, keyframes, lost frames, the
@@ -148,6 +154,12 @@ def run_odometry(
         odometry = Odometry(camera, preset)
         stamps = seq.timestamps_secs
         exposures = seq.exposures_ms
+        calibrated_vignette = photometric and seq.photometric.vignette is not None
+        online = None
+        if online_vignette and not calibrated_vignette:
+            from srvo.vignetting import OnlineVignette
+
+            online = OnlineVignette(camera.width, camera.height, camera.k_matrix())
         statuses: list[str] = []
         ms = np.zeros(n)
         keyframes = 0
@@ -155,7 +167,12 @@ def run_odometry(
         for i in range(n):
             image = seq.rectified(i, photometric=photometric)
             exposure = None if exposures is None else float(exposures[i])
+            if online is not None:
+                online.add(i, image)
+                image = online.correct(image)
             result = odometry.track(image, float(stamps[i]), exposure)
+            if online is not None:
+                online.update(odometry, i)
             statuses.append(result.status)
             ms[i] = result.milliseconds
             keyframes += int(result.is_keyframe)
@@ -180,6 +197,7 @@ def run_odometry(
             statuses=statuses,
             milliseconds=ms,
             segments=segments,
+            vignette=None if online is None else online.estimate,
         )
         ids, counts = np.unique(segments, return_counts=True)
         run.summary = {
@@ -190,6 +208,7 @@ def run_odometry(
                 seq.photometric.inverse_response is not None or seq.photometric.vignette is not None
             ),
             "frames": n,
+            "frame_size": [camera.width, camera.height],
             "tracked": statuses.count("tracking"),
             "initializing": statuses.count("initializing"),
             "backfilled": backfilled,
@@ -202,6 +221,7 @@ def run_odometry(
             "fps": n / wall if wall > 0 else float("inf"),
             "ms_per_frame_mean": float(ms.mean()),
             "ms_per_frame_max": float(ms.max()),
+            "vignette": _vignette_summary(calibrated_vignette, online),
         }
         gt = seq.groundtruth
         if gt is not None and len(run.trajectory) >= 3:
@@ -209,6 +229,21 @@ def run_odometry(
         return run
     finally:
         seq.close()
+
+
+def _vignette_summary(calibrated: bool, online: Any) -> dict[str, Any]:
+    if calibrated:
+        return {"source": "vignette.png"}
+    if online is None:
+        return {"source": "none"}
+    estimate = None if online.estimate is None else online.estimate.to_dict()
+    return {
+        "source": "online",
+        "converged": online.converged,
+        "converged_at_frame": online.converged_at,
+        "fits": online.fits,
+        "estimate": estimate,
+    }
 
 
 def _path_length(positions: NDArray[np.float64]) -> float:
@@ -274,6 +309,18 @@ def add_vo_subcommand(sub: Any) -> None:
         action="store_true",
         help="ignore the folder's pcalib.txt / vignette.png (run as without calibration files)",
     )
+    p.add_argument(
+        "--online-vignette",
+        action="store_true",
+        help="without a vignette.png, estimate the vignetting from the tracked points and "
+        "correct the frames once it converges",
+    )
+    p.add_argument(
+        "--vignette-out",
+        type=Path,
+        default=None,
+        help="write the online estimate as a vignette.png-style 16-bit PNG",
+    )
     p.add_argument("--keyframes-out", type=Path, default=None, help="keyframe poses (TUM)")
     p.add_argument("--points-out", type=Path, default=None, help="map points (PLY)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -289,7 +336,13 @@ def _run_vo(args: Any) -> int:
         max_frames=args.max_frames,
         progress=not args.json and sys.stderr.isatty(),
         photometric=not args.no_photometric,
+        online_vignette=args.online_vignette or args.vignette_out is not None,
     )
+    if args.vignette_out is not None and run.vignette is None:
+        raise ValueError(  # before any output is written
+            "no vignette estimate to write (the folder's vignette.png was applied, or too few "
+            "frames were tracked to fit one)"
+        )
     write_tum(args.out, run.trajectory)
     sidecar = segments_path(args.out)
     write_segments(sidecar, run.trajectory.timestamps_secs, run.segments)
@@ -297,6 +350,11 @@ def _run_vo(args: Any) -> int:
         write_tum(args.keyframes_out, run.keyframes)
     if args.points_out is not None:
         write_ply(args.points_out, run.points)
+    if args.vignette_out is not None:
+        from srvo.vignetting import write_vignette_estimate
+
+        width, height = run.summary["frame_size"]
+        write_vignette_estimate(args.vignette_out, run.vignette, width, height)
     s = run.summary
     if args.json:
         print(json.dumps(s, indent=2, sort_keys=True))

@@ -1,0 +1,429 @@
+"""Online vignetting estimate from the odometry's own map, for cameras without ``vignette.png``.
+
+The idea is that of Bergmann, Wang and Cremers, "Online Photometric Calibration of Auto
+Exposure Video for Realtime Visual Odometry and SLAM" (2018): a scene point seen at several
+image radii has one radiance ``L_j``, so the ratios of its observed intensities are the ratios
+of the vignetting (and of the frames' exposures). Model, per observation of point ``j`` in
+frame ``i`` at squared radius ``r²`` (over the half-diagonal, from the image centre)::
+
+    log I_ij = log e_i + log L_j + a1 r² + a2 r⁴ + a3 r⁶        V(r) = exp(a1 r² + a2 r⁴ + a3 r⁶)
+
+This is Bergmann's radial polynomial moved into the log domain (``V(0) = 1``; ``1 − 0.3 r²``
+is matched to 6e-5 on ``r ≤ 1``). The difference from the paper is that the response is taken
+as known (linear or ``pcalib.txt``) rather than estimated. Written like this, the fit is linear:
+the point radiances are eliminated by centring every point's observations on their mean, the
+coefficients ``a`` come from a 3-column least-squares problem, and the exposures ``e_i`` from
+means over frames, alternated a few times inside an iteratively reweighted (Huber) loop that
+scales its threshold by the median absolute residual, so occlusions and points with a wrong
+depth are down-weighted.
+
+Observations come from the map's points (:meth:`srvo._srvo.Odometry.points`) projected into
+the frames with the tracked poses. The points are where the image gradient is high, where a
+sub-pixel pose or depth error changes the sampled intensity most, so the frames are blurred
+(``blur_sigma``) and only samples whose blurred gradient is small relative to the intensity
+(``max_relative_gradient``) are kept. On a 320×240 room rendered with a ``1 − 0.3 r²``
+fall-off (80 frames, odometry run on the uncorrected frames), that choice took the largest
+error of the estimate from 0.031 (no gradient test, σ = 1) to 0.005.
+
+:class:`OnlineVignette` keeps the last frames of the current segment, refits every few frames
+and declares convergence when two fits in a row agree everywhere on ``0 ≤ r ≤ 1``; from then on
+:meth:`OnlineVignette.correct` divides incoming frames by the estimate (the estimate is frozen:
+the frames it was fitted on were uncorrected). ``run_odometry(online_vignette=True)`` and
+``srvo vo --online-vignette [--vignette-out V.png]`` use it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "OnlineVignette",
+    "VignetteEstimate",
+    "VignetteObservations",
+    "fit_vignette",
+    "squared_radius",
+    "vignette_observations",
+    "write_vignette_estimate",
+]
+
+DEFAULT_BLUR_SIGMA = 2.0
+"""Gaussian blur (pixels) of the frames before sampling."""
+
+DEFAULT_MAX_RELATIVE_GRADIENT = 0.03
+"""Samples whose blurred gradient exceeds this fraction of their intensity per pixel are dropped."""
+
+DEFAULT_MIN_VIEWS = 5
+"""A point must be sampled in at least this many frames to constrain the ratio."""
+
+_BORDER_PX = 3
+_MIN_INTENSITY = 5.0
+_MAX_INTENSITY = 250.0
+_HUBER_K = 1.345
+_MAD_TO_SIGMA = 1.4826
+_RADII = np.linspace(0.0, 1.0, 101)
+
+
+def squared_radius(u: NDArray[np.float64], v: NDArray[np.float64], width: int, height: int) -> Any:
+    """``r²`` of pixels ``(u, v)``: distance from the image centre over the half-diagonal."""
+    half = 0.5 * math.hypot(width, height)
+    return ((u - (width - 1) / 2) ** 2 + (v - (height - 1) / 2) ** 2) / half**2
+
+
+@dataclass(frozen=True)
+class VignetteEstimate:
+    """A fitted vignette ``V(r) = exp(a1 r² + a2 r⁴ + a3 r⁶)``.
+
+    Attributes:
+        log_coefficients: ``(a1, a2, a3)``.
+        observations: Samples used.
+        points: Map points sampled.
+        frames: Frames sampled.
+        residual_scale: Robust standard deviation of the log-intensity residuals.
+    """
+
+    log_coefficients: tuple[float, float, float]
+    observations: int
+    points: int
+    frames: int
+    residual_scale: float
+
+    def factor(self, r2: Any) -> Any:
+        """``V`` at squared radii ``r2`` (over the half-diagonal)."""
+        a1, a2, a3 = self.log_coefficients
+        r2 = np.asarray(r2, dtype=np.float64)
+        return np.exp(r2 * (a1 + r2 * (a2 + r2 * a3)))
+
+    def image(self, width: int, height: int) -> NDArray[np.float32]:
+        """The vignette at every pixel of a ``width``×``height`` frame, ``(height, width)``.
+
+        Raises:
+            ValueError: A non-positive size.
+        """
+        if width < 1 or height < 1:
+            raise ValueError(f"expected a positive size, got {width}x{height}")
+        u = np.arange(width, dtype=np.float64)[None, :]
+        v = np.arange(height, dtype=np.float64)[:, None]
+        return np.asarray(self.factor(squared_radius(u, v, width, height)), dtype=np.float32)
+
+    def max_difference(self, other: VignetteEstimate) -> float:
+        """Largest ``|V − V'|`` over ``0 ≤ r ≤ 1``."""
+        r2 = _RADII**2
+        return float(np.abs(self.factor(r2) - other.factor(r2)).max())
+
+    def to_dict(self) -> dict[str, object]:
+        """A JSON-ready summary (with ``V`` at the corner, ``r = 1``)."""
+        return {
+            "model": "V(r) = exp(a1 r^2 + a2 r^4 + a3 r^6), r over the half-diagonal",
+            "log_coefficients": list(self.log_coefficients),
+            "corner_factor": float(self.factor(1.0)),
+            "observations": self.observations,
+            "points": self.points,
+            "frames": self.frames,
+            "residual_scale": self.residual_scale,
+        }
+
+
+@dataclass(frozen=True)
+class VignetteObservations:
+    """Samples for :func:`fit_vignette`: per sample its point, frame, ``r²`` and log intensity."""
+
+    point: NDArray[np.intp]
+    frame: NDArray[np.intp]
+    r2: NDArray[np.float64]
+    log_intensity: NDArray[np.float64]
+
+    def __len__(self) -> int:
+        return len(self.point)
+
+
+def _blurred(image: NDArray[np.float32], sigma: float) -> NDArray[np.float32]:
+    import cv2
+
+    img = np.ascontiguousarray(image, dtype=np.float32)
+    return img if sigma <= 0 else np.asarray(cv2.GaussianBlur(img, (0, 0), sigma))
+
+
+def _relative_gradient(image: NDArray[np.float32]) -> NDArray[np.float32]:
+    import cv2
+
+    gx = cv2.Sobel(image, cv2.CV_32F, 1, 0) / 8.0
+    gy = cv2.Sobel(image, cv2.CV_32F, 0, 1) / 8.0
+    return np.asarray(np.hypot(gx, gy) / np.maximum(image, 1.0), dtype=np.float32)
+
+
+def vignette_observations(
+    frames: list[tuple[NDArray[np.float32], NDArray[np.float64]]],
+    points_in_world: NDArray[np.float64],
+    k_matrix: NDArray[np.float64],
+    *,
+    blurred: bool = False,
+    blur_sigma: float = DEFAULT_BLUR_SIGMA,
+    max_relative_gradient: float = DEFAULT_MAX_RELATIVE_GRADIENT,
+    min_views: int = DEFAULT_MIN_VIEWS,
+) -> VignetteObservations:
+    """Samples of the map's points in the frames.
+
+    Args:
+        frames: ``(image (H, W) float32, world_from_camera (4, 4))`` per frame, the images as
+            the camera recorded them (no vignette correction), all the same size.
+        points_in_world: ``(N, 3)`` map points.
+        k_matrix: The pinhole ``K`` of the frames.
+        blurred: The images are already blurred by ``blur_sigma`` (skip the blur).
+        blur_sigma: Gaussian blur before sampling (0: none).
+        max_relative_gradient: Keep samples whose blurred gradient is below this fraction of
+            their intensity per pixel.
+        min_views: Keep points sampled in at least this many frames.
+
+    Raises:
+        ValueError: Frames of different sizes or shapes that are not ``(H, W)``, points not
+            ``(N, 3)``, or a ``K`` that is not ``3×3``.
+    """
+    pts = np.asarray(points_in_world, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ValueError(f"expected (N, 3) points, got {pts.shape}")
+    k = np.asarray(k_matrix, dtype=np.float64)
+    if k.shape != (3, 3):
+        raise ValueError(f"expected a 3x3 K, got {k.shape}")
+    import cv2
+
+    shape = None
+    columns: list[list[Any]] = [[], [], [], []]
+    for fi, (image, world_from_camera) in enumerate(frames):
+        img = np.asarray(image)
+        if img.ndim != 2 or (shape is not None and img.shape != shape):
+            raise ValueError(f"expected (H, W) frames of one size, got {img.shape}")
+        shape = img.shape
+        height, width = shape
+        img = img.astype(np.float32) if blurred else _blurred(img, blur_sigma)
+        pose = np.asarray(world_from_camera, dtype=np.float64)
+        rotation_cw = pose[:3, :3].T
+        in_camera = pts @ rotation_cw.T - rotation_cw @ pose[:3, 3]
+        z = in_camera[:, 2]
+        front = z > 1e-6
+        uv = in_camera[:, :2] / np.where(front, z, 1.0)[:, None]
+        u = k[0, 0] * uv[:, 0] + k[0, 2]
+        v = k[1, 1] * uv[:, 1] + k[1, 2]
+        b = _BORDER_PX
+        inside = front & (u > b) & (u < width - 1 - b) & (v > b) & (v < height - 1 - b)
+        j = np.flatnonzero(inside)
+        if not len(j):
+            continue
+        mu = u[j].astype(np.float32)[:, None]
+        mv = v[j].astype(np.float32)[:, None]
+        value = cv2.remap(img, mu, mv, cv2.INTER_LINEAR)[:, 0]
+        gradient = cv2.remap(_relative_gradient(img), mu, mv, cv2.INTER_LINEAR)[:, 0]
+        good = (
+            (value > _MIN_INTENSITY) & (value < _MAX_INTENSITY) & (gradient < max_relative_gradient)
+        )
+        columns[0].append(j[good])
+        columns[1].append(np.full(int(good.sum()), fi, dtype=np.intp))
+        columns[2].append(squared_radius(u[j][good], v[j][good], width, height))
+        columns[3].append(np.log(value[good].astype(np.float64)))
+    if not columns[0]:
+        empty = np.zeros(0)
+        return VignetteObservations(empty.astype(np.intp), empty.astype(np.intp), empty, empty)
+    point, frame, r2, log_i = (np.concatenate(c) for c in columns)
+    views = np.zeros(len(pts), dtype=np.int64)
+    np.add.at(views, point, 1)  # samples per point (a point is sampled once per frame)
+    keep = views[point] >= min_views
+    return VignetteObservations(
+        point[keep].astype(np.intp), frame[keep].astype(np.intp), r2[keep], log_i[keep]
+    )
+
+
+def fit_vignette(
+    observations: VignetteObservations, *, iterations: int = 15, inner: int = 3
+) -> VignetteEstimate:
+    """Robust fit of ``a`` (and the nuisance exposures and radiances) to ``observations``.
+
+    Raises:
+        ValueError: Fewer than 100 observations, or ``iterations`` / ``inner`` below 1.
+    """
+    if iterations < 1 or inner < 1:
+        raise ValueError(f"iterations and inner must be >= 1, got {iterations}, {inner}")
+    n = len(observations)
+    if n < 100:
+        raise ValueError(f"{n} observations; the vignette fit needs at least 100")
+    # Compact the ids: only points and frames that were observed.
+    _, point = np.unique(observations.point, return_inverse=True)
+    _, frame = np.unique(observations.frame, return_inverse=True)
+    n_points, n_frames = int(point.max()) + 1, int(frame.max()) + 1
+    r2 = observations.r2
+    log_i = observations.log_intensity
+    basis = np.stack([r2, r2**2, r2**3], axis=1)
+    weights: NDArray[np.float64] = np.ones(n)
+    a: NDArray[np.float64] = np.zeros(3)
+    log_e: NDArray[np.float64] = np.zeros(n_frames)
+
+    def point_mean(x: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray[np.float64]:
+        totals = np.bincount(point, w * x, n_points)
+        return (totals / np.maximum(np.bincount(point, w, n_points), 1e-12))[point]
+
+    scale = math.nan
+    for _ in range(iterations):
+        for _ in range(inner):
+            y = log_i - log_e[frame]
+            centred_y = y - point_mean(y, weights)
+            centred = np.stack(
+                [basis[:, c] - point_mean(basis[:, c], weights) for c in range(3)], axis=1
+            )
+            sw = np.sqrt(weights)
+            a = np.asarray(
+                np.linalg.lstsq(centred * sw[:, None], centred_y * sw, rcond=None)[0],
+                dtype=np.float64,
+            )
+            z = log_i - basis @ a
+            log_l = point_mean(z - log_e[frame], weights)
+            log_e = np.bincount(frame, weights * (z - log_l), n_frames) / np.maximum(
+                np.bincount(frame, weights, n_frames), 1e-12
+            )
+            log_e -= log_e.mean()
+        z = log_i - basis @ a - log_e[frame]
+        residual = z - point_mean(z, weights)
+        scale = _MAD_TO_SIGMA * float(np.median(np.abs(residual)))
+        threshold = max(_HUBER_K * scale, 1e-9)
+        weights = np.minimum(1.0, threshold / np.maximum(np.abs(residual), 1e-12))
+    return VignetteEstimate(
+        (float(a[0]), float(a[1]), float(a[2])),
+        observations=n,
+        points=n_points,
+        frames=n_frames,
+        residual_scale=scale,
+    )
+
+
+class OnlineVignette:
+    """Estimates the vignette while the odometry runs, then corrects the frames.
+
+    Call :meth:`add` with every raw frame (before it is tracked) and :meth:`update` after;
+    once :attr:`converged`, feed :meth:`correct`'s output to the odometry instead.
+
+    Args:
+        width, height: Frame size.
+        k_matrix: The frames' pinhole ``K``.
+        max_frames: Frames kept (the most recent tracked ones of the current segment).
+        refit_every: Frames between fits.
+        tolerance: Convergence: two fits in a row within this of each other on ``r ≤ 1``.
+        min_observations: A fit needs at least this many samples.
+    """
+
+    def __init__(
+        self,
+        width: int,
+        height: int,
+        k_matrix: NDArray[np.float64],
+        *,
+        max_frames: int = 40,
+        refit_every: int = 10,
+        tolerance: float = 0.01,
+        min_observations: int = 5000,
+    ) -> None:
+        if max_frames < 2 or refit_every < 1 or not tolerance > 0 or min_observations < 100:
+            raise ValueError(
+                "max_frames >= 2, refit_every >= 1, tolerance > 0 and min_observations >= 100 "
+                f"needed, got {max_frames}, {refit_every}, {tolerance}, {min_observations}"
+            )
+        self.width, self.height = width, height
+        self.k_matrix = np.asarray(k_matrix, dtype=np.float64)
+        self.max_frames = max_frames
+        self.refit_every = refit_every
+        self.tolerance = tolerance
+        self.min_observations = min_observations
+        self._frames: OrderedDict[int, NDArray[np.float32]] = OrderedDict()
+        self._since_fit = 0
+        self._correction: NDArray[np.float32] | None = None
+        self.estimate: VignetteEstimate | None = None
+        """The latest fit (``None`` before the first)."""
+        self.converged_at: int | None = None
+        """Frame index at which the estimate converged (then it is frozen)."""
+        self.fits = 0
+        """How many fits were made."""
+
+    @property
+    def converged(self) -> bool:
+        """Whether the estimate has converged (and frames are corrected)."""
+        return self.converged_at is not None
+
+    def add(self, index: int, image: NDArray[np.float32]) -> None:
+        """Keeps frame ``index`` (raw, as recorded) for later fits.
+
+        Raises:
+            ValueError: An image that is not ``(height, width)``.
+        """
+        if image.shape != (self.height, self.width):
+            raise ValueError(
+                f"expected a ({self.height}, {self.width}) frame, got {tuple(image.shape)}"
+            )
+        if self.converged:
+            return
+        self._frames[index] = _blurred(image, DEFAULT_BLUR_SIGMA)
+        while len(self._frames) > self.max_frames:
+            self._frames.popitem(last=False)
+
+    def update(self, odometry: Any, index: int) -> bool:
+        """After frame ``index`` was tracked: refit when due; returns whether it converged now."""
+        if self.converged:
+            return False
+        self._since_fit += 1
+        if self._since_fit < self.refit_every or not odometry.is_initialized:
+            return False
+        self._since_fit = 0
+        rows, _, poses = odometry.trajectory()
+        segments = np.asarray(odometry.trajectory_segments())
+        current = segments == odometry.segment
+        pose_of = {int(i): p for i, p, c in zip(rows, poses, current, strict=True) if c}
+        frames = [(img, pose_of[i]) for i, img in self._frames.items() if i in pose_of]
+        if len(frames) < 2:
+            return False
+        obs = vignette_observations(
+            frames, np.asarray(odometry.points(), dtype=np.float64), self.k_matrix, blurred=True
+        )
+        if len(obs) < self.min_observations:
+            return False
+        previous, self.estimate = self.estimate, fit_vignette(obs)
+        self.fits += 1
+        if previous is not None and self.estimate.max_difference(previous) < self.tolerance:
+            self.converged_at = index
+            self._correction = (1.0 / self.estimate.image(self.width, self.height)).astype(
+                np.float32
+            )
+            self._frames.clear()
+            return True
+        return False
+
+    def correct(self, image: NDArray[np.float32]) -> NDArray[np.float32]:
+        """``image`` divided by the estimate once converged (unchanged before)."""
+        if self._correction is None:
+            return image
+        return np.asarray(image * self._correction, dtype=np.float32)
+
+
+def write_vignette_estimate(
+    path: str | Path, estimate: VignetteEstimate, width: int, height: int
+) -> None:
+    """Writes ``estimate`` at ``width``×``height`` as ``vignette.png`` does (16-bit, atomically).
+
+    The image is scaled so that its brightest pixel is 1 (a vignette file's convention).
+
+    Raises:
+        ValueError: A non-positive size or a non-finite estimate.
+    """
+    import cv2
+
+    from srvo.outputs import atomic_write_bytes
+
+    image = estimate.image(width, height).astype(np.float64)
+    if not np.all(np.isfinite(image)) or image.min() <= 0:
+        raise ValueError(f"the estimate is not a vignette (values {image.min()}..{image.max()})")
+    image /= image.max()
+    ok, data = cv2.imencode(".png", np.round(image * 65535.0).astype(np.uint16))
+    if not ok:
+        raise OSError(f"could not encode {path}")
+    atomic_write_bytes(path, data.tobytes())
