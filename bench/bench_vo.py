@@ -106,6 +106,13 @@ def main() -> int:
     hard.add_argument(
         "--note", default="", help="a line for the results file (e.g. the load of the machine)"
     )
+    hard.add_argument(
+        "--report-only",
+        type=Path,
+        default=None,
+        metavar="LOG",
+        help="no runs: rewrite the results file from the JSON lines an earlier run printed",
+    )
     args = parser.parse_args()
     if (args.suite and "hard" in args.suite) or args.pan:
         if args.suite and set(args.suite) - {"hard"}:
@@ -345,23 +352,33 @@ def hard_main(args: argparse.Namespace) -> int:
 
     out = args.out or Path("bench/results/vo_hard.md")
     todo: list[tuple[Path, dict[str, object]]] = []
-    if args.suite:
-        todo += hard_inputs(build_hard(args))
-    if args.pan:
-        todo += build_pan(args)
     rows: list[dict[str, object]] = []
+    if args.report_only is not None:
+        lines = args.report_only.read_text().splitlines()
+        rows = [json.loads(line) for line in lines if line.startswith("{")]
+    elif args.suite:
+        todo += hard_inputs(build_hard(args))
+    if args.pan and args.report_only is None:
+        todo += build_pan(args)
     for folder, meta in todo:
         for calibrated in (True, False):
             r = {**run_one(folder, args.preset, photometric=calibrated), **meta}
             r["calibrated"] = calibrated
             rows.append(r)
             print(json.dumps(r), flush=True)
-    cmd = "python bench/bench_vo.py " + " ".join(sys.argv[1:])
+    argv = list(sys.argv[1:])
+    if "--note" in argv:  # the note is a line of its own, not part of the command
+        at = argv.index("--note")
+        argv[at : at + 2] = ["--note", "NOTE"]
+    cmd = "python bench/bench_vo.py " + " ".join(argv)
     commit = sp.run(
         ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
     ).stdout.strip()
     lines = report_header("Odometry on the hard suite and the pan test (srvo vo)", cmd)
-    lines += [f"- code at commit `{commit}` (plus the working tree's changes, if any)"]
+    if args.report_only is not None:
+        lines += [f"- report rewritten at commit `{commit}` from the runs in `{args.report_only}`"]
+    else:
+        lines += [f"- code at commit `{commit}` (plus the working tree's changes, if any)"]
     if args.note:
         lines += [f"- {args.note}"]
     lines += [
@@ -371,12 +388,12 @@ def hard_main(args: argparse.Namespace) -> int:
         "exposures of `times.txt` are used either way). ATE: every trajectory segment "
         "Sim(3)-aligned on its own; *all* pools the errors of every segment, % of the ground "
         "truth's path length; *longest* is the longest segment, % of the path it covers. "
-        "Completeness: estimated frames over all frames. fps: wall clock, engine and frame "
-        "reading, on a shared machine.",
+        "Completeness: estimated frames over all frames. *init*: frames never given a pose "
+        "because the map was (re)initialising. fps: wall clock, engine and frame reading.",
         "",
-        "| suite | input | calib | frames | tracked | lost | segments | ATE longest mm | "
+        "| suite | input | calib | frames | tracked | init | lost | segments | ATE longest mm | "
         "longest % | ATE all mm | all % | complete % | fps |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
 
     def f(v: object, scale: float = 1.0, digits: int = 2) -> str:
@@ -389,13 +406,14 @@ def hard_main(args: argparse.Namespace) -> int:
         if "error" in r:
             lines.append(
                 f"| {r['suite']} | {label} | {calib} | exit {r.get('returncode')}: "
-                f"{r['error']} ||||||||||"
+                f"{r['error']} |||||||||||"
             )
             continue
         nan = "" if r.get("finite_poses") else " **non-finite pose**"
         lines.append(
             f"| {r['suite']} | {label} | {calib} | {r['frames']} | {r['tracked']}{nan} | "
-            f"{r['lost']} | {r['segments']} | {f(r.get('ate_longest_segment_m'), 1000, 1)} | "
+            f"{r['initializing']} | {r['lost']} | {r['segments']} | "
+            f"{f(r.get('ate_longest_segment_m'), 1000, 1)} | "
             f"{f(r.get('ate_longest_segment_percent'), 1, 3)} | "
             f"{f(r.get('ate_sim3_m'), 1000, 1)} | {f(r.get('ate_percent_of_length'), 1, 3)} | "
             f"{f(r.get('completeness'), 100, 1)} | {f(r.get('fps'), 1, 1)} |"
