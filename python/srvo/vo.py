@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 __all__ = [
     "PRESETS",
     "VoRun",
+    "ate_summary",
     "final_statuses",
     "run_odometry",
     "trajectory_from_matrices",
@@ -50,6 +51,7 @@ class VoRun:
         milliseconds: Per input frame, wall-clock time in the engine.
         segments: ``(N,)`` int64, the trajectory segment of every row of ``trajectory``.
         summary: Counts, timings and (with ground truth) the Sim(3) ATE.
+        vignette: The online vignette estimate (:mod:`srvo.vignetting`), when one was made.
     """
 
     trajectory: Any
@@ -59,6 +61,7 @@ class VoRun:
     milliseconds: NDArray[np.float64]
     segments: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     summary: dict[str, Any] = field(default_factory=dict)
+    vignette: Any = None
 
 
 def trajectory_from_matrices(timestamps: NDArray[np.float64], poses: NDArray[np.float64]) -> Any:
@@ -107,6 +110,8 @@ def run_odometry(
     preset: str = "default",
     max_frames: int | None = None,
     progress: bool = False,
+    photometric: bool = True,
+    online_vignette: bool = False,
 ) -> VoRun:
     """Runs the odometry over a sequence folder (TUM monoVO layout).
 
@@ -115,6 +120,12 @@ def run_odometry(
         preset: ``"default"`` or ``"fast"``.
         max_frames: Process only the first ``max_frames`` frames.
         progress: Print a progress line to stderr.
+        photometric: Apply the folder's ``pcalib.txt`` / ``vignette.png`` (when it has them);
+            ``False`` feeds the raw frames, as from a camera without calibration files
+            (exposures from ``times.txt`` are still used).
+        online_vignette: When no ``vignette.png`` is applied, estimate the vignetting from
+            the tracked points (:class:`srvo.vignetting.OnlineVignette`) and correct the
+            frames once it has converged; ``summary["vignette"]`` reports it.
 
     Returns:
         The :class:`VoRun`; ``summary`` holds frames tracked, keyframes, lost frames, the
@@ -143,14 +154,25 @@ def run_odometry(
         odometry = Odometry(camera, preset)
         stamps = seq.timestamps_secs
         exposures = seq.exposures_ms
+        calibrated_vignette = photometric and seq.photometric.vignette is not None
+        online = None
+        if online_vignette and not calibrated_vignette:
+            from srvo.vignetting import OnlineVignette
+
+            online = OnlineVignette(camera.width, camera.height, camera.k_matrix())
         statuses: list[str] = []
         ms = np.zeros(n)
         keyframes = 0
         start = time.perf_counter()
         for i in range(n):
-            image = seq.rectified(i)
+            image = seq.rectified(i, photometric=photometric)
             exposure = None if exposures is None else float(exposures[i])
+            if online is not None:
+                online.add(i, image)
+                image = online.correct(image)
             result = odometry.track(image, float(stamps[i]), exposure)
+            if online is not None:
+                online.update(odometry, i)
             statuses.append(result.status)
             ms[i] = result.milliseconds
             keyframes += int(result.is_keyframe)
@@ -175,12 +197,18 @@ def run_odometry(
             statuses=statuses,
             milliseconds=ms,
             segments=segments,
+            vignette=None if online is None else online.estimate,
         )
         ids, counts = np.unique(segments, return_counts=True)
         run.summary = {
             "sequence": str(sequence),
             "preset": preset,
+            "photometric_calibration": photometric
+            and (
+                seq.photometric.inverse_response is not None or seq.photometric.vignette is not None
+            ),
             "frames": n,
+            "frame_size": [camera.width, camera.height],
             "tracked": statuses.count("tracking"),
             "initializing": statuses.count("initializing"),
             "backfilled": backfilled,
@@ -193,20 +221,44 @@ def run_odometry(
             "fps": n / wall if wall > 0 else float("inf"),
             "ms_per_frame_mean": float(ms.mean()),
             "ms_per_frame_max": float(ms.max()),
+            "vignette": _vignette_summary(calibrated_vignette, online),
         }
         gt = seq.groundtruth
         if gt is not None and len(run.trajectory) >= 3:
-            run.summary.update(_ate_summary(gt, run.trajectory, segments))
+            run.summary.update(ate_summary(gt, run.trajectory, segments))
         return run
     finally:
         seq.close()
+
+
+def _vignette_summary(calibrated: bool, online: Any) -> dict[str, Any]:
+    if calibrated:
+        return {"source": "vignette.png"}
+    if online is None:
+        return {"source": "none"}
+    estimate = None if online.estimate is None else online.estimate.to_dict()
+    return {
+        "source": "online",
+        "converged": online.converged,
+        "converged_at_frame": online.converged_at,
+        "fits": online.fits,
+        "estimate": estimate,
+    }
 
 
 def _path_length(positions: NDArray[np.float64]) -> float:
     return float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum())
 
 
-def _ate_summary(gt: Any, est: Any, segments: NDArray[np.int64]) -> dict[str, Any]:
+def ate_summary(gt: Any, est: Any, segments: NDArray[np.int64]) -> dict[str, Any]:
+    """The segmented ATE keys of the ``srvo vo`` summary (also in ``srvo run``'s metrics).
+
+    Every segment is Sim(3)-aligned on its own (:func:`srvo.eval.segmented_ate`):
+    ``ate_sim3_m`` pools their errors and ``ate_percent_of_length`` relates it to the ground
+    truth's path length; ``ate_longest_segment_m`` / ``_percent`` are the longest segment's,
+    against the path it covers; ``completeness`` is over all frames; ``ate_per_segment_m``
+    maps segment id to RMSE. When no segment can be aligned, only ``ate_error`` is set.
+    """
     from srvo.eval import segmented_ate
     from srvo.eval.errors import AlignmentError
 
@@ -252,6 +304,23 @@ def add_vo_subcommand(sub: Any) -> None:
     p.add_argument("--out", type=Path, required=True, help="trajectory to write (TUM)")
     p.add_argument("--preset", choices=PRESETS, default="default")
     p.add_argument("--max-frames", type=positive, default=None)
+    p.add_argument(
+        "--no-photometric",
+        action="store_true",
+        help="ignore the folder's pcalib.txt / vignette.png (run as without calibration files)",
+    )
+    p.add_argument(
+        "--online-vignette",
+        action="store_true",
+        help="without a vignette.png, estimate the vignetting from the tracked points and "
+        "correct the frames once it converges",
+    )
+    p.add_argument(
+        "--vignette-out",
+        type=Path,
+        default=None,
+        help="write the online estimate as a vignette.png-style 16-bit PNG",
+    )
     p.add_argument("--keyframes-out", type=Path, default=None, help="keyframe poses (TUM)")
     p.add_argument("--points-out", type=Path, default=None, help="map points (PLY)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -266,7 +335,14 @@ def _run_vo(args: Any) -> int:
         preset=args.preset,
         max_frames=args.max_frames,
         progress=not args.json and sys.stderr.isatty(),
+        photometric=not args.no_photometric,
+        online_vignette=args.online_vignette or args.vignette_out is not None,
     )
+    if args.vignette_out is not None and run.vignette is None:
+        raise ValueError(  # before any output is written
+            "no vignette estimate to write (the folder's vignette.png was applied, or too few "
+            "frames were tracked to fit one)"
+        )
     write_tum(args.out, run.trajectory)
     sidecar = segments_path(args.out)
     write_segments(sidecar, run.trajectory.timestamps_secs, run.segments)
@@ -274,6 +350,11 @@ def _run_vo(args: Any) -> int:
         write_tum(args.keyframes_out, run.keyframes)
     if args.points_out is not None:
         write_ply(args.points_out, run.points)
+    if args.vignette_out is not None:
+        from srvo.vignetting import write_vignette_estimate
+
+        width, height = run.summary["frame_size"]
+        write_vignette_estimate(args.vignette_out, run.vignette, width, height)
     s = run.summary
     if args.json:
         print(json.dumps(s, indent=2, sort_keys=True))
