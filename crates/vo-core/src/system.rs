@@ -989,6 +989,7 @@ impl System {
         let states = self.window_states();
         let frames = problem_frames(&self.window);
         let mut reduced = Reduced::default();
+        reduced.share_buffer_from(&mut self.scratch);
         linearize_window(
             &ids,
             &frames,
@@ -998,6 +999,7 @@ impl System {
             StatePolicy::Keep { penalty: 0.0 },
             &mut reduced,
         );
+        self.scratch.share_buffer_from(&mut reduced);
         // The marginal information enters as a quadratic centred on the current (just
         // optimised) estimate: its Hessian only. Its gradient is dropped on purpose: it is
         // evaluated off the first estimates of the other keyframes, and along the weakly

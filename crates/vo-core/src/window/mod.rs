@@ -255,6 +255,7 @@ pub fn optimize(
         let saved_idepths: Vec<f64> = points.iter().map(|p| p.idepth).collect();
         let models = PairModels::new(frames, states);
         apply_step(&models, states, points, scratch, &dx);
+        trial.share_buffer_from(scratch);
         linearize_window(
             ids,
             frames,
@@ -284,6 +285,7 @@ pub fn optimize(
             lambda *= 4.0;
         }
     }
+    scratch.share_buffer_from(&mut trial);
     report.energy_after = energy;
     report.num_inliers = points
         .iter()

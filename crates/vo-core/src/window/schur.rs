@@ -118,6 +118,18 @@ pub struct Reduced {
     pub thresholds: Vec<f64>,
 }
 
+impl Reduced {
+    /// Moves `other`'s linearisation buffer here when it is the larger one. The buffer is
+    /// dead between calls of [`linearize_window`] (only reused), so the LM loop's current and
+    /// trial systems can share one instead of holding two (13 MB each at 2500 points and
+    /// eight keyframes).
+    pub fn share_buffer_from(&mut self, other: &mut Reduced) {
+        if other.slots.capacity() > self.slots.capacity() {
+            std::mem::swap(&mut self.slots, &mut other.slots);
+        }
+    }
+}
+
 /// What the parallel phase found for one (target, point) pair; the states and sums follow in
 /// the serial phase.
 // The slots live in one buffer reused across calls: boxing the large variant would allocate
