@@ -347,24 +347,40 @@ pub fn linearize_window(
         out.g_d.push(g_d);
         out.host.push(h);
         out.res_range.push((begin, end));
-        if !(h_dd > 1e-12) || begin == end {
-            continue;
-        }
-        let inv = 1.0 / h_dd;
-        let (b, e) = (begin as usize, end as usize);
-        for i in b..e {
-            let ti = out.res_target[i] as usize;
-            let hi = out.res_h_yd[i] * inv;
-            out.pair_sg[h * n + ti] += hi * g_d;
-            for j in b..e {
-                let tj = out.res_target[j] as usize;
-                let k = (h * n + ti) * n + tj;
-                out.triples[k] += hi * out.res_h_yd[j].transpose();
-                out.touched[k] = true;
-            }
-        }
     }
     out.slots = slots;
+    // The points' Schur terms, per host in parallel: each host's (t1, t2) blocks and
+    // gradient terms are its own, summed over its points in point order as a serial pass
+    // would, so the result does not depend on the thread count.
+    {
+        let (res_target, res_h_yd) = (&out.res_target, &out.res_h_yd);
+        let (hosts, ranges, h_dds, g_ds) = (&out.host, &out.res_range, &out.h_dd, &out.g_d);
+        out.triples
+            .par_chunks_mut(n * n)
+            .zip(out.touched.par_chunks_mut(n * n))
+            .zip(out.pair_sg.par_chunks_mut(n))
+            .enumerate()
+            .for_each(|(h, ((triples, touched), pair_sg))| {
+                for p in 0..hosts.len() {
+                    let (begin, end) = ranges[p];
+                    if hosts[p] != h || !(h_dds[p] > 1e-12) || begin == end {
+                        continue;
+                    }
+                    let inv = 1.0 / h_dds[p];
+                    let (b, e) = (begin as usize, end as usize);
+                    for i in b..e {
+                        let ti = res_target[i] as usize;
+                        let hi = res_h_yd[i] * inv;
+                        pair_sg[ti] += hi * g_ds[p];
+                        for j in b..e {
+                            let k = ti * n + res_target[j] as usize;
+                            triples[k] += hi * res_h_yd[j].transpose();
+                            touched[k] = true;
+                        }
+                    }
+                }
+            });
+    }
     // Pairs → absolute blocks.
     for h in 0..n {
         for t in 0..n {
