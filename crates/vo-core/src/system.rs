@@ -43,7 +43,7 @@ use crate::track::{
     loss_reason, motion_hypotheses, LossReason, LossTest, Tracker, TrackingPrior,
     TrackingReference, TrackingResult,
 };
-use crate::window::linearize::{linearize_residual, PairJacobian};
+use crate::window::linearize::linearize_residual;
 use crate::window::schur::{linearize_window, PairModels, StatePolicy};
 use crate::window::{optimize, BaParams, MarginalPrior, ProblemFrame, Reduced};
 
@@ -1161,8 +1161,6 @@ impl System {
             let Some(c) = cell_of(uv.x, uv.y) else {
                 continue; // outside the newest image: it left the view
             };
-            let bf = f64::from(p.block_factor.max(1));
-            let _ = bf;
             if occupied[c] {
                 keep.push(p);
                 continue;
@@ -1226,7 +1224,6 @@ impl System {
                 residuals,
             });
         }
-        let _ = PairJacobian::new;
         self.immature = keep;
         self.active.extend(activated);
     }
