@@ -7,6 +7,11 @@ the engine's tracking and mapping are timed (wall clock). Each configuration run
 process, because rayon sizes its pool once per process from ``RAYON_NUM_THREADS``; the
 trajectories of all thread counts are compared byte for byte (the engine promises the same
 output for any thread count).
+
+``--baseline DIR`` also runs every configuration with another build of the package first on
+``PYTHONPATH`` (e.g. the ``python/`` folder of an older checkout with its extension built), in
+alternation with this one, and reports the ratio: our machines are noisy, so speed-ups are
+stated against a baseline measured in the same run.
 """
 
 from __future__ import annotations
@@ -41,8 +46,12 @@ print(json.dumps({"frames": n, "keyframes": keyframes, "fps": n / wall,
 """
 
 
-def run(seq: Path, preset: str, threads: int, frames: int) -> dict[str, object]:
+def run(
+    seq: Path, preset: str, threads: int, frames: int, pythonpath: Path | None = None
+) -> dict[str, object]:
     env = dict(os.environ, RAYON_NUM_THREADS=str(threads))
+    if pythonpath is not None:
+        env["PYTHONPATH"] = str(pythonpath)
     proc = subprocess.run(
         [sys.executable, "-c", CHILD, str(seq), preset, str(frames)],
         env=env,
@@ -60,26 +69,44 @@ def main() -> int:
     parser.add_argument("--frames", type=int, default=300)
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--out", type=Path, default=Path("bench/results/vo_speed.md"))
-    args = parser.parse_args()
-    lines = report_header(
-        "Odometry engine speed (srvo.Odometry, frames preloaded)",
-        f"python bench/bench_vo_speed.py {args.sequence} --frames {args.frames} "
-        f"--threads {' '.join(map(str, args.threads))}",
+    parser.add_argument(
+        "--baseline",
+        type=Path,
+        help="python/ folder of another build, timed alternately with this one",
     )
+    args = parser.parse_args()
+    command = (
+        f"python bench/bench_vo_speed.py {args.sequence} --frames {args.frames} "
+        f"--threads {' '.join(map(str, args.threads))}"
+    )
+    if args.baseline is not None:
+        command += f" --baseline {args.baseline}"
+    lines = report_header("Odometry engine speed (srvo.Odometry, frames preloaded)", command)
     lines += [
         f"- load average at start: {os.getloadavg()[0]:.2f}",
         "",
-        "| preset | threads | frames | keyframes | frames/s | trajectory digest |",
-        "|---|---|---|---|---|---|",
+        "| preset | threads | frames | keyframes | frames/s | baseline frames/s | ratio "
+        "| trajectory digest | baseline digest |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     digests: dict[str, set[str]] = {}
     for preset in ("default", "fast"):
         for threads in args.threads:
+            base = (
+                None
+                if args.baseline is None
+                else run(args.sequence, preset, threads, args.frames, args.baseline)
+            )
             r = run(args.sequence, preset, threads, args.frames)
             digests.setdefault(preset, set()).add(str(r["digest"]))
+            fps = float(r["fps"])  # type: ignore[arg-type]
+            cells = ["–", "–", "–"]  # baseline frames/s, ratio, baseline digest
+            if base is not None:
+                base_fps = float(base["fps"])  # type: ignore[arg-type]
+                cells = [f"{base_fps:.1f}", f"{fps / base_fps:.2f}×", f"`{base['digest']}`"]
             lines.append(
-                f"| {preset} | {threads} | {r['frames']} | {r['keyframes']} | "
-                f"{float(r['fps']):.1f} | `{r['digest']}` |"  # type: ignore[arg-type]
+                f"| {preset} | {threads} | {r['frames']} | {r['keyframes']} | {fps:.1f} | "
+                f"{cells[0]} | {cells[1]} | `{r['digest']}` | {cells[2]} |"
             )
             print(lines[-1], flush=True)
     same = all(len(d) == 1 for d in digests.values())
