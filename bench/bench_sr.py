@@ -7,8 +7,10 @@ were trained on (``python/srvo/sr/weights/MODEL_CARD.md``); the test sequences (
 learned model (fp32 and int8 files) on each installed backend (onnxruntime, OpenVINO). PSNR and
 SSIM come from the run at the largest thread count; ms/frame is the median over
 ``--timing-frames`` frames at each thread count (one warm-up per size). The issue's targets are
-checked as PASS/FAIL lines, as ratios to ``paper`` in the same run. Results go to
-``bench/results/NAME.md`` and ``.csv``.
+checked as PASS/FAIL lines, as ratios to ``paper`` in the same run: the speed ratios come from
+a paired timing at the largest thread count, ``paper`` and the candidate called alternately on
+the same frames (each through its fastest backend in the table), so both see the same load on a
+shared machine. Results go to ``bench/results/NAME.md`` and ``.csv`` (written atomically).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from __future__ import annotations
 import argparse
 import csv
 import datetime as dt
+import io
 import os
 import shlex
 import statistics
@@ -26,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from srvo.outputs import atomic_write_text
 from srvo.sr.backends import available_backends, cpu_flags
 from srvo.sr.infer import WEIGHTS_DIR, OnnxModel, SuperResolver
 from srvo.sr.metrics import default_shave, psnr, ssim
@@ -84,6 +88,14 @@ def shipped_entries() -> list[Entry]:
     return out
 
 
+def paper_file(entries: list[Entry], size: tuple[int, int]) -> Path:
+    """The fp32 ``paper`` file that serves ``size``."""
+    for entry in entries:
+        if entry.label == "paper" and entry.precision == "fp32" and size in entry.files:
+            return entry.files[size]
+    raise ValueError(f"no paper file for {size}")
+
+
 def extra_entry(item: str) -> Entry:
     """``LABEL=FILE.onnx[,FILE2.onnx]``: each file serves the LR size its scale gives."""
     label, sep, files = item.partition("=")
@@ -109,6 +121,47 @@ def _time(resolver: SuperResolver, frames: list[FramePair]) -> float:
         resolver(pair.lr)
         times.append(time.perf_counter() - t0)
     return 1e3 * statistics.median(times)
+
+
+def paired_ms(
+    first: SuperResolver, second: SuperResolver, frames: list[FramePair], rounds: int
+) -> tuple[float, float]:
+    """Median ms of ``first`` and ``second`` called alternately on the same frames.
+
+    One warm-up call each, then ``rounds`` rounds of ``first(frame)``, ``second(frame)``, so
+    both medians come from the same stretch of time (and the same load).
+    """
+    first(frames[0].lr)
+    second(frames[0].lr)
+    a, b = [], []
+    for k in range(rounds):
+        lr = frames[k % len(frames)].lr
+        t0 = time.perf_counter()
+        first(lr)
+        t1 = time.perf_counter()
+        second(lr)
+        t2 = time.perf_counter()
+        a.append(t1 - t0)
+        b.append(t2 - t1)
+    return 1e3 * statistics.median(a), 1e3 * statistics.median(b)
+
+
+@dataclass(frozen=True)
+class Paired:
+    """A paired timing of a candidate against ``paper`` (same frames, alternating calls)."""
+
+    size: tuple[int, int]
+    label: str
+    precision: str
+    backend: str
+    paper_backend: str
+    paper_ms: float
+    ms: float
+
+    @property
+    def ratio(self) -> float:
+        """How many times less time per frame than ``paper``."""
+        return self.paper_ms / self.ms
 
 
 def measure(
@@ -153,8 +206,11 @@ def _pf(ok: bool) -> str:
     return "PASS" if ok else "FAIL"
 
 
-def checks(rows: list[Row], threads: int) -> list[str]:
-    """The issue's targets as PASS/FAIL lines (ratios to ``paper`` in this run)."""
+def checks(rows: list[Row], threads: int, paired: list[Paired]) -> list[str]:
+    """The issue's targets as PASS/FAIL lines (ratios to ``paper`` in this run).
+
+    The speed targets use the paired timings where there is one (else the table's rows).
+    """
     out = []
     for size in LR_SIZES:
         tag = f"{size[0]}×{size[1]}"
@@ -175,13 +231,30 @@ def checks(rows: list[Row], threads: int) -> list[str]:
                 r = _best(rows, size, label, precision)
                 if r is None:
                     continue
-                ratio = paper.ms[threads] / r.ms[threads]
                 need = RT_SPEEDUP[size]
+                pair = next(
+                    (
+                        q
+                        for q in paired
+                        if q.size == size and q.label == label and q.precision == precision
+                    ),
+                    None,
+                )
+                if pair is not None:
+                    ratio, ms, paper_ms = pair.ratio, pair.ms, pair.paper_ms
+                    how = f"paired with paper ({pair.paper_backend})"
+                else:
+                    ratio, ms, paper_ms = (
+                        paper.ms[threads] / r.ms[threads],
+                        r.ms[threads],
+                        paper.ms[threads],
+                    )
+                    how = "table rows"
                 out.append(
                     f"- {tag}: {label} {precision} ({r.backend}) {r.psnr:.2f} dB vs paper "
                     f"{paper.psnr:.2f} dB (target ≥): {_pf(r.psnr >= paper.psnr)}; "
-                    f"{r.ms[threads]:.1f} ms = 1/{ratio:.0f} of paper's {paper.ms[threads]:.0f} ms "
-                    f"at {threads} threads (target ≤ 1/{need:.0f}): {_pf(ratio >= need)}"
+                    f"{ms:.1f} ms = 1/{ratio:.0f} of paper's {paper_ms:.0f} ms at {threads} "
+                    f"threads, {how} (target ≤ 1/{need:.0f}): {_pf(ratio >= need)}"
                 )
         for label, need in (("paper", 1.0), ("fast", 2.5), ("rt", 1.0)):
             r = _best(rows, size, label, "fp32")
@@ -226,6 +299,17 @@ def _cpu() -> str:
     return "unknown CPU"
 
 
+def _missing(flags: list[str]) -> str:
+    """`` (no VNNI, no AMX here)`` for the accelerating extensions the CPU lacks."""
+    groups = {
+        "VNNI": {"avx512_vnni", "avx_vnni"},
+        "bf16": {"avx512_bf16", "amx_bf16"},
+        "AMX": {"amx_bf16", "amx_int8"},
+    }
+    lacking = [name for name, names in groups.items() if not names & set(flags)]
+    return f" (no {', no '.join(lacking)} here)" if lacking else ""
+
+
 def markdown(rows: list[Row], threads: list[int], note: str) -> str:
     lines = [note, ""]
     for size in LR_SIZES:
@@ -257,6 +341,12 @@ def main() -> int:
     parser.add_argument("--timing-frames", type=int, default=3)
     parser.add_argument("--threads", default="1,2", help="comma-separated thread counts")
     parser.add_argument("--backends", default=",".join(available_backends()))
+    parser.add_argument(
+        "--paired-rounds",
+        type=int,
+        default=5,
+        help="alternating paper/candidate calls per size for the speed targets (0: none)",
+    )
     parser.add_argument("--name", default="sr_table1", help="results file stem")
     parser.add_argument(
         "--model", action="append", default=[], metavar="LABEL=FILE.onnx[,FILE]", help="extra rows"
@@ -300,6 +390,40 @@ def main() -> int:
                         args.timing_frames,
                     )
                 )
+    paired: list[Paired] = []
+    n = max(threads)
+    for size in LR_SIZES:
+        paper = _best(rows, size, "paper", "fp32")
+        if paper is None or args.paired_rounds < 1:
+            continue
+        pairs = list(iter_test_pairs(split.test, size, frames_per_sequence=1))
+        for entry in entries:
+            cand = _best(rows, size, entry.label, entry.precision)
+            if entry.label not in ("rt", "fast") or cand is None or entry.files.get(size) is None:
+                continue
+            first = SuperResolver(
+                "onnx",
+                size=HR_SIZE,
+                model=paper_file(entries, size),
+                threads=n,
+                backend=paper.backend,
+                precision="fp32",
+            )
+            second = SuperResolver(
+                "onnx",
+                size=HR_SIZE,
+                model=entry.files[size],
+                threads=n,
+                backend=cand.backend,
+                precision="fp32",
+            )
+            paper_ms, ms = paired_ms(first, second, pairs, args.paired_rounds)
+            paired.append(
+                Paired(
+                    size, entry.label, entry.precision, cand.backend, paper.backend, paper_ms, ms
+                )
+            )
+            print(f"paired {size} {entry.label} {entry.precision}: {paper_ms:.1f} / {ms:.1f} ms")
     minutes = (time.perf_counter() - t_start) / 60
     load_after = os.getloadavg()
     flags = sorted(
@@ -316,8 +440,8 @@ def main() -> int:
     note = (
         f"# SR benchmark ({dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M UTC')})\n\n"
         f"`python bench/bench_sr.py {shlex.join(sys.argv[1:])}`, one run ({minutes:.1f} min).\n\n"
-        f"- CPU: {_cpu()}, {os.cpu_count()} logical CPUs; flags: {', '.join(flags)} "
-        "(no VNNI, no bf16, no AMX here); shared with other work: load average "
+        f"- CPU: {_cpu()}, {os.cpu_count()} logical CPUs; flags: {', '.join(flags)}"
+        f"{_missing(flags)}; shared with other work: load average "
         f"{load_before[0]:.1f} at the start, {load_after[0]:.1f} at the end, so read timings "
         "as ratios within this run.\n"
         f"- {versions}; no spinning; OpenVINO: latency hint, 1 stream, no pinning.\n"
@@ -330,34 +454,46 @@ def main() -> int:
     )
     text = markdown(rows, threads, note)
     text += f"\n## Targets ({max(threads)} threads, best backend per model)\n\n"
-    text += "\n".join(checks(rows, max(threads))) + "\n"
+    text += "\n".join(checks(rows, max(threads), paired)) + "\n"
+    if paired:
+        text += (
+            f"\nPaired timings ({n} threads, median of {args.paired_rounds} alternating "
+            "rounds over the first frame of each test sequence): "
+            + "; ".join(
+                f"{q.size[0]}×{q.size[1]} {q.label} {q.precision} ({q.backend}) {q.ms:.1f} ms vs "
+                f"paper ({q.paper_backend}) {q.paper_ms:.0f} ms"
+                for q in paired
+            )
+            + ".\n"
+        )
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / f"{args.name}.md").write_text(text)
-    with (RESULTS / f"{args.name}.csv").open("w", newline="") as f:
-        w = csv.writer(f)
+    atomic_write_text(RESULTS / f"{args.name}.md", text)
+    buffer = io.StringIO(newline="")
+    w = csv.writer(buffer)
+    w.writerow(
+        [
+            "lr_size",
+            "method",
+            "backend",
+            "precision",
+            "psnr_db",
+            "ssim",
+            *[f"ms_{n}t" for n in threads],
+        ]
+    )
+    for r in rows:
         w.writerow(
             [
-                "lr_size",
-                "method",
-                "backend",
-                "precision",
-                "psnr_db",
-                "ssim",
-                *[f"ms_{n}t" for n in threads],
+                f"{r.size[0]}x{r.size[1]}",
+                r.label,
+                r.backend,
+                r.precision,
+                f"{r.psnr:.4f}",
+                f"{r.ssim:.5f}",
+                *[f"{r.ms[n]:.2f}" for n in threads],
             ]
         )
-        for r in rows:
-            w.writerow(
-                [
-                    f"{r.size[0]}x{r.size[1]}",
-                    r.label,
-                    r.backend,
-                    r.precision,
-                    f"{r.psnr:.4f}",
-                    f"{r.ssim:.5f}",
-                    *[f"{r.ms[n]:.2f}" for n in threads],
-                ]
-            )
+    atomic_write_text(RESULTS / f"{args.name}.csv", buffer.getvalue())
     print(text)
     return 0
 

@@ -135,3 +135,27 @@ def test_block_net_removes_impulses_through_the_skip() -> None:
     with torch.no_grad():
         y = net(x)
     assert float((y - 0.5).abs().max()) < 1e-5  # the switching median cleaned both impulses
+
+
+@pytest.mark.parametrize("scale", ["11/5", "11/3"])
+def test_block_net_rep_branches_fold_to_one_conv(scale: str) -> None:
+    from srvo.sr.models import BlockNet, RepConv3
+
+    torch.manual_seed(0)
+    net = BlockNet(scale=scale, features=8, layers=2, slope=0.1, rep=True).eval()
+    for module in net.modules():  # random weights everywhere, the output conv included
+        if isinstance(module, torch.nn.Conv2d) and module is not net.head:
+            torch.nn.init.normal_(module.weight, std=0.1)
+            assert module.bias is not None
+            torch.nn.init.normal_(module.bias, std=0.1)
+    fused = net.fused()
+    assert sum(isinstance(m, RepConv3) for m in net.modules()) == 2
+    assert not any(isinstance(m, RepConv3) for m in fused.modules())
+    den = int(scale.split("/")[1])
+    x = torch.rand(1, 1, 8 * den, 10 * den)
+    with torch.no_grad():
+        torch.testing.assert_close(fused(x), net(x), atol=1e-5, rtol=1e-5)
+        branches = net.body[0]
+        assert isinstance(branches, RepConv3)
+        feat = torch.rand(1, 8, 6, 7)
+        torch.testing.assert_close(branches.fold()(feat), branches(feat), atol=1e-5, rtol=1e-5)

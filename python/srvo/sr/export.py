@@ -8,7 +8,9 @@ constructor arguments, input kind, scale) that :class:`srvo.sr.infer.SuperResolv
 
 On export the ONNX graph is run by onnxruntime on a frame and compared with torch: the export
 fails if the largest absolute difference reaches :data:`MAX_ABS_DIFF` (on the ``[0, 1]``
-scale).
+scale). A :class:`~srvo.sr.models.BlockNet` trained with re-parameterisable branches
+(``rep=True``) is folded first (:meth:`~srvo.sr.models.BlockNet.fused`) and the check compares
+the folded graph with the model as trained.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from numpy.typing import NDArray
 from torch.export import Dim
 
 from srvo.sr.baselines import bicubic_upsample
-from srvo.sr.models import SRModel
+from srvo.sr.models import BlockNet, SRModel
 
 __all__ = ["MAX_ABS_DIFF", "ExportReport", "export_onnx", "model_inputs", "probe_frame"]
 
@@ -117,6 +119,9 @@ def export_onnx(
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     model = model.eval().cpu()
+    reference = model  # the check below compares the export with the model as trained
+    if isinstance(model, BlockNet):
+        model = model.fused()  # re-parameterised branches folded: one conv each
     if model.input_kind == "hr":
         example = torch.zeros(1, 1, 96, 128)
         mult = 2 if model.arch == "paper_unshuffle" else 1
@@ -168,7 +173,7 @@ def export_onnx(
     for frame in check_frames:
         x = model_inputs(model, frame, hr_size)
         with torch.no_grad():
-            ref = model(torch.from_numpy(x)).numpy()
+            ref = reference(torch.from_numpy(x)).numpy()
         got = session.run(None, {"x": x})[0]
         if got.shape != ref.shape:
             tmp.unlink()

@@ -53,7 +53,9 @@ __all__ = [
     "ModelLoadError",
     "OnnxModel",
     "SuperResolver",
+    "check_output_size",
     "list_models",
+    "served_sizes",
     "shipped_model",
 ]
 
@@ -112,6 +114,51 @@ def _int8_name(name: str) -> str:
     return name.removesuffix(".onnx") + ".int8.onnx"
 
 
+def _shipped_scales(method: str) -> list[Fraction | None]:
+    """The scales ``method`` has a shipped file for (``None``: a scale-free model)."""
+    return [s for s, name in _SHIPPED.get(method, {}).items() if (WEIGHTS_DIR / name).is_file()]
+
+
+def served_sizes(method: str) -> str:
+    """The sizes a shipped learned ``method`` serves, in words (for errors and ``--list``).
+
+    >>> served_sizes("bicubic")
+    'any input size to any output size'
+    """
+    scales = _shipped_scales(method)
+    if method in CLASSICAL_METHODS or None in scales:
+        return "any input size to any output size"
+    parts = [
+        f"{_fraction_text(s)} with input sides multiples of {s.denominator}"
+        for s in scales
+        if s is not None
+    ]
+    return "only " + "; ".join(parts) if parts else "nothing (no shipped file)"
+
+
+def check_output_size(method: str, size: tuple[int, int]) -> None:
+    """Fails early when no shipped file of a fixed-scale ``method`` can produce ``size``.
+
+    An input ``w x h`` reaches ``size`` at scale ``num/den`` when its sides are multiples of
+    ``den`` and ``size = (w·num/den, h·num/den)``, i.e. when both output sides are multiples of
+    ``num``. Classical methods and scale-free models accept any size.
+
+    Raises:
+        ValueError: ``size`` is served by none of the method's shipped scales (the message
+            names the sizes it serves).
+    """
+    scales = _shipped_scales(method)
+    if method in CLASSICAL_METHODS or not scales or None in scales:
+        return
+    width, height = size
+    if any(s is not None and width % s.numerator == 0 == height % s.numerator for s in scales):
+        return
+    raise ValueError(
+        f"{method!r} cannot produce {width}x{height}: it serves {served_sizes(method)}. "
+        f"The classical methods ({', '.join(CLASSICAL_METHODS)}) and 'paper' take any size."
+    )
+
+
 def shipped_model(
     method: str,
     lr_size: tuple[int, int] | None,
@@ -139,7 +186,14 @@ def shipped_model(
     if lr_size is not None:
         scale = Fraction(size[0], lr_size[0])
         if Fraction(size[1], lr_size[1]) != scale:
-            raise ValueError(f"{lr_size} -> {size} scales the axes differently")
+            if None in table:
+                raise ValueError(f"{lr_size} -> {size} scales the axes differently")
+            scale = None  # served by no fixed-scale file: the error below names the sizes
+    if lr_size is not None and scale is None and None not in table:
+        raise ValueError(
+            f"no shipped {method!r} model for {lr_size[0]}x{lr_size[1]} -> {size[0]}x{size[1]}: "
+            f"it serves {served_sizes(method)}"
+        )
     specific = table.get(scale) if scale is not None else None
     if specific is not None and (WEIGHTS_DIR / specific).is_file():
         name = specific  # a model fine-tuned for this scale
@@ -148,11 +202,9 @@ def shipped_model(
     else:
         if lr_size is None:
             raise ValueError(f"{method!r} needs the input size to pick a model")
-        known = ", ".join(str(s) for s in table if s is not None)
         raise ValueError(
             f"no shipped {method!r} model for {lr_size[0]}x{lr_size[1]} -> "
-            f"{size[0]}x{size[1]} (it serves scales {known} only; LR sides must be multiples "
-            "of the denominator)"
+            f"{size[0]}x{size[1]}: it serves {served_sizes(method)}"
         )
     if precision in ("int8", "auto"):
         quantised = WEIGHTS_DIR / _int8_name(name)
@@ -216,10 +268,7 @@ def list_models() -> list[ModelEntry]:
             if tuned:
                 serves += f"; fine-tuned copy for {tuned}"
         else:
-            parts = [
-                f"{_fraction_text(s)} with input sides multiples of {s.denominator}" for s in scales
-            ]
-            serves = "only " + "; ".join(parts)
+            serves = served_sizes(method)
         rows.append(ModelEntry(method, "learned", serves, tuple(files)))
     rows.append(ModelEntry("onnx", "learned", "what the --model file's srvo.scale says"))
     return rows
@@ -436,6 +485,8 @@ class SuperResolver:
             self._load(self._model_path)  # fail early on a bad file
         elif method == "paper":
             self._load(shipped_model("paper", None, size, precision=self._file_precision))
+        else:
+            check_output_size(method, size)  # fail early, naming the sizes it serves
 
     @property
     def _file_precision(self) -> str:

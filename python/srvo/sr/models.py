@@ -19,6 +19,7 @@ network they give the 259,200 of ``sr.md``.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable
 from fractions import Fraction
@@ -37,6 +38,7 @@ __all__ = [
     "PaperNet",
     "PaperUnshuffle",
     "RationalBicubic",
+    "RepConv3",
     "SRModel",
     "build_model",
     "macs_per_output_pixel",
@@ -383,6 +385,42 @@ def _block_bicubic_weight(num: int, den: int) -> Tensor:
     return weight.reshape(num * num, den * den, 3, 3).float()
 
 
+class RepConv3(nn.Module):
+    """A 3×3 convolution trained with 1×1 and identity branches, folded for export (RepVGG).
+
+    ``y = conv3(x) + conv1(x) + x`` while training; :meth:`fold` returns the single 3×3
+    convolution that computes the same (exactly, up to float rounding): the 1×1 kernel and the
+    identity are added to the centre tap. No normalisation, so the fold needs no statistics.
+
+    Args:
+        features: Input and output channels.
+    """
+
+    def __init__(self, features: int) -> None:
+        super().__init__()
+        self.conv3 = _conv(features, features)
+        self.conv1 = nn.Conv2d(features, features, 1)
+        self.features = features
+
+    def forward(self, x: Tensor) -> Tensor:
+        """The three branches, summed."""
+        out: Tensor = self.conv3(x) + self.conv1(x) + x
+        return out
+
+    def fold(self) -> nn.Conv2d:
+        """The equivalent plain 3×3 convolution."""
+        conv = _conv(self.features, self.features)
+        with torch.no_grad():
+            weight = self.conv3.weight.detach().clone()
+            weight[:, :, 1, 1] += self.conv1.weight.detach()[:, :, 0, 0]
+            weight[:, :, 1, 1] += torch.eye(self.features, dtype=weight.dtype)
+            conv.weight.copy_(weight)
+            assert self.conv3.bias is not None and self.conv1.bias is not None
+            assert conv.bias is not None
+            conv.bias.copy_(self.conv3.bias.detach() + self.conv1.bias.detach())
+        return conv
+
+
 class BlockNet(SRModel):
     """Real-time model ``rt``: the whole network on the ``den × den`` block grid, no resize.
 
@@ -402,6 +440,8 @@ class BlockNet(SRModel):
         layers: 3×3 convolutions between the head and the output convolution.
         denoise: Put the switching median in front (and feed its mask).
         slope: Negative slope of the activations (0: ReLU; a leaky one cannot die).
+        rep: Train the body convolutions as :class:`RepConv3` (3×3 + 1×1 + identity);
+            :meth:`fused` folds them, so the exported graph is the same as without.
     """
 
     arch = "block"
@@ -414,6 +454,7 @@ class BlockNet(SRModel):
         layers: int = 3,
         denoise: bool = True,
         slope: float = 0.0,
+        rep: bool = False,
     ) -> None:
         frac = Fraction(str(scale)).limit_denominator(64)
         super().__init__(
@@ -422,7 +463,9 @@ class BlockNet(SRModel):
             layers=layers,
             denoise=denoise,
             slope=slope,
+            rep=rep,
         )
+        self.rep = rep
         self.slope = slope
         self.scale = frac
         self.num, self.den, self.denoise = frac.numerator, frac.denominator, denoise
@@ -430,7 +473,8 @@ class BlockNet(SRModel):
         self.head = nn.Conv2d(cin, features, 3)  # valid: the padding block is consumed here
         body: list[nn.Module] = []
         for _ in range(layers):
-            body += [_conv(features, features), nn.LeakyReLU(slope, inplace=True)]
+            conv = RepConv3(features) if rep else _conv(features, features)
+            body += [conv, nn.LeakyReLU(slope, inplace=True)]
         self.body = nn.Sequential(*body)
         self.up = _conv(features, self.num * self.num)
         self.skip_weight: Tensor
@@ -442,6 +486,17 @@ class BlockNet(SRModel):
     def output_size(self, h: int, w: int) -> tuple[int, int]:
         """The output ``(H, W)`` for an ``h × w`` input."""
         return h * self.num // self.den, w * self.num // self.den
+
+    def fused(self) -> BlockNet:
+        """An equal model (eval mode) with every :class:`RepConv3` folded to one convolution.
+
+        Its ``kwargs`` still say ``rep=True`` (how it was trained); the graph is a plain one.
+        """
+        out = copy.deepcopy(self).eval()
+        for i, module in enumerate(out.body):
+            if isinstance(module, RepConv3):
+                out.body[i] = module.fold()
+        return out
 
     def forward(self, x: Tensor) -> Tensor:
         """Super-resolves a low-resolution frame (sides multiples of ``den``) by ``num/den``."""
