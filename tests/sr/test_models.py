@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -159,3 +161,25 @@ def test_block_net_rep_branches_fold_to_one_conv(scale: str) -> None:
         assert isinstance(branches, RepConv3)
         feat = torch.rand(1, 8, 6, 7)
         torch.testing.assert_close(branches.fold()(feat), branches(feat), atol=1e-5, rtol=1e-5)
+
+
+def test_block_net_front_end_starts_as_the_plain_net_and_exports(tmp_path: Path) -> None:
+    from srvo.sr.export import export_onnx
+    from srvo.sr.models import BlockNet
+
+    torch.manual_seed(0)
+    plain = BlockNet(scale="11/3", features=8, layers=1, slope=0.1).eval()
+    torch.nn.init.normal_(plain.up.weight, std=0.05)
+    front = BlockNet(scale="11/3", features=8, layers=1, slope=0.1, front=4, front_layers=2)
+    missing, unexpected = front.load_state_dict(plain.state_dict(), strict=False)
+    assert not unexpected and {k.split(".")[0] for k in missing} == {"front", "front_head"}
+    front.eval()
+    x = torch.rand(1, 1, 36, 48)
+    with torch.no_grad():
+        torch.testing.assert_close(front(x), plain(x))  # the front's 1x1 conv starts at zero
+        assert front.front_head is not None
+        torch.nn.init.normal_(front.front_head.weight, std=0.05)
+        assert not torch.allclose(front(x), plain(x))  # and it is wired in
+    assert front.kwargs["front"] == 4 and "front" not in plain.kwargs
+    report = export_onnx(front, tmp_path / "front.onnx")
+    assert report.max_abs_diff < 1e-4

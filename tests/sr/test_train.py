@@ -78,6 +78,33 @@ def test_init_starts_from_weights(tiny_runs: dict, tmp_path: Path) -> None:
     assert load_checkpoint(tuned.last)["epoch"] == 0
 
 
+def test_init_may_add_zero_initialised_parts_but_not_drop_weights(
+    sr_data: Path, tmp_path: Path
+) -> None:
+    base = TrainConfig(
+        data=str(sr_data),
+        out=str(tmp_path / "plain"),
+        model="block",
+        model_kwargs={"features": 4, "layers": 1, "slope": 0.1},
+        lr_sizes=[(192, 144)],
+        patch=66,
+        epochs=1,
+        patches_per_frame=2,
+        batch_size=4,
+        val_frames=0,
+        progress=False,
+    )
+    plain = train(base)
+    with_front = replace(
+        base, out=str(tmp_path / "front"), model_kwargs={**base.model_kwargs, "front": 2}
+    )
+    tuned = train(with_front, init=plain.last)  # the front end starts at zero: allowed
+    state = load_checkpoint(tuned.last)["state_dict"]
+    assert "front_head.weight" in state
+    with pytest.raises(ValueError, match=r"weights the model does not have: .*front"):
+        train(replace(base, out=str(tmp_path / "back")), init=tuned.last)
+
+
 def test_resume_rejects_another_model(tiny_runs: dict, tmp_path: Path) -> None:
     config, _ = tiny_runs["paper"]
     _, lr_result = tiny_runs["lr"]

@@ -442,6 +442,12 @@ class BlockNet(SRModel):
         slope: Negative slope of the activations (0: ReLU; a leaky one cannot die).
         rep: Train the body convolutions as :class:`RepConv3` (3×3 + 1×1 + identity);
             :meth:`fused` folds them, so the exported graph is the same as without.
+        front: Channels of a pixel-level front end (0: none): ``front_layers`` 3×3
+            convolutions with leaky activations at the input resolution on [clean, mask],
+            pixel-unshuffled like the planes and added to the head through a 1×1 convolution
+            (zero at start, so a model without it is a valid initialisation), so the grid sees
+            per-pixel nonlinear features, not only the raw block.
+        front_layers: Convolutions in the front end.
     """
 
     arch = "block"
@@ -455,15 +461,18 @@ class BlockNet(SRModel):
         denoise: bool = True,
         slope: float = 0.0,
         rep: bool = False,
+        front: int = 0,
+        front_layers: int = 1,
     ) -> None:
         frac = Fraction(str(scale)).limit_denominator(64)
+        kwargs: dict[str, Any] = {"denoise": denoise, "slope": slope, "rep": rep}
+        if front:
+            kwargs.update(front=front, front_layers=front_layers)
         super().__init__(
             scale=f"{frac.numerator}/{frac.denominator}",
             features=features,
             layers=layers,
-            denoise=denoise,
-            slope=slope,
-            rep=rep,
+            **kwargs,
         )
         self.rep = rep
         self.slope = slope
@@ -471,6 +480,18 @@ class BlockNet(SRModel):
         self.num, self.den, self.denoise = frac.numerator, frac.denominator, denoise
         cin = self.den * self.den * (2 if denoise else 1)
         self.head = nn.Conv2d(cin, features, 3)  # valid: the padding block is consumed here
+        self.front: nn.Sequential | None = None
+        self.front_head: nn.Conv2d | None = None
+        if front:
+            stages: list[nn.Module] = []
+            for k in range(front_layers):
+                stages.append(_conv(2 if denoise else 1, front) if k == 0 else _conv(front, front))
+                stages.append(nn.LeakyReLU(slope, inplace=True))
+            self.front = nn.Sequential(*stages)
+            self.front_head = nn.Conv2d(self.den * self.den * front, features, 1)
+            nn.init.zeros_(self.front_head.weight)
+            if self.front_head.bias is not None:
+                nn.init.zeros_(self.front_head.bias)
         body: list[nn.Module] = []
         for _ in range(layers):
             conv = RepConv3(features) if rep else _conv(features, features)
@@ -509,7 +530,11 @@ class BlockNet(SRModel):
         padded = F.pad(planes, (d, d, d, d), mode="replicate")
         blocks = F.pixel_unshuffle(padded, d)  # (N, d²·c, h/d + 2, w/d + 2)
         skip = F.conv2d(blocks[:, : d * d], self.skip_weight)
-        feat = F.leaky_relu(self.head(blocks), self.slope)
+        head = self.head(blocks)
+        if self.front is not None and self.front_head is not None:
+            pixels = F.pixel_unshuffle(self.front(padded), d)[..., 1:-1, 1:-1]
+            head = head + self.front_head(pixels)
+        feat = F.leaky_relu(head, self.slope)
         out = skip + self.up(self.body(feat) + feat)
         return F.pixel_shuffle(out, self.num)
 

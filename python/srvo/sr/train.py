@@ -410,7 +410,13 @@ def _train(
         start = load_checkpoint(init)
         if start["arch"] != model.arch:
             raise ValueError(f"{init}: a {start['arch']!r} checkpoint, not {model.arch!r}")
-        model.load_state_dict(start["state_dict"])
+        # A model that adds zero-initialised parts (BlockNet's front end) may start from one
+        # without them; anything the checkpoint has that the model lacks is an error.
+        missing, unexpected = model.load_state_dict(start["state_dict"], strict=False)
+        if unexpected:
+            raise ValueError(f"{init}: weights the model does not have: {sorted(unexpected)}")
+        if missing:
+            logger.warning("%s has no weights for %s (left as initialised)", init, missing)
         logger.info("initialised from %s", init)
     if resume is not None:
         ckpt = load_checkpoint(resume)
