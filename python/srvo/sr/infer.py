@@ -186,9 +186,7 @@ def shipped_model(
     if lr_size is not None:
         scale = Fraction(size[0], lr_size[0])
         if Fraction(size[1], lr_size[1]) != scale:
-            if None in table:
-                raise ValueError(f"{lr_size} -> {size} scales the axes differently")
-            scale = None  # served by no fixed-scale file: the error below names the sizes
+            scale = None  # no per-scale file fits: the scale-free one, or an error naming sizes
     if lr_size is not None and scale is None and None not in table:
         raise ValueError(
             f"no shipped {method!r} model for {lr_size[0]}x{lr_size[1]} -> {size[0]}x{size[1]}: "
