@@ -86,7 +86,7 @@ def test_bad_methods() -> None:
 
 
 def test_shipped_weights() -> None:
-    assert set(LEARNED_METHODS) == {"paper", "fast"}
+    assert set(LEARNED_METHODS) == {"paper", "fast", "rt"}
     assert shipped_model("paper", None, (704, 528)).parent == WEIGHTS_DIR
     for lr_size in ((320, 240), (192, 144)):
         sr = SuperResolver("fast")
