@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -135,3 +137,49 @@ def test_block_net_removes_impulses_through_the_skip() -> None:
     with torch.no_grad():
         y = net(x)
     assert float((y - 0.5).abs().max()) < 1e-5  # the switching median cleaned both impulses
+
+
+@pytest.mark.parametrize("scale", ["11/5", "11/3"])
+def test_block_net_rep_branches_fold_to_one_conv(scale: str) -> None:
+    from srvo.sr.models import BlockNet, RepConv3
+
+    torch.manual_seed(0)
+    net = BlockNet(scale=scale, features=8, layers=2, slope=0.1, rep=True).eval()
+    for module in net.modules():  # random weights everywhere, the output conv included
+        if isinstance(module, torch.nn.Conv2d) and module is not net.head:
+            torch.nn.init.normal_(module.weight, std=0.1)
+            assert module.bias is not None
+            torch.nn.init.normal_(module.bias, std=0.1)
+    fused = net.fused()
+    assert sum(isinstance(m, RepConv3) for m in net.modules()) == 2
+    assert not any(isinstance(m, RepConv3) for m in fused.modules())
+    den = int(scale.split("/")[1])
+    x = torch.rand(1, 1, 8 * den, 10 * den)
+    with torch.no_grad():
+        torch.testing.assert_close(fused(x), net(x), atol=1e-5, rtol=1e-5)
+        branches = net.body[0]
+        assert isinstance(branches, RepConv3)
+        feat = torch.rand(1, 8, 6, 7)
+        torch.testing.assert_close(branches.fold()(feat), branches(feat), atol=1e-5, rtol=1e-5)
+
+
+def test_block_net_front_end_starts_as_the_plain_net_and_exports(tmp_path: Path) -> None:
+    from srvo.sr.export import export_onnx
+    from srvo.sr.models import BlockNet
+
+    torch.manual_seed(0)
+    plain = BlockNet(scale="11/3", features=8, layers=1, slope=0.1).eval()
+    torch.nn.init.normal_(plain.up.weight, std=0.05)
+    front = BlockNet(scale="11/3", features=8, layers=1, slope=0.1, front=4, front_layers=2)
+    missing, unexpected = front.load_state_dict(plain.state_dict(), strict=False)
+    assert not unexpected and {k.split(".")[0] for k in missing} == {"front", "front_head"}
+    front.eval()
+    x = torch.rand(1, 1, 36, 48)
+    with torch.no_grad():
+        torch.testing.assert_close(front(x), plain(x))  # the front's 1x1 conv starts at zero
+        assert front.front_head is not None
+        torch.nn.init.normal_(front.front_head.weight, std=0.05)
+        assert not torch.allclose(front(x), plain(x))  # and it is wired in
+    assert front.kwargs["front"] == 4 and "front" not in plain.kwargs
+    report = export_onnx(front, tmp_path / "front.onnx")
+    assert report.max_abs_diff < 1e-4

@@ -19,6 +19,7 @@ network they give the 259,200 of ``sr.md``.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable
 from fractions import Fraction
@@ -37,6 +38,7 @@ __all__ = [
     "PaperNet",
     "PaperUnshuffle",
     "RationalBicubic",
+    "RepConv3",
     "SRModel",
     "build_model",
     "macs_per_output_pixel",
@@ -383,6 +385,42 @@ def _block_bicubic_weight(num: int, den: int) -> Tensor:
     return weight.reshape(num * num, den * den, 3, 3).float()
 
 
+class RepConv3(nn.Module):
+    """A 3×3 convolution trained with 1×1 and identity branches, folded for export (RepVGG).
+
+    ``y = conv3(x) + conv1(x) + x`` while training; :meth:`fold` returns the single 3×3
+    convolution that computes the same (exactly, up to float rounding): the 1×1 kernel and the
+    identity are added to the centre tap. No normalisation, so the fold needs no statistics.
+
+    Args:
+        features: Input and output channels.
+    """
+
+    def __init__(self, features: int) -> None:
+        super().__init__()
+        self.conv3 = _conv(features, features)
+        self.conv1 = nn.Conv2d(features, features, 1)
+        self.features = features
+
+    def forward(self, x: Tensor) -> Tensor:
+        """The three branches, summed."""
+        out: Tensor = self.conv3(x) + self.conv1(x) + x
+        return out
+
+    def fold(self) -> nn.Conv2d:
+        """The equivalent plain 3×3 convolution."""
+        conv = _conv(self.features, self.features)
+        with torch.no_grad():
+            weight = self.conv3.weight.detach().clone()
+            weight[:, :, 1, 1] += self.conv1.weight.detach()[:, :, 0, 0]
+            weight[:, :, 1, 1] += torch.eye(self.features, dtype=weight.dtype)
+            conv.weight.copy_(weight)
+            assert self.conv3.bias is not None and self.conv1.bias is not None
+            assert conv.bias is not None
+            conv.bias.copy_(self.conv3.bias.detach() + self.conv1.bias.detach())
+        return conv
+
+
 class BlockNet(SRModel):
     """Real-time model ``rt``: the whole network on the ``den × den`` block grid, no resize.
 
@@ -402,6 +440,14 @@ class BlockNet(SRModel):
         layers: 3×3 convolutions between the head and the output convolution.
         denoise: Put the switching median in front (and feed its mask).
         slope: Negative slope of the activations (0: ReLU; a leaky one cannot die).
+        rep: Train the body convolutions as :class:`RepConv3` (3×3 + 1×1 + identity);
+            :meth:`fused` folds them, so the exported graph is the same as without.
+        front: Channels of a pixel-level front end (0: none): ``front_layers`` 3×3
+            convolutions with leaky activations at the input resolution on [clean, mask],
+            pixel-unshuffled like the planes and added to the head through a 1×1 convolution
+            (zero at start, so a model without it is a valid initialisation), so the grid sees
+            per-pixel nonlinear features, not only the raw block.
+        front_layers: Convolutions in the front end.
     """
 
     arch = "block"
@@ -414,23 +460,42 @@ class BlockNet(SRModel):
         layers: int = 3,
         denoise: bool = True,
         slope: float = 0.0,
+        rep: bool = False,
+        front: int = 0,
+        front_layers: int = 1,
     ) -> None:
         frac = Fraction(str(scale)).limit_denominator(64)
+        kwargs: dict[str, Any] = {"denoise": denoise, "slope": slope, "rep": rep}
+        if front:
+            kwargs.update(front=front, front_layers=front_layers)
         super().__init__(
             scale=f"{frac.numerator}/{frac.denominator}",
             features=features,
             layers=layers,
-            denoise=denoise,
-            slope=slope,
+            **kwargs,
         )
+        self.rep = rep
         self.slope = slope
         self.scale = frac
         self.num, self.den, self.denoise = frac.numerator, frac.denominator, denoise
         cin = self.den * self.den * (2 if denoise else 1)
         self.head = nn.Conv2d(cin, features, 3)  # valid: the padding block is consumed here
+        self.front: nn.Sequential | None = None
+        self.front_head: nn.Conv2d | None = None
+        if front:
+            stages: list[nn.Module] = []
+            for k in range(front_layers):
+                stages.append(_conv(2 if denoise else 1, front) if k == 0 else _conv(front, front))
+                stages.append(nn.LeakyReLU(slope, inplace=True))
+            self.front = nn.Sequential(*stages)
+            self.front_head = nn.Conv2d(self.den * self.den * front, features, 1)
+            nn.init.zeros_(self.front_head.weight)
+            if self.front_head.bias is not None:
+                nn.init.zeros_(self.front_head.bias)
         body: list[nn.Module] = []
         for _ in range(layers):
-            body += [_conv(features, features), nn.LeakyReLU(slope, inplace=True)]
+            conv = RepConv3(features) if rep else _conv(features, features)
+            body += [conv, nn.LeakyReLU(slope, inplace=True)]
         self.body = nn.Sequential(*body)
         self.up = _conv(features, self.num * self.num)
         self.skip_weight: Tensor
@@ -443,6 +508,17 @@ class BlockNet(SRModel):
         """The output ``(H, W)`` for an ``h × w`` input."""
         return h * self.num // self.den, w * self.num // self.den
 
+    def fused(self) -> BlockNet:
+        """An equal model (eval mode) with every :class:`RepConv3` folded to one convolution.
+
+        Its ``kwargs`` still say ``rep=True`` (how it was trained); the graph is a plain one.
+        """
+        out = copy.deepcopy(self).eval()
+        for i, module in enumerate(out.body):
+            if isinstance(module, RepConv3):
+                out.body[i] = module.fold()
+        return out
+
     def forward(self, x: Tensor) -> Tensor:
         """Super-resolves a low-resolution frame (sides multiples of ``den``) by ``num/den``."""
         d = self.den
@@ -454,7 +530,11 @@ class BlockNet(SRModel):
         padded = F.pad(planes, (d, d, d, d), mode="replicate")
         blocks = F.pixel_unshuffle(padded, d)  # (N, d²·c, h/d + 2, w/d + 2)
         skip = F.conv2d(blocks[:, : d * d], self.skip_weight)
-        feat = F.leaky_relu(self.head(blocks), self.slope)
+        head = self.head(blocks)
+        if self.front is not None and self.front_head is not None:
+            pixels = F.pixel_unshuffle(self.front(padded), d)[..., 1:-1, 1:-1]
+            head = head + self.front_head(pixels)
+        feat = F.leaky_relu(head, self.slope)
         out = skip + self.up(self.body(feat) + feat)
         return F.pixel_shuffle(out, self.num)
 
