@@ -87,6 +87,33 @@ def check_output(
     return target
 
 
+def check_output_file(path: str | Path, *, inputs: Iterable[str | Path] = ()) -> Path:
+    """Checks, before any work, that the file ``path`` can be written; returns it resolved.
+
+    A long run that fails at its last step (a missing folder) loses its work, so commands
+    check every output file first.
+
+    Raises:
+        UnsafeOutputError: ``path`` is a folder; its folder does not exist or is a file; or it
+            is an existing file of an input folder (writing it would replace input data).
+    """
+    target = _resolved(path)
+    if target.is_dir():
+        raise UnsafeOutputError(f"output {path} is a folder; give a file name")
+    parent = target.parent
+    if not parent.is_dir():
+        what = "is a file, not a folder" if parent.exists() else "does not exist"
+        raise UnsafeOutputError(f"cannot write {path}: the folder {parent} {what}")
+    for item in inputs:
+        source = _resolved(item)
+        if target.exists() and (target == source or source in target.parents):
+            raise UnsafeOutputError(
+                f"output {path} is a file of the input {item}; writing it would replace input "
+                "data, choose another path"
+            )
+    return target
+
+
 def mark_output(folder: str | Path, kind: str) -> None:
     """Writes srvo's marker file into ``folder`` (what made it, for :func:`check_output`)."""
     from srvo import __version__

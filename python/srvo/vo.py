@@ -329,7 +329,12 @@ def add_vo_subcommand(sub: Any) -> None:
 
 def _run_vo(args: Any) -> int:
     from srvo.eval import segments_path, write_segments, write_tum
+    from srvo.outputs import check_output_file
 
+    outputs = [args.out, segments_path(args.out)]
+    outputs += [p for p in (args.keyframes_out, args.points_out, args.vignette_out) if p]
+    for path in outputs:  # before the run: a missing folder must not cost the whole run
+        check_output_file(path, inputs=[args.sequence])
     run = run_odometry(
         args.sequence,
         preset=args.preset,

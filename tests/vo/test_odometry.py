@@ -215,6 +215,27 @@ def test_srvo_vo_rejects_bad_options(room: Path, tmp_path: Path) -> None:
     assert main(["vo", str(tmp_path / "missing"), "--out", str(tmp_path / "t.txt")]) == 1
 
 
+def test_srvo_vo_checks_its_outputs_before_running(
+    room: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A folder that does not exist: a clear error, and no run first (it would be lost).
+    missing = tmp_path / "no_such_folder" / "t.txt"
+    assert main(["vo", str(room), "--out", str(missing)]) == 1
+    err = capsys.readouterr().err
+    assert "does not exist" in err and "no_such_folder" in err
+    kf_missing = tmp_path / "gone" / "kf.txt"
+    args = ["vo", str(room), "--out", str(tmp_path / "t.txt"), "--keyframes-out", str(kf_missing)]
+    assert main(args) == 1
+    assert "does not exist" in capsys.readouterr().err
+    assert not (tmp_path / "t.txt").exists()
+    # An existing file of the input folder is never replaced.
+    times = room / "times.txt"
+    before = times.read_bytes()
+    assert main(["vo", str(room), "--out", str(times)]) == 1
+    assert "input" in capsys.readouterr().err
+    assert times.read_bytes() == before
+
+
 def test_no_photometric_ignores_the_calibration_files(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
