@@ -112,6 +112,7 @@ def run_odometry(
     progress: bool = False,
     photometric: bool = True,
     online_vignette: bool = False,
+    impulse_threshold: float | None = None,
 ) -> VoRun:
     """Runs the odometry over a sequence folder (TUM monoVO layout).
 
@@ -126,6 +127,9 @@ def run_odometry(
         online_vignette: When no ``vignette.png`` is applied, estimate the vignetting from
             the tracked points (:class:`srvo.vignetting.OnlineVignette`) and correct the
             frames once it has converged; ``summary["vignette"]`` reports it.
+        impulse_threshold: The engine's impulse filter (0–255 units; a pixel beyond all
+            eight neighbours by more is replaced by its 3×3 median; 0 turns it off; ``None``
+            keeps the engine's default, 40).
 
     Returns:
         The :class:`VoRun`; ``summary`` holds frames tracked, keyframes, lost frames, the
@@ -151,7 +155,10 @@ def run_odometry(
         if n < 2:
             raise ValueError(f"{sequence}: {n} frame(s); monocular odometry needs at least 2")
         camera = seq.rectifier.output
-        odometry = Odometry(camera, preset)
+        config: Any = preset
+        if impulse_threshold is not None:
+            config = {"preset": preset, "impulse_threshold": float(impulse_threshold)}
+        odometry = Odometry(camera, config)
         stamps = seq.timestamps_secs
         exposures = seq.exposures_ms
         calibrated_vignette = photometric and seq.photometric.vignette is not None
@@ -321,6 +328,14 @@ def add_vo_subcommand(sub: Any) -> None:
         default=None,
         help="write the online estimate as a vignette.png-style 16-bit PNG",
     )
+    p.add_argument(
+        "--impulse-threshold",
+        type=float,
+        default=None,
+        metavar="T",
+        help="impulse filter: a pixel more than T (0-255 units) beyond all eight neighbours "
+        "is replaced by its 3x3 median (default 40; 0 turns it off)",
+    )
     p.add_argument("--keyframes-out", type=Path, default=None, help="keyframe poses (TUM)")
     p.add_argument("--points-out", type=Path, default=None, help="map points (PLY)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -342,6 +357,7 @@ def _run_vo(args: Any) -> int:
         progress=not args.json and sys.stderr.isatty(),
         photometric=not args.no_photometric,
         online_vignette=args.online_vignette or args.vignette_out is not None,
+        impulse_threshold=args.impulse_threshold,
     )
     if args.vignette_out is not None and run.vignette is None:
         raise ValueError(  # before any output is written

@@ -262,3 +262,27 @@ def test_no_photometric_ignores_the_calibration_files(
     np.testing.assert_allclose(
         [float(v) for v in rows[-1].split()[1:4]], raw.trajectory.positions[-1], atol=1e-8
     )
+
+
+def test_salt_and_pepper_impulses_are_filtered_before_tracking(room: Path) -> None:
+    # 2 % of the pixels set to 0 or 255 in every frame (five times the paper's density). The
+    # engine's switching median replaces them before anything sees the frame, and the run
+    # stays within the clean test's bound; with the filter off (impulse_threshold 0) the same
+    # frames gave 8.5 % of the path (2026-12-21).
+    seq = Sequence(room)
+    rng = np.random.default_rng(3)
+    odo = Odometry(_camera(seq))
+    for i in range(FRAMES):
+        image = seq.rectified(i)
+        hit = rng.random(image.shape) < 0.02
+        image[hit] = np.where(rng.random(int(hit.sum())) < 0.5, 0.0, 255.0)
+        r = odo.track(image, float(seq.timestamps_secs[i]), float(seq.exposures_ms[i]))
+        assert r.status in ("initializing", "tracking"), (i, r.status, r.loss_reason)
+    _, t, poses = odo.trajectory()
+    from srvo.vo import ate_summary, trajectory_from_matrices
+
+    assert len(t) == FRAMES
+    summary = ate_summary(seq.groundtruth, trajectory_from_matrices(t, poses), np.zeros(FRAMES))
+    assert summary["ate_percent_of_length"] < 0.3, summary
+    with pytest.raises(ValueError, match="impulse_threshold"):
+        Odometry(_camera(seq), {"impulse_threshold": -1.0})

@@ -22,6 +22,7 @@ pub mod error;
 pub mod frame;
 pub mod geometry;
 pub mod image;
+pub mod impulse;
 pub mod init;
 pub mod keyframe;
 pub mod limits;

@@ -98,6 +98,10 @@ pub struct OdometryConfig {
     pub recovery_frames: usize,
     /// Recovery: how many of the newest keyframes a lost frame is re-tracked against (2).
     pub recovery_keyframes: usize,
+    /// Ingestion: a pixel more than this above all eight neighbours, or below all of them, is
+    /// an impulse and replaced by its 3×3 median before anything else sees the frame (40, in
+    /// 0–255 units; 0 turns the filter off; see [`crate::impulse`]).
+    pub impulse_threshold: f32,
 }
 
 impl Default for OdometryConfig {
@@ -148,6 +152,7 @@ impl OdometryConfig {
             min_inlier_fraction: 0.3,
             recovery_frames: 30,
             recovery_keyframes: 2,
+            impulse_threshold: 40.0,
         }
     }
 
@@ -242,6 +247,9 @@ impl OdometryConfig {
         }
         if !(0.0..=1.0).contains(&self.min_inlier_fraction) {
             return bad("min_inlier_fraction must be in [0, 1]");
+        }
+        if !(self.impulse_threshold.is_finite() && self.impulse_threshold >= 0.0) {
+            return bad("impulse_threshold must be finite and non-negative (0: off)");
         }
         if self.recovery_keyframes == 0 {
             return bad("recovery_keyframes must be positive");

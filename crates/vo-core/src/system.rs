@@ -146,6 +146,8 @@ pub struct System {
     /// A pyramid no longer in use (a frame that did not become a keyframe, or a marginalised
     /// keyframe), refilled for the next frame instead of allocating one.
     spare_pyramid: Option<Pyramid>,
+    /// The incoming frame with its impulses suppressed ([`crate::impulse`]), reused per frame.
+    despiked: Vec<f32>,
     scratch: Reduced,
     /// The current trajectory segment.
     segment: usize,
@@ -208,6 +210,7 @@ impl System {
             init_first_time: (0.0, 1.0),
             backlog: InitBacklog::new(INIT_BACKLOG_FRAMES),
             spare_pyramid: None,
+            despiked: Vec::new(),
             scratch: Reduced::default(),
             segment: 0,
             segment_origin: Isometry3::identity(),
@@ -303,6 +306,30 @@ impl System {
             Some(_) => {}
         }
         let exposure = exposure_ms.map_or(1.0, |e| e / 1000.0);
+        // Impulses go before anything sees the frame (the backlog included, so that a
+        // re-run initialisation reads the same pixels). Taken out of `self` for the borrow.
+        let mut despiked = std::mem::take(&mut self.despiked);
+        crate::impulse::suppress_impulses(
+            image,
+            self.camera.width,
+            self.camera.height,
+            self.config.impulse_threshold,
+            &mut despiked,
+        );
+        let result = self.track_despiked(&despiked, (timestamp, exposure));
+        self.despiked = despiked;
+        let mut result = result?;
+        result.milliseconds = start.elapsed().as_secs_f64() * 1e3;
+        result.active_points = self.active.len();
+        Ok(result)
+    }
+
+    /// [`System::track`] after ingestion: `image` is the frame with its impulses suppressed.
+    fn track_despiked(
+        &mut self,
+        image: &[f32],
+        (timestamp, exposure): (f64, f64),
+    ) -> Result<FrameResult> {
         let pyramid = match self.spare_pyramid.take() {
             Some(mut p) => {
                 p.refill_f32(&self.camera, image)?;
@@ -311,7 +338,7 @@ impl System {
             None => Pyramid::from_f32(&self.camera, image)?,
         };
         let index = self.index_offset + self.frames.len();
-        let mut result = if self.initialized {
+        let result = if self.initialized {
             self.track_initialized(pyramid, index, timestamp, exposure)
         } else {
             self.backlog.push(index, exposure, image);
@@ -323,8 +350,6 @@ impl System {
             }
             r
         };
-        result.milliseconds = start.elapsed().as_secs_f64() * 1e3;
-        result.active_points = self.active.len();
         Ok(result)
     }
 

@@ -1,0 +1,216 @@
+//! Suppression of isolated impulses (salt-and-pepper pixels) before a frame enters the odometry.
+//!
+//! Why: a cheap sensor's hot and dead pixels and transmission impulses are single pixels far
+//! above or below all eight of their neighbours. The central differences at their four
+//! neighbours are large, so the pixel selector picks those neighbours, and their 8-pixel
+//! patterns hold a value the next frame does not repeat: such candidates never converge. At
+//! 0.4 % density (about 1500 impulses in a 704×528 frame) they crowd real texture out of the
+//! selection until the map starves under fast motion. A switching median — only the flagged
+//! pixels replaced, by their 3×3 median — removes them and leaves every other pixel untouched:
+//! an edge pixel lies between its two sides, a one-pixel line has two neighbours along it, and
+//! a saturated area has saturated neighbours, so none of them is flagged.
+//!
+//! A pixel is flagged when it exceeds the largest of its eight neighbours, or falls below the
+//! smallest, by more than a threshold (0–255 units). The outermost rows and columns are left
+//! as they are (they have no full neighbourhood, and lie outside every pattern's margin).
+
+/// Replaces the isolated impulses of `src` (row-major `width × height`) by their 3×3 median,
+/// writing the result to `dst` (resized to fit; every other pixel copied unchanged).
+///
+/// Returns how many pixels were replaced. A `threshold` that is not positive and finite
+/// disables the filter (a plain copy). A `src` of the wrong length is copied unchanged (the
+/// caller's size check reports it); non-finite values are never flagged and never replace.
+pub fn suppress_impulses(
+    src: &[f32],
+    width: usize,
+    height: usize,
+    threshold: f32,
+    dst: &mut Vec<f32>,
+) -> usize {
+    dst.clear();
+    dst.extend_from_slice(src);
+    if !(threshold.is_finite() && threshold > 0.0)
+        || width < 3
+        || height < 3
+        || src.len() != width * height
+    {
+        return 0;
+    }
+    let mut replaced = 0;
+    for y in 1..height - 1 {
+        let above = &src[(y - 1) * width..y * width];
+        let row = &src[y * width..(y + 1) * width];
+        let below = &src[(y + 1) * width..(y + 2) * width];
+        // Columns in chunks with their flags on the stack: no allocation per frame.
+        let mut x0 = 1;
+        while x0 < width - 1 {
+            let x1 = (x0 + CHUNK).min(width - 1);
+            let mut flags = [0u8; CHUNK];
+            flag_span(above, row, below, x0, x1, threshold, &mut flags);
+            for (k, _) in flags[..x1 - x0].iter().enumerate().filter(|(_, &f)| f != 0) {
+                let x = x0 + k;
+                let mut window = [
+                    above[x - 1],
+                    above[x],
+                    above[x + 1],
+                    row[x - 1],
+                    row[x],
+                    row[x + 1],
+                    below[x - 1],
+                    below[x],
+                    below[x + 1],
+                ];
+                window.sort_unstable_by(f32::total_cmp);
+                dst[y * width + x] = window[4];
+                replaced += 1;
+            }
+            x0 = x1;
+        }
+    }
+    replaced
+}
+
+/// Columns flagged per pass of [`flag_span`].
+const CHUNK: usize = 64;
+
+/// `flags[x - x0] = 1` where `row[x]` (`x0 <= x < x1`, interior columns) is an impulse.
+/// Branch-free, so that it vectorises: the scan costs about as much as a copy.
+fn flag_span(
+    above: &[f32],
+    row: &[f32],
+    below: &[f32],
+    x0: usize,
+    x1: usize,
+    threshold: f32,
+    flags: &mut [u8; CHUNK],
+) {
+    let max = |a: f32, b: f32| if a > b { a } else { b };
+    let min = |a: f32, b: f32| if a < b { a } else { b };
+    for (f, x) in flags.iter_mut().zip(x0..x1) {
+        let (a0, a1, a2) = (above[x - 1], above[x], above[x + 1]);
+        let (b0, b2) = (row[x - 1], row[x + 1]);
+        let (c0, c1, c2) = (below[x - 1], below[x], below[x + 1]);
+        let hi = max(max(max(a0, a1), max(a2, b0)), max(max(b2, c0), max(c1, c2)));
+        let lo = min(min(min(a0, a1), min(a2, b0)), min(min(b2, c0), min(c1, c2)));
+        let v = row[x];
+        *f = u8::from(v - hi > threshold) | u8::from(lo - v > threshold);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A smooth ramp with texture: no pixel is an isolated extreme.
+    fn ramp(w: usize, h: usize) -> Vec<f32> {
+        (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as f32, (i / w) as f32);
+                60.0 + 0.8 * x + 0.5 * y + 20.0 * (0.3 * x).sin() * (0.2 * y).cos()
+            })
+            .collect()
+    }
+
+    /// The slow reference: every interior pixel compared with its neighbours one by one.
+    fn reference(src: &[f32], w: usize, h: usize, t: f32) -> (Vec<f32>, usize) {
+        let mut out = src.to_vec();
+        let mut n = 0;
+        for y in 1..h - 1 {
+            for x in 1..w - 1 {
+                let v = src[y * w + x];
+                let mut neigh = Vec::new();
+                for dy in -1i64..=1 {
+                    for dx in -1i64..=1 {
+                        if dx != 0 || dy != 0 {
+                            let (xx, yy) = ((x as i64 + dx) as usize, (y as i64 + dy) as usize);
+                            neigh.push(src[yy * w + xx]);
+                        }
+                    }
+                }
+                let hi = neigh.iter().copied().fold(f32::MIN, f32::max);
+                let lo = neigh.iter().copied().fold(f32::MAX, f32::min);
+                if v - hi > t || lo - v > t {
+                    let mut all = neigh.clone();
+                    all.push(v);
+                    all.sort_by(f32::total_cmp);
+                    out[y * w + x] = all[4];
+                    n += 1;
+                }
+            }
+        }
+        (out, n)
+    }
+
+    #[test]
+    fn removes_salt_and_pepper_and_matches_the_reference() {
+        let (w, h) = (37, 23);
+        let mut img = ramp(w, h);
+        let clean = img.clone();
+        // Impulses at scattered interior pixels (two of them adjacent), and on the border.
+        let spots = [
+            (5, 5, 255.0),
+            (20, 9, 0.0),
+            (30, 17, 255.0),
+            (11, 14, 0.0),
+            (12, 14, 0.0),
+        ];
+        for &(x, y, v) in &spots {
+            img[y * w + x] = v;
+        }
+        img[3] = 255.0; // row 0: left alone
+        let mut out = Vec::new();
+        let n = suppress_impulses(&img, w, h, 40.0, &mut out);
+        let (want, want_n) = reference(&img, w, h, 40.0);
+        assert_eq!(out, want);
+        assert_eq!(n, want_n);
+        // The three isolated ones go (to within the ramp's local spread), the adjacent pair
+        // shields itself (each has the other as a neighbour), the border one stays.
+        assert_eq!(n, 3);
+        for &(x, y, _) in &spots[..3] {
+            assert!((out[y * w + x] - clean[y * w + x]).abs() < 25.0);
+        }
+        assert_eq!(out[3], 255.0);
+        let untouched = (0..w * h).filter(|&i| out[i] == img[i]).count();
+        assert_eq!(untouched, w * h - 3);
+    }
+
+    #[test]
+    fn leaves_edges_lines_and_saturation_alone() {
+        let (w, h) = (24, 16);
+        let mut img = vec![80.0f32; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                if x >= 12 {
+                    img[y * w + x] = 220.0; // a step edge
+                }
+                if y == 8 {
+                    img[y * w + x] = 255.0; // a one-pixel saturated line
+                }
+            }
+        }
+        for y in 2..6 {
+            for x in 2..6 {
+                img[y * w + x] = 255.0; // a saturated blob
+            }
+        }
+        let mut out = Vec::new();
+        assert_eq!(suppress_impulses(&img, w, h, 40.0, &mut out), 0);
+        assert_eq!(out, img);
+    }
+
+    #[test]
+    fn disabled_or_malformed_is_a_plain_copy() {
+        let img = vec![0.0, 0.0, 0.0, 0.0, 255.0, 0.0, 0.0, 0.0, 0.0];
+        let mut out = Vec::new();
+        assert_eq!(suppress_impulses(&img, 3, 3, 0.0, &mut out), 0);
+        assert_eq!(out, img);
+        assert_eq!(suppress_impulses(&img, 3, 3, f32::NAN, &mut out), 0);
+        assert_eq!(suppress_impulses(&img, 4, 3, 40.0, &mut out), 0);
+        assert_eq!(out, img);
+        assert_eq!(suppress_impulses(&img, 3, 3, 40.0, &mut out), 1);
+        assert_eq!(out[4], 0.0);
+        let mut nan = img.clone();
+        nan[4] = f32::NAN;
+        assert_eq!(suppress_impulses(&nan, 3, 3, 40.0, &mut out), 0);
+    }
+}
