@@ -9,8 +9,15 @@ use crate::error::{Result, VoError};
 pub const MAX_PYRAMID_LEVELS: usize = 6;
 /// Fewest pyramid levels the tracker accepts (DSO "will probably segfault" below this).
 pub const MIN_PYRAMID_LEVELS: usize = 3;
-/// A level is halved again only while it has more pixels than this (DSO's level-count rule).
-pub const MIN_PIXELS_TO_HALVE: usize = 5000;
+/// A level is halved again only while it has more pixels than this.
+///
+/// DSO's rule has 5000, which stops 320×240 and 640×480 at an 80×60 coarsest level (three
+/// and four levels) but halves 704×528 down to 44×33. At the `hard` suite's speed (about
+/// 1 m/s, twice the usual rotation) the 80×60 level's basin was too small: the hard room at
+/// 320×240 lost its map within 70 frames (10 % of the path) even on clean frames, while
+/// 704×528 and 192×144 (48×36) kept to millimetres. With 2400, 80×60 halves to 40×30 and the
+/// clean 320×240 run kept 0.02 % (2026-12-21, `bench/results/vo_hard.md`).
+pub const MIN_PIXELS_TO_HALVE: usize = 2400;
 
 /// Parameters of gradient-threshold pixel selection (DSO `PixelSelector2`).
 #[derive(Debug, Clone, Copy, PartialEq)]

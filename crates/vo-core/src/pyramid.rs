@@ -6,9 +6,10 @@
 //!
 //! - Level `l + 1` is the 2×2 box average of level `l`.
 //! - Gradients are central differences `0.5 (I[x+1] − I[x−1])`, one-sided (halved) on the border.
-//! - The number of levels follows DSO: keep halving while width and height are both even and the
-//!   level has more than [`MIN_PIXELS_TO_HALVE`] pixels, up to [`MAX_PYRAMID_LEVELS`]; sizes that
-//!   give fewer than [`MIN_PYRAMID_LEVELS`] are rejected. 640×480 gives 4 levels (coarsest 80×60).
+//! - The number of levels follows DSO's rule with a lower floor: keep halving while width and
+//!   height are both even and the level has more than [`MIN_PIXELS_TO_HALVE`] pixels (DSO: 5000),
+//!   up to [`MAX_PYRAMID_LEVELS`]; sizes that
+//!   give fewer than [`MIN_PYRAMID_LEVELS`] are rejected. 640×480 gives 5 levels (coarsest 40×30).
 //! - Intensities are in 0–255 units.
 
 use crate::camera::Pinhole;
@@ -24,7 +25,8 @@ pub const GRAD_Y: usize = 2;
 /// Index of the squared gradient magnitude in a pixel.
 pub const GRAD_SQUARED: usize = 3;
 
-/// Number of pyramid levels DSO's rule gives for a `width × height` image.
+/// Number of pyramid levels for a `width × height` image (DSO's rule with the
+/// [`MIN_PIXELS_TO_HALVE`] floor).
 #[must_use]
 pub fn pyramid_level_count(width: usize, height: usize) -> usize {
     let (mut w, mut h, mut levels) = (width, height, 1);
@@ -465,12 +467,15 @@ mod tests {
     }
 
     #[test]
-    fn level_count_follows_dso() {
-        assert_eq!(pyramid_level_count(640, 480), 4);
+    fn level_count_follows_dso_with_the_lower_floor() {
+        assert_eq!(pyramid_level_count(640, 480), 5); // ... 80×60 → 40×30 (DSO: 4)
+        assert_eq!(pyramid_level_count(320, 240), 4); // ... 80×60 → 40×30 (DSO: 3)
+        assert_eq!(pyramid_level_count(704, 528), 5); // ... 88×66 → 44×33, odd: stop
+        assert_eq!(pyramid_level_count(192, 144), 3); // 48×36 has fewer than 2400 pixels
         assert_eq!(pyramid_level_count(1280, 1024), 6);
         assert_eq!(pyramid_level_count(424, 320), 4);
         assert_eq!(pyramid_level_count(641, 480), 1);
-        assert_eq!(pyramid_level_count(100, 50), 1);
+        assert_eq!(pyramid_level_count(100, 50), 2);
     }
 
     #[test]
@@ -574,7 +579,7 @@ mod tests {
             .map(|i| (i % w) as f32 * 0.25 + (i / w) as f32 * 0.1)
             .collect();
         let p = Pyramid::from_f32(&camera(w, h), &img).unwrap();
-        assert_eq!(p.num_levels(), 4);
+        assert_eq!(p.num_levels(), 5);
         let l2 = p.level(2).unwrap();
         assert_eq!((l2.width(), l2.height()), (160, 120));
         let px = l2.pixels()[10 * 160 + 10];
@@ -595,7 +600,7 @@ mod tests {
         let small = camera(100, 50);
         assert!(matches!(
             Pyramid::from_u8(&small, &vec![0; 5000]),
-            Err(VoError::TooFewPyramidLevels { levels: 1, .. })
+            Err(VoError::TooFewPyramidLevels { levels: 2, .. })
         ));
         assert!(matches!(
             Pyramid::from_u8(&camera(640, 480), &[0; 10]),

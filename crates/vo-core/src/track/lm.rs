@@ -689,7 +689,7 @@ mod tests {
             "dt {dt} dr {dr} {r:?}"
         );
         assert!(r.flow.rotation_translation_px > 1.0);
-        assert_eq!(r.rmse_per_level.len(), 4);
+        assert_eq!(r.rmse_per_level.len(), 5);
     }
 
     #[test]
