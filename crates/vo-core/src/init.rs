@@ -4,8 +4,9 @@
 //! Every level is a two-keyframe photometric bundle adjustment ([`crate::window`]) with the
 //! first frame held by a strong prior. Until there is parallax a regulariser pulls every
 //! inverse depth toward 1 and the translation toward 0 (DSO's `α_W`), so the rotation explains
-//! the flow first; once the translation exceeds [`OdometryConfig::init_snap_translation`] mean
-//! depths the regulariser is released ("snap"). After
+//! the flow first; once the regularised state has moved far enough
+//! ([`OdometryConfig::init_snap_threshold`], DSO's snap energy) the regulariser is released
+//! ("snap"). After
 //! [`OdometryConfig::init_frames_after_snap`] more frames the solution is checked (RMSE,
 //! fraction of well-constrained points, parallax) and handed to the window, or rejected so
 //! that the caller retries from a later frame: a bad start never freezes a wrong scale.
@@ -199,6 +200,20 @@ impl Initializer {
         pts.iter().map(|p| p.idepth).sum::<f64>() / n
     }
 
+    /// `sqrt(|t|² + mean (d − 1)²)`: how far the regulariser is being pulled, translation in
+    /// mean depths (DSO's snap energy per point, `α_W` divided out).
+    fn regularised_motion(&self) -> f64 {
+        let pts = &self.levels[0];
+        let t = self.state.cam_from_world.translation.vector.norm() * self.mean_idepth();
+        if pts.is_empty() {
+            return t;
+        }
+        #[allow(clippy::cast_precision_loss)]
+        let n = pts.len() as f64;
+        let spread = pts.iter().map(|p| (p.idepth - 1.0).powi(2)).sum::<f64>() / n;
+        (t * t + spread).sqrt()
+    }
+
     /// Sets every point's inverse-depth prior to `0.2 d + 0.8 · median of its neighbours`
     /// (DSO's `iR`), weight [`COUPLING_WEIGHT`].
     fn couple_to_neighbours(&mut self) {
@@ -339,10 +354,8 @@ impl Initializer {
         self.frames += 1;
         let rmse = self.solve(frame, exposure, config);
         self.last_rmse = rmse;
-        let mean = self.mean_idepth();
-        let t = self.state.cam_from_world.translation.vector.norm() * mean;
         if !self.snapped {
-            if t > config.init_snap_translation {
+            if self.regularised_motion() > config.init_snap_threshold {
                 self.snapped = true;
                 self.couple_to_neighbours();
             } else if self.frames >= config.init_max_frames {

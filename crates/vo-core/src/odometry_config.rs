@@ -75,8 +75,15 @@ pub struct OdometryConfig {
     /// Initialisation: weight of the regulariser pulling point inverse depths toward 1 and the
     /// translation toward 0 before the snap.
     pub init_regularizer: f64,
-    /// Initialisation: translation (in units of the mean depth) at which the regulariser is
-    /// released ("snap").
+    /// Initialisation: the regulariser is released ("snap") once the regularised state has
+    /// moved `sqrt(|t|² + mean (d − 1)²) > this` (translation in mean depths, inverse depths
+    /// `d` pulled toward 1): DSO's `α_W (Σ(d−1)² + N|t|²) > α_K N`, i.e. `sqrt(α_K / α_W)` =
+    /// 2.5 / 150. A translation-only test (`|t|` > 0.02) never fired on the hard suite's open
+    /// scene (8 m deep, turning): the regulariser held `|t|` under 0.018 while the RMSE grew
+    /// to 12, and the first 60 frames were lost to a failed try.
+    pub init_snap_threshold: f64,
+    /// Initialisation: the translation (in mean depths) a try must have reached when it is
+    /// checked, [`OdometryConfig::init_frames_after_snap`] frames after the snap (0.02).
     pub init_snap_translation: f64,
     /// Initialisation: frames tracked after the snap before the hand-over to the window (5).
     pub init_frames_after_snap: usize,
@@ -144,6 +151,7 @@ impl OdometryConfig {
             keyframe_rmse_factor: 2.0,
             max_frames_between_keyframes: 0,
             init_regularizer: 150.0 * 150.0,
+            init_snap_threshold: 2.5 / 150.0,
             init_snap_translation: 0.02,
             init_frames_after_snap: 5,
             init_max_frames: 60,
@@ -219,6 +227,7 @@ impl OdometryConfig {
             f64::from(self.trace_slack_interval),
             self.keyframe_weight,
             self.keyframe_rmse_factor,
+            self.init_snap_threshold,
             self.init_snap_translation,
             self.init_max_rmse,
             self.lost_rmse_factor,
