@@ -94,9 +94,10 @@ pub struct OdometryConfig {
     pub init_max_rmse: f64,
     /// Tracking: a frame is lost when its RMSE exceeds this multiple of the last good frame's.
     pub lost_rmse_factor: f64,
-    /// Tracking: ... or when fewer than this fraction of the reference points end as inliers
-    /// (inside the frame, residual within the tracker's nominal cutoff) (0.3; see
-    /// [`crate::track::loss`]).
+    /// Tracking: ... or when fewer than this fraction of the residuals inside the frame end as
+    /// inliers (within the tracker's nominal cutoff) (0.5; see [`crate::track::loss`]). Good
+    /// frames have nearly all: 0.995 at the 5th percentile on the hard suite's 320×240 `mild`
+    /// room; a black frame none.
     pub min_inlier_fraction: f64,
     /// Recovery: lost frames re-tracked against the recent keyframes before the map is given
     /// up and a new trajectory segment initialised (30, a second at 30 Hz: a 320×240 render
@@ -157,7 +158,7 @@ impl OdometryConfig {
             init_max_frames: 60,
             init_max_rmse: 12.0,
             lost_rmse_factor: 3.0,
-            min_inlier_fraction: 0.3,
+            min_inlier_fraction: 0.5,
             recovery_frames: 30,
             recovery_keyframes: 2,
             impulse_threshold: 40.0,

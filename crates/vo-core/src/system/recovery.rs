@@ -4,7 +4,8 @@
 //! that could not be tracked. So each of the [`OdometryConfig::recovery_keyframes`] newest
 //! keyframes (newest first) is tried with DSO's hypotheses built around the last good pose
 //! and its per-frame motion spread over the whole gap (constant velocity, double, half, no
-//! motion, the keyframe itself, and the 26 small rotations). The first result that passes the
+//! motion, the keyframe itself, and the 26 small rotations), then the gap scaled by 0.7–1.3
+//! ([`crate::track::gap_hypotheses`]). The first result that passes the
 //! lost test of [`crate::track::loss`] is taken in as a tracked frame; a recovery against an
 //! older keyframe also becomes a keyframe, so the next frame tracks against what it sees.
 //! The map is read, never written, until a result passes.
@@ -14,11 +15,11 @@
 use nalgebra::Isometry3;
 
 use super::System;
-use crate::geometry::{renormalized, scale_pose};
+use crate::geometry::renormalized;
 use crate::photometric::AffineBrightness;
 use crate::pyramid::Pyramid;
 use crate::system::FrameResult;
-use crate::track::{loss_reason, motion_hypotheses, LossReason, TrackingPrior, TrackingResult};
+use crate::track::{gap_hypotheses, loss_reason, LossReason, TrackingPrior, TrackingResult};
 
 impl System {
     /// Re-tracks a frame after a loss (see the module docs); a failure counts against the
@@ -47,7 +48,6 @@ impl System {
         let n = self.window.len();
         #[allow(clippy::cast_precision_loss)]
         let gap = index.saturating_sub(self.last_good_index).max(1) as f64;
-        let motion = renormalized(scale_pose(&self.last_motion, gap));
         let last_cam_from_world = self.last_world_from_cam.inverse();
         let test = self.loss_test();
         let mut first_reason = None;
@@ -66,7 +66,7 @@ impl System {
             };
             let base: Isometry3<f64> =
                 renormalized(last_cam_from_world * kf.state.cam_from_world.inverse());
-            let hypotheses = motion_hypotheses(&base, &motion);
+            let hypotheses = gap_hypotheses(&base, &self.last_motion, gap);
             let prior = TrackingPrior {
                 affine: if newest {
                     self.last_affine

@@ -46,6 +46,38 @@ pub fn motion_hypotheses(
     out
 }
 
+/// Scales of the gap tried by [`gap_hypotheses`] after the plain extrapolation, in order.
+pub const GAP_SCALES: [f64; 4] = [0.85, 1.15, 0.7, 1.3];
+
+/// Hypotheses for a frame `gap` frames after the last tracked one (recovery after a loss).
+///
+/// `last_from_reference` is the last tracked frame's pose relative to the reference keyframe
+/// and `per_frame` its motion per frame. Constant velocity over the gap (with DSO's set around
+/// it, [`motion_hypotheses`]) comes first; then, since a velocity error grows with the gap
+/// (10 % over 20 frames of 3.4 cm is 7 cm, outside the tracker's basin), the same
+/// extrapolation with the gap scaled by each of [`GAP_SCALES`], with the 26 rotations around
+/// each.
+#[must_use]
+pub fn gap_hypotheses(
+    last_from_reference: &Isometry3<f64>,
+    per_frame: &Isometry3<f64>,
+    gap: f64,
+) -> Vec<Isometry3<f64>> {
+    let mut out = motion_hypotheses(
+        last_from_reference,
+        &renormalized(scale_pose(per_frame, gap)),
+    );
+    for s in GAP_SCALES {
+        let motion = renormalized(scale_pose(per_frame, gap * s));
+        let mut more = motion_hypotheses(last_from_reference, &motion);
+        // Keep constant velocity and its rotations; the double, half and zero motions of the
+        // scaled set repeat what the first set covers.
+        more.drain(1..5);
+        out.extend(more);
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -62,5 +94,20 @@ mod tests {
         assert!(dt < 1e-12 && dr < 1e-12);
         assert!((log_se3(&(h[2] * last.inverse())) - log_se3(&motion) * 0.5).norm() < 1e-12);
         assert_eq!(h[4], Isometry3::identity());
+    }
+
+    #[test]
+    fn gap_hypotheses_start_with_the_plain_extrapolation_then_scale_the_gap() {
+        let last = exp_se3(&Vector6::new(0.1, 0.0, 0.0, 0.0, 0.0, 0.0));
+        let per_frame = exp_se3(&Vector6::new(0.02, 0.0, 0.0, 0.0, 0.01, 0.0));
+        let h = gap_hypotheses(&last, &per_frame, 20.0);
+        assert_eq!(h.len(), 31 + GAP_SCALES.len() * 27);
+        let plain = motion_hypotheses(&last, &scale_pose(&per_frame, 20.0));
+        assert_eq!(h[..31], plain[..]);
+        for (k, s) in GAP_SCALES.iter().enumerate() {
+            let want = scale_pose(&per_frame, 20.0 * s) * last;
+            let (dt, dr) = pose_difference(&h[31 + 27 * k], &want);
+            assert!(dt < 1e-9 && dr < 1e-9, "scale {s}: {dt} {dr}");
+        }
     }
 }

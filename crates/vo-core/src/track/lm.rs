@@ -350,6 +350,7 @@ fn track_one(
     let mut aborted = false;
     // Level-0 inliers at the nominal cutoff (see `TrackingResult::inlier_fraction`).
     let mut inliers0 = 0usize;
+    let mut in_frame0 = 0usize;
     for l in (0..levels).rev() {
         let (Some(points), Some(level), Some(camera)) = (
             reference.levels.get(l),
@@ -485,6 +486,7 @@ fn track_one(
                 samples.weigh(&params(c.cutoff))
             };
             inliers0 = nominal.num_terms.saturating_sub(nominal.num_saturated);
+            in_frame0 = nominal.num_terms;
         }
         last_energy = Some(lin.energy);
         let finite = state.pose.to_homogeneous().iter().all(|v| v.is_finite())
@@ -510,8 +512,8 @@ fn track_one(
     }
     let total0 = reference.levels.first().map_or(0, CoarsePoints::len);
     #[allow(clippy::cast_precision_loss)]
-    let inlier_fraction = if total0 > 0 {
-        inliers0 as f64 / total0 as f64
+    let inlier_fraction = if in_frame0 > 0 {
+        inliers0 as f64 / in_frame0 as f64
     } else {
         0.0
     };

@@ -5,7 +5,8 @@
 //! such a result must not reach the window, or every later frame is tracked against a wrong
 //! map. So a result is also rejected when its pose or brightness is not finite, when its
 //! energy jumps against the last good frame's (DSO looks only at the solver), or when too few
-//! of the reference points are inliers at the end.
+//! of the residuals inside the frame are inliers at the end (too few points left in the frame
+//! is the tracker's own `min_valid_fraction`).
 
 // `!(x > t)` is the NaN-safe test (a NaN fails it) used on every input-derived value.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -24,7 +25,7 @@ pub enum LossReason {
     NonFinite,
     /// The RMSE jumped above `lost_rmse_factor` times the last good frame's.
     EnergyJump,
-    /// Fewer than `min_inlier_fraction` of the reference points are inliers.
+    /// Fewer than `min_inlier_fraction` of the residuals inside the frame are inliers.
     TooFewInliers,
 }
 
@@ -50,7 +51,7 @@ pub struct LossTest {
     pub last_rmse: Option<f64>,
     /// A result is lost above this multiple of `last_rmse` (floored at 1 intensity unit).
     pub rmse_factor: f64,
-    /// ... or below this fraction of inlier reference points.
+    /// ... or below this fraction of inliers among the residuals inside the frame.
     pub min_inlier_fraction: f64,
 }
 

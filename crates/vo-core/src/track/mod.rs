@@ -20,7 +20,7 @@ pub mod loss;
 pub mod reference;
 pub mod result;
 
-pub use hypotheses::{motion_hypotheses, ROTATION_PERTURBATION};
+pub use hypotheses::{gap_hypotheses, motion_hypotheses, GAP_SCALES, ROTATION_PERTURBATION};
 pub use lm::{Tracker, TrackerScratch};
 pub use loss::{loss_reason, LossReason, LossTest};
 pub use reference::TrackingReference;

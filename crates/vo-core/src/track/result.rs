@@ -83,9 +83,12 @@ pub struct TrackingResult {
     pub valid_fraction: f64,
     /// Fraction of level-0 residuals above the (final) cutoff.
     pub saturated_fraction: f64,
-    /// Fraction of the level-0 reference points that are inliers at the end: inside the
-    /// target and with a residual within the tracker's nominal cutoff (not the raised one, so
-    /// a cutoff widened to fit a wrong image does not make its residuals inliers).
+    /// Fraction of the level-0 residuals inside the target that are inliers at the end: with
+    /// a residual within the tracker's nominal cutoff (not the raised one, so a cutoff widened
+    /// to fit a wrong image does not make its residuals inliers). Points that left the frame
+    /// do not count against it (that is [`TrackingResult::valid_fraction`]'s job): measured
+    /// on a re-track across 20 black frames at 1 m/s, the correct pose had 29 % of the points
+    /// in the frame and 98 % of those inliers.
     pub inlier_fraction: f64,
     /// Number of motion hypotheses tried.
     pub hypotheses_tried: usize,
