@@ -69,6 +69,27 @@ def test_a_forward_corridor_initialises_into_the_right_basin(
     assert s["ate_percent_of_length"] < 0.3, s
 
 
+def test_an_initialisation_that_pushes_the_points_to_infinity_is_refused(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    # On this 320x240 room (the paper suite's degradation), the fresh start from rest at the
+    # initialisation check reached a lower RMSE than the continued solution with a
+    # translation of 52 mean depths (the points near infinity); taken, it gave 23 % of the
+    # path over 24 frames (0.7 m off over the suite's 300). Such a solution is now refused.
+    from srvo.data.degrade import DegradeConfig, degrade_sequence
+
+    root = tmp_path_factory.mktemp("vo")
+    synthesize(root / "render", SynthConfig(frames=24, width=704, height=528, scene="room", seed=2))
+    degrade_sequence(
+        root / "render", root / "low", DegradeConfig(320, 240, seed=2000, camera="paper")
+    )
+    s = run_odometry(root / "low").summary
+    assert s["lost"] == 0
+    assert s["tracked"] >= 20, s
+    # Measured 0.3 mm = 0.08 % of the 0.8 m path (2026-12-21).
+    assert s["ate_percent_of_length"] < 0.5, s
+
+
 def test_results_do_not_depend_on_the_thread_count(room: Path, tmp_path: Path) -> None:
     # Linearisation and tracing run on rayon's pool in fixed-size tasks summed in point
     # order, so the bytes out must not change with the pool's size (a process each: the pool

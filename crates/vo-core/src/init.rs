@@ -41,6 +41,12 @@ const COUPLING_NEIGHBOURS: usize = 10;
 const CONSTRAINED_IDEPTH_HESSIAN: f64 = 100.0;
 /// Fewest constrained points, as a fraction, for the result to be accepted.
 const MIN_CONSTRAINED_FRACTION: f64 = 0.2;
+/// Largest translation, in mean depths, of an accepted initialisation. Two views a whole
+/// scene depth apart share little; a solution beyond it has pushed the points toward
+/// infinity (measured on a 320×240 room: a fresh restart at the check reached a lower RMSE,
+/// 1.69 against 2.57, with |t| = 52 mean depths and 23 % of the points constrained, and the
+/// run that took it ended 0.7 m off; the continued solution had |t| = 0.06).
+const MAX_INIT_TRANSLATION: f64 = 1.0;
 
 /// Where initialisation stands after a frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -198,6 +204,26 @@ impl Initializer {
         #[allow(clippy::cast_precision_loss)]
         let n = pts.len() as f64;
         pts.iter().map(|p| p.idepth).sum::<f64>() / n
+    }
+
+    /// Whether the current solution may become the first map: enough constrained points
+    /// ([`MIN_CONSTRAINED_FRACTION`]) and a translation between the parallax a check needs
+    /// ([`OdometryConfig::init_snap_translation`]) and [`MAX_INIT_TRANSLATION`].
+    fn plausible(&self, config: &OdometryConfig) -> bool {
+        let n_points = self.num_points();
+        let t = self.state.cam_from_world.translation.vector.norm() * self.mean_idepth();
+        let constrained = self.levels[0]
+            .iter()
+            .zip(&self.present[0])
+            .filter(|(p, &ok)| {
+                ok && p.idepth_hessian > CONSTRAINED_IDEPTH_HESSIAN && p.idepth > 0.0
+            })
+            .count();
+        #[allow(clippy::cast_precision_loss)]
+        let fraction = constrained as f64 / n_points.max(1) as f64;
+        fraction >= MIN_CONSTRAINED_FRACTION
+            && t > config.init_snap_translation
+            && t < MAX_INIT_TRANSLATION
     }
 
     /// `sqrt(|t|² + mean (d − 1)²)`: how far the regulariser is being pulled, translation in
@@ -376,28 +402,13 @@ impl Initializer {
         let mut fresh_rmse = fresh.solve(frame, exposure, config);
         fresh.couple_to_neighbours();
         fresh_rmse = fresh_rmse.min(fresh.solve(frame, exposure, config));
-        if fresh_rmse < rmse {
+        if fresh_rmse < rmse && fresh.plausible(config) {
             fresh.couple_to_neighbours();
             *self = fresh;
             rmse = fresh_rmse;
             self.last_rmse = rmse;
         }
-        let n_points = self.num_points();
-        let t = self.state.cam_from_world.translation.vector.norm() * self.mean_idepth();
-        // Check the result.
-        let constrained = self.levels[0]
-            .iter()
-            .zip(&self.present[0])
-            .filter(|(p, &ok)| {
-                ok && p.idepth_hessian > CONSTRAINED_IDEPTH_HESSIAN && p.idepth > 0.0
-            })
-            .count();
-        #[allow(clippy::cast_precision_loss)]
-        let fraction = constrained as f64 / n_points.max(1) as f64;
-        if !(rmse.is_finite() && rmse < config.init_max_rmse)
-            || fraction < MIN_CONSTRAINED_FRACTION
-            || !(t > config.init_snap_translation)
-        {
+        if !(rmse.is_finite() && rmse < config.init_max_rmse) || !self.plausible(config) {
             return InitProgress::Failed;
         }
         InitProgress::Ready
