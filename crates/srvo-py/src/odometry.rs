@@ -70,6 +70,7 @@ fn config_from(config: Option<&Bound<'_, PyAny>>) -> PyResult<OdometryConfig> {
             "impulse_threshold" => c.impulse_threshold = value.extract().map_err(bad)?,
             "init_snap_translation" => c.init_snap_translation = value.extract().map_err(bad)?,
             "init_snap_threshold" => c.init_snap_threshold = value.extract().map_err(bad)?,
+            "init_snap_rmse_rise" => c.init_snap_rmse_rise = value.extract().map_err(bad)?,
             "init_frames_after_snap" => c.init_frames_after_snap = value.extract().map_err(bad)?,
             "max_frames_between_keyframes" => {
                 c.max_frames_between_keyframes = value.extract().map_err(bad)?;
@@ -80,7 +81,8 @@ fn config_from(config: Option<&Bound<'_, PyAny>>) -> PyResult<OdometryConfig> {
                      min_keyframes, max_keyframes, ba_iterations, keyframe_weight, huber, \
                      optimize_affine, lost_rmse_factor, min_inlier_fraction, recovery_frames, \
                      recovery_keyframes, impulse_threshold, marginalization_weight, \
-                     init_snap_threshold, init_snap_translation, init_frames_after_snap, \
+                     init_snap_threshold, init_snap_rmse_rise, init_snap_translation, \
+                     init_frames_after_snap, \
                      max_frames_between_keyframes"
                 )))
             }

@@ -5,8 +5,8 @@
 //! first frame held by a strong prior. Until there is parallax a regulariser pulls every
 //! inverse depth toward 1 and the translation toward 0 (DSO's `α_W`), so the rotation explains
 //! the flow first; once the regularised state has moved far enough
-//! ([`OdometryConfig::init_snap_threshold`], DSO's snap energy) the regulariser is released
-//! ("snap"). After
+//! ([`OdometryConfig::init_snap_threshold`], DSO's snap energy), or once its RMSE has risen
+//! ([`OdometryConfig::init_snap_rmse_rise`]), the regulariser is released ("snap"). After
 //! [`OdometryConfig::init_frames_after_snap`] more frames the solution is checked (RMSE,
 //! fraction of well-constrained points, parallax) and handed to the window, or rejected so
 //! that the caller retries from a later frame: a bad start never freezes a wrong scale.
@@ -91,6 +91,9 @@ pub struct Initializer {
     frames: usize,
     frames_since_snap: usize,
     last_rmse: f64,
+    /// The RMSE after the first added frame (NaN before it), the yardstick of
+    /// [`OdometryConfig::init_snap_rmse_rise`].
+    first_rmse: f64,
     scratch: Reduced,
 }
 
@@ -168,6 +171,7 @@ impl Initializer {
             frames: 0,
             frames_since_snap: 0,
             last_rmse: f64::INFINITY,
+            first_rmse: f64::NAN,
             scratch: Reduced::default(),
         }
     }
@@ -380,8 +384,13 @@ impl Initializer {
         self.frames += 1;
         let rmse = self.solve(frame, exposure, config);
         self.last_rmse = rmse;
+        if self.first_rmse.is_nan() {
+            self.first_rmse = rmse;
+        }
         if !self.snapped {
-            if self.regularised_motion() > config.init_snap_threshold {
+            if self.regularised_motion() > config.init_snap_threshold
+                || rmse > config.init_snap_rmse_rise * self.first_rmse
+            {
                 self.snapped = true;
                 self.couple_to_neighbours();
             } else if self.frames >= config.init_max_frames {
@@ -408,7 +417,7 @@ impl Initializer {
             rmse = fresh_rmse;
             self.last_rmse = rmse;
         }
-        if !(rmse.is_finite() && rmse < config.init_max_rmse) || !self.plausible(config) {
+        if !(rmse.is_finite() && rmse < config.init_max_rmse && self.plausible(config)) {
             return InitProgress::Failed;
         }
         InitProgress::Ready

@@ -82,6 +82,12 @@ pub struct OdometryConfig {
     /// scene (8 m deep, turning): the regulariser held `|t|` under 0.018 while the RMSE grew
     /// to 12, and the first 60 frames were lost to a failed try.
     pub init_snap_threshold: f64,
+    /// Initialisation: ... or once the regularised fit's RMSE has grown to this multiple of
+    /// the first frame's (1.5): the regulariser is then fighting the data. On the hard suite's
+    /// open scene at 320×240 without its vignette file the snap energy hovered just under its
+    /// threshold for 14 frames while the RMSE climbed from 3.7 to 10.2, and the late snap
+    /// settled 1.07 m off; with this rule 14.6 mm.
+    pub init_snap_rmse_rise: f64,
     /// Initialisation: the translation (in mean depths) a try must have reached when it is
     /// checked, [`OdometryConfig::init_frames_after_snap`] frames after the snap (0.02).
     pub init_snap_translation: f64,
@@ -153,6 +159,7 @@ impl OdometryConfig {
             max_frames_between_keyframes: 0,
             init_regularizer: 150.0 * 150.0,
             init_snap_threshold: 2.5 / 150.0,
+            init_snap_rmse_rise: 1.5,
             init_snap_translation: 0.02,
             init_frames_after_snap: 5,
             init_max_frames: 60,
@@ -229,6 +236,7 @@ impl OdometryConfig {
             self.keyframe_weight,
             self.keyframe_rmse_factor,
             self.init_snap_threshold,
+            self.init_snap_rmse_rise,
             self.init_snap_translation,
             self.init_max_rmse,
             self.lost_rmse_factor,
