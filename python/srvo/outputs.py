@@ -32,6 +32,7 @@ __all__ = [
     "MARKER",
     "AtomicDir",
     "atomic_write_bytes",
+    "atomic_write_json",
     "atomic_write_text",
     "check_output",
     "mark_output",
@@ -230,3 +231,23 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
 def atomic_write_text(path: str | Path, text: str) -> None:
     """Writes ``text`` (UTF-8) to ``path`` atomically (see :func:`atomic_write_bytes`)."""
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def strict_json_value(value: object) -> object:
+    """``value`` with every non-finite float (NaN, ±inf) replaced by ``None``, recursively
+    through dicts, lists and tuples: what strict JSON parsers accept (``json.dumps`` would
+    write ``NaN``, which is not JSON)."""
+    if isinstance(value, float):
+        return value if value == value and value not in (float("inf"), float("-inf")) else None
+    if isinstance(value, dict):
+        return {k: strict_json_value(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [strict_json_value(v) for v in value]
+    return value
+
+
+def atomic_write_json(path: str | Path, value: object) -> None:
+    """Writes ``value`` as indented strict JSON (non-finite floats as ``null``, see
+    :func:`strict_json_value`) to ``path`` atomically."""
+    text = json.dumps(strict_json_value(value), indent=2, allow_nan=False)
+    atomic_write_text(path, text + "\n")

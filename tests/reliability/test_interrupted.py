@@ -113,3 +113,20 @@ def test_killed_suite_overwrite_keeps_a_consistent_manifest(tmp_path: Path) -> N
         for rec in entry["inputs"]:
             assert len(list((out / rec["path"] / "images").iterdir())) == 3
     assert not _staging(out)
+
+
+def test_json_outputs_are_strict_and_atomic(tmp_path: Path) -> None:
+    # metrics.json / run.json go through atomic_write_json: a NaN metric (an RPE with too few
+    # frames, say) is written as null, so strict JSON readers (jq, JavaScript) accept the file.
+    from srvo.outputs import atomic_write_json
+
+    path = tmp_path / "metrics.json"
+    atomic_write_json(path, {"ate": float("nan"), "rpe": [1.0, float("inf")], "n": 3})
+    text = path.read_text()
+    assert "NaN" not in text and "Infinity" not in text
+    assert json.loads(text, parse_constant=lambda c: pytest.fail(c)) == {
+        "ate": None,
+        "rpe": [1.0, None],
+        "n": 3,
+    }
+    assert [p.name for p in tmp_path.iterdir()] == ["metrics.json"]  # no temporary left

@@ -157,7 +157,8 @@ def vignette_map(width: int, height: int, strength: float) -> NDArray[np.float32
     u = (np.arange(width) - (width - 1) / 2) / (0.5 * math.hypot(width, height))
     v = (np.arange(height) - (height - 1) / 2) / (0.5 * math.hypot(width, height))
     r2 = u[None, :] ** 2 + v[:, None] ** 2
-    return (1.0 - strength * r2).astype(np.float32)
+    result: NDArray[np.float32] = (1.0 - strength * r2).astype(np.float32)
+    return result
 
 
 def _exposure_ms(cfg: SynthConfig, t: float, phase: float) -> float:

@@ -21,7 +21,6 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
-import json
 import logging
 import math
 import time
@@ -283,6 +282,7 @@ def write_frames_csv(rows: list[FrameRow], path: str | Path) -> None:
 
 def _write(folder: Path, result: PipelineResult, *, plot: bool) -> None:
     from srvo.eval import segments_path, write_segments, write_tum
+    from srvo.outputs import atomic_write_json
 
     write_tum(folder / "trajectory.txt", result.trajectory)
     write_segments(
@@ -292,8 +292,8 @@ def _write(folder: Path, result: PipelineResult, *, plot: bool) -> None:
     )
     write_frames_csv(result.rows, folder / "frames.csv")
     if result.metrics is not None:
-        (folder / "metrics.json").write_text(json.dumps(result.metrics, indent=2) + "\n")
-    (folder / "run.json").write_text(json.dumps(result.summary, indent=2) + "\n")
+        atomic_write_json(folder / "metrics.json", result.metrics)
+    atomic_write_json(folder / "run.json", result.summary)
     if plot:
         save_trajectory_plot(result, folder / "trajectory.png")
 

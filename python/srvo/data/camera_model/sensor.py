@@ -82,8 +82,11 @@ def quantize(irradiance: NDArray[np.float32], gamma: float) -> NDArray[np.uint8]
     """Applies the response ``255·(E/255)^(1/γ)`` and rounds to 8 bits."""
     x = np.clip(irradiance, 0.0, 255.0)
     if gamma != 1.0:
-        x = 255.0 * (x / 255.0) ** (1.0 / gamma)
-    return np.rint(x).astype(np.uint8)
+        # float32 throughout (NEP 50 keeps Python scalars from widening it); the cast only
+        # tells the type checker so.
+        x = (255.0 * (x / 255.0) ** (1.0 / gamma)).astype(np.float32)
+    out: NDArray[np.uint8] = np.rint(x).astype(np.uint8)
+    return out
 
 
 def jpeg_round_trip(image: NDArray[np.uint8], quality: int) -> NDArray[np.uint8]:
