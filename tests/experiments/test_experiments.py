@@ -68,7 +68,7 @@ def test_resolution_cli_on_a_local_cluster_equals_the_serial_run(
     tiny_suite: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "res"
-    argv = ["experiment", "resolution", str(tiny_suite), str(out), "--widths", "128,176"]
+    argv = ["experiment", "resolution", str(tiny_suite), str(out), "--widths", "96,176"]
     assert main([*argv, "--workers", "2"]) == 0
     printed = capsys.readouterr().out
     assert "2 cell(s) computed, 0 from the cache" in printed
@@ -79,16 +79,17 @@ def test_resolution_cli_on_a_local_cluster_equals_the_serial_run(
         "resolution_curves.png",
     ):
         assert (out / name).is_file()
-    cells = resolution_cells(read_sequences(tiny_suite), (128, 176))
+    cells = resolution_cells(read_sequences(tiny_suite), (96, 176))
     serial, _ = run_cells(
         cells, open_experiment_folder(tmp_path / "serial", "resolution"), serial=True
     )
     cached = [json.loads((out / "cells" / f"{c.key}.json").read_text()) for c in cells]
     assert _stable(cached) == _stable(serial)
     small, full = serial
-    assert small["status"] == "error" and "pyramid" in small["reason"]  # 128x96 < 20000 px
+    # 96x72 halves once (48x36 has fewer than 2400 px): 2 pyramid levels, fewer than 3.
+    assert small["status"] == "error" and "pyramid" in small["reason"]
     assert full["status"] in ("ok", "failed") and full["ate_rmse_m"] is not None
-    assert "128x96" in (out / "resolution.md").read_text()
+    assert "96x72" in (out / "resolution.md").read_text()
     # A rerun is free.
     assert main([*argv, "--serial"]) == 0
     assert "0 cell(s) computed, 2 from the cache" in capsys.readouterr().out

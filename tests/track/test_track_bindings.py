@@ -65,7 +65,13 @@ def test_pyramid_levels_follow_dso_and_are_not_copied(
     frames: tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float64]],
 ) -> None:
     levels = _srvo.build_pyramid(frames[0], camera())
-    assert [lv.shape for lv in levels] == [(480, 640, 4), (240, 320, 4), (120, 160, 4), (60, 80, 4)]
+    assert [lv.shape for lv in levels] == [
+        (480, 640, 4),
+        (240, 320, 4),
+        (120, 160, 4),
+        (60, 80, 4),
+        (30, 40, 4),  # halved down to 2400 px (DSO's 5000 stops at 80x60)
+    ]
     for lv in levels:
         assert lv.dtype == np.float32
         assert lv.flags.c_contiguous
@@ -122,7 +128,7 @@ def test_tracker_recovers_the_motion(
     assert np.linalg.norm(estimate[:3, 3] - truth[:3, 3]) < 1e-3
     cos = (np.trace(estimate[:3, :3].T @ truth[:3, :3]) - 1.0) / 2.0
     assert np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))) < 0.05
-    assert len(result.rmse_per_level) == 4
+    assert len(result.rmse_per_level) == 5
     assert result.flow_rotation_translation_px > 1.0
     assert result.keyframe_score() > 0.0
     assert "good" in repr(result)
