@@ -19,6 +19,7 @@ Single files (checkpoints, tables, ONNX exports) use :func:`atomic_write_bytes` 
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import tempfile
@@ -238,7 +239,7 @@ def strict_json_value(value: object) -> object:
     through dicts, lists and tuples: what strict JSON parsers accept (``json.dumps`` would
     write ``NaN``, which is not JSON)."""
     if isinstance(value, float):
-        return value if value == value and value not in (float("inf"), float("-inf")) else None
+        return value if math.isfinite(value) else None
     if isinstance(value, dict):
         return {k: strict_json_value(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):

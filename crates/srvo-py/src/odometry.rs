@@ -82,8 +82,7 @@ fn config_from(config: Option<&Bound<'_, PyAny>>) -> PyResult<OdometryConfig> {
                      optimize_affine, lost_rmse_factor, min_inlier_fraction, recovery_frames, \
                      recovery_keyframes, impulse_threshold, marginalization_weight, \
                      init_snap_threshold, init_snap_rmse_rise, init_snap_translation, \
-                     init_frames_after_snap, \
-                     max_frames_between_keyframes"
+                     init_frames_after_snap, max_frames_between_keyframes"
                 )))
             }
         }

@@ -215,7 +215,7 @@ impl Initializer {
     /// ([`OdometryConfig::init_snap_translation`]) and [`MAX_INIT_TRANSLATION`].
     fn plausible(&self, config: &OdometryConfig) -> bool {
         let n_points = self.num_points();
-        let t = self.state.cam_from_world.translation.vector.norm() * self.mean_idepth();
+        let t = self.translation_in_mean_depths();
         let constrained = self.levels[0]
             .iter()
             .zip(&self.present[0])
@@ -230,11 +230,16 @@ impl Initializer {
             && t < MAX_INIT_TRANSLATION
     }
 
+    /// `|t|` of the second frame in units of the mean depth (the map's scale is arbitrary).
+    fn translation_in_mean_depths(&self) -> f64 {
+        self.state.cam_from_world.translation.vector.norm() * self.mean_idepth()
+    }
+
     /// `sqrt(|t|² + mean (d − 1)²)`: how far the regulariser is being pulled, translation in
     /// mean depths (DSO's snap energy per point, `α_W` divided out).
     fn regularised_motion(&self) -> f64 {
         let pts = &self.levels[0];
-        let t = self.state.cam_from_world.translation.vector.norm() * self.mean_idepth();
+        let t = self.translation_in_mean_depths();
         if pts.is_empty() {
             return t;
         }

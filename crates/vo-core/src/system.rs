@@ -307,18 +307,23 @@ impl System {
         }
         let exposure = exposure_ms.map_or(1.0, |e| e / 1000.0);
         // Impulses go before anything sees the frame (the backlog included, so that a
-        // re-run initialisation reads the same pixels). Taken out of `self` for the borrow.
-        let mut despiked = std::mem::take(&mut self.despiked);
-        crate::impulse::suppress_impulses(
-            image,
-            self.camera.width,
-            self.camera.height,
-            self.config.impulse_threshold,
-            &mut despiked,
-        );
-        let result = self.track_despiked(&despiked, (timestamp, exposure));
-        self.despiked = despiked;
-        let mut result = result?;
+        // re-run initialisation reads the same pixels). Taken out of `self` for the borrow;
+        // with the filter off the frame is used as given, without a copy.
+        let mut result = if self.config.impulse_threshold > 0.0 {
+            let mut despiked = std::mem::take(&mut self.despiked);
+            crate::impulse::suppress_impulses(
+                image,
+                self.camera.width,
+                self.camera.height,
+                self.config.impulse_threshold,
+                &mut despiked,
+            );
+            let result = self.track_despiked(&despiked, (timestamp, exposure));
+            self.despiked = despiked;
+            result?
+        } else {
+            self.track_despiked(image, (timestamp, exposure))?
+        };
         result.milliseconds = start.elapsed().as_secs_f64() * 1e3;
         result.active_points = self.active.len();
         Ok(result)
