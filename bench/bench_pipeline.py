@@ -6,7 +6,7 @@ Run: ``python bench/bench_pipeline.py [--long 3000 --short 300]`` (after ``make 
    fly to 320×240 with 0.4 % salt-and-pepper, odometry on the LR frames), each in a fresh
    process; peak RSS (``ru_maxrss`` of the child) of each. Target (issue 11): the long run's peak
    is at most the short run's plus 10 %.
-2. Speed: ``srvo run`` 320×240 → 704×528 with the fast model, end-to-end fps (wall clock), SR
+2. Speed: ``srvo run`` 320×240 → 704×528 with each ``--sr`` model (fast, rt), end-to-end fps (wall clock), SR
    alone, odometry alone. Target ≥ 15 frames/s on a 2-core machine (the paper: 18 on a GPU).
 
 Writes ``bench/results/pipeline.md`` with the CPU model and the date.
@@ -56,6 +56,7 @@ def main() -> int:
     parser.add_argument("--short", type=int, default=300)
     parser.add_argument("--long", type=int, default=3000)
     parser.add_argument("--speed-frames", type=int, default=60)
+    parser.add_argument("--sr", nargs="+", default=["fast", "rt"], help="learned SR models to time")
     args = parser.parse_args()
     from srvo.data.synth import SynthConfig, synthesize
 
@@ -64,7 +65,8 @@ def main() -> int:
         "",
         f"{dt.date.today().isoformat()}, {cpu_model()}, {os.cpu_count()} logical CPUs; "
         "`python bench/bench_pipeline.py "
-        f"--short {args.short} --long {args.long} --speed-frames {args.speed_frames}`. "
+        f"--short {args.short} --long {args.long} --speed-frames {args.speed_frames} "
+        f"--sr {' '.join(args.sr)}`. "
         "The machine was shared with other work while this ran.",
         "",
     ]
@@ -103,21 +105,24 @@ def main() -> int:
         ]
         hr = root / "hr"
         synthesize(hr, SynthConfig(frames=args.speed_frames, width=704, height=528, scene="room"))
-        summary, _ = peak_of([str(hr), "--out", str(root / "fast"), *degrade, "--sr", "fast"])
-        fps = float(summary["fps_end_to_end"])  # type: ignore[arg-type]
-        lines += [
-            "## Speed: 320×240 → 704×528 with the fast model",
-            "",
-            f"{args.speed_frames} frames of a 704×528 render degraded on the fly to 320×240 "
-            "(0.4 % salt-and-pepper), fast SR (1 onnxruntime thread) and odometry on two threads.",
-            "",
-            f"- end to end: {fps:.2f} frames/s (target ≥ 15: {'PASS' if fps >= 15 else 'FAIL'})",
-            f"- SR alone: {float(summary['fps_sr']):.2f} frames/s "  # type: ignore[arg-type]
-            f"({float(summary['sr_ms_mean']):.0f} ms/frame)",  # type: ignore[arg-type]
-            f"- odometry alone: {float(summary['fps_odometry']):.2f} frames/s "  # type: ignore[arg-type]
-            f"({float(summary['vo_ms_mean']):.0f} ms/frame)",  # type: ignore[arg-type]
-            "",
-        ]
+        for method in args.sr:
+            summary, _ = peak_of([str(hr), "--out", str(root / method), *degrade, "--sr", method])
+            fps = float(summary["fps_end_to_end"])  # type: ignore[arg-type]
+            lines += [
+                f"## Speed: 320×240 → 704×528 with the {method} model",
+                "",
+                f"{args.speed_frames} frames of a 704×528 render degraded on the fly to 320×240 "
+                f"(0.4 % salt-and-pepper), {method} SR (1 onnxruntime thread) and odometry on two "
+                "threads.",
+                "",
+                f"- end to end: {fps:.2f} frames/s (target ≥ 15: {'PASS' if fps >= 15 else 'FAIL'})",
+                f"- tracked: {summary['tracked']}/{summary['frames']}",
+                f"- SR alone: {float(summary['fps_sr']):.2f} frames/s "  # type: ignore[arg-type]
+                f"({float(summary['sr_ms_mean']):.0f} ms/frame)",  # type: ignore[arg-type]
+                f"- odometry alone: {float(summary['fps_odometry']):.2f} frames/s "  # type: ignore[arg-type]
+                f"({float(summary['vo_ms_mean']):.0f} ms/frame)",  # type: ignore[arg-type]
+                "",
+            ]
     text = "\n".join(lines)
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "pipeline.md").write_text(text)
