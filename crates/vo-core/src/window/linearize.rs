@@ -52,7 +52,7 @@ pub struct ResidualLinearization {
 
 /// Warps the pattern; `None` when a pixel leaves the target (less [`SAMPLE_MARGIN`]) or goes
 /// behind the camera. Returns `(r_k, ∇I_k)` per pixel and the centre's `(u', v', z)`.
-#[inline]
+#[inline(always)]
 #[allow(clippy::type_complexity)]
 fn sample_pattern(
     patch: &HostPatch,

@@ -111,30 +111,36 @@ pub struct Reduced {
     touched: Vec<bool>,
     /// Scratch: per (host, t) relative Schur gradient terms.
     pair_sg: Vec<Vector8>,
-    /// Scratch: what each residual contributes, filled in parallel (see [`linearize_window`]).
+    /// Scratch: what each residual contributes to its point, filled in parallel (see
+    /// [`linearize_window`]).
     slots: Vec<Slot>,
+    /// Scratch: phase 1's sums per (task, host).
+    task_sums: Vec<PairSums>,
+    /// Scratch: every residual's blocks while the DSO thresholds are not yet known.
+    held: Vec<PairSums>,
+    /// Scratch: phase 2's sums per chunk of points.
+    chunks: Vec<ChunkSums>,
     /// The per-keyframe outlier thresholds the last [`StatePolicy::AssignDso`] linearisation
     /// derived (window order; empty after the other policies).
     pub thresholds: Vec<f64>,
 }
 
 impl Reduced {
-    /// Moves `other`'s linearisation buffer here when it is the larger one. The buffer is
+    /// Moves `other`'s linearisation buffers here when they are the larger ones. They are
     /// dead between calls of [`linearize_window`] (only reused), so the LM loop's current and
-    /// trial systems can share one instead of holding two (13 MB each at 2500 points and
-    /// eight keyframes).
+    /// trial systems can share them instead of holding two sets (at 2500 points and eight
+    /// keyframes: 2 MB of slots, and 12 MB held while the DSO thresholds are decided).
     pub fn share_buffer_from(&mut self, other: &mut Reduced) {
         if other.slots.capacity() > self.slots.capacity() {
             std::mem::swap(&mut self.slots, &mut other.slots);
         }
+        if other.held.capacity() > self.held.capacity() {
+            std::mem::swap(&mut self.held, &mut other.held);
+        }
     }
 }
 
-/// What the parallel phase found for one (target, point) pair; the states and sums follow in
-/// the serial phase.
-// The slots live in one buffer reused across calls: boxing the large variant would allocate
-// per residual instead.
-#[allow(clippy::large_enum_variant)]
+/// What phase 1 found for one (target, point) pair; the states and sums follow in phase 2.
 #[derive(Debug, Clone, Copy, Default)]
 enum Slot {
     /// The point has no residual into this target (or its host is not in the window).
@@ -144,8 +150,35 @@ enum Slot {
     Skip,
     /// The residual left the target image or went behind its camera.
     Failed,
-    /// The residual's linearisation at the current states.
-    Linearized(ResidualLinearization),
+    /// The residual's per-point terms at the current states (its pose/affine blocks went
+    /// into its task's sums).
+    Linearized(PointTerms),
+}
+
+/// The parts of a [`ResidualLinearization`] that concern its point: what phase 2 needs.
+#[derive(Debug, Clone, Copy, Default)]
+struct PointTerms {
+    energy: f64,
+    h_yd: Vector8,
+    h_dd: f64,
+    g_d: f64,
+}
+
+/// A (host, target) pair's relative 8×8 block and gradient, summed over residuals.
+#[derive(Debug, Clone, Copy, Default)]
+struct PairSums {
+    h: Matrix8,
+    g: Vector8,
+}
+
+/// One task of phase 1: target `target`, points `first ..` (as many as `slots`), its sums per
+/// host, and where it holds each residual's blocks when the inliers are decided later.
+struct PhaseOneTask<'a> {
+    target: usize,
+    first: usize,
+    slots: &'a mut [Slot],
+    sums: &'a mut [PairSums],
+    held: Option<&'a mut [PairSums]>,
 }
 
 /// Points per parallel task. Fixed, so the split (and with it every result) does not depend
@@ -224,41 +257,86 @@ pub fn linearize_window(
     out.touched.resize(n * n * n, false);
     out.pair_sg.clear();
     out.pair_sg.resize(n * n, Vector8::zeros());
-    // Phase 1, in parallel and pure: every residual's linearisation, target-major. Slot
-    // `t·P + p` holds point `p`'s residual into keyframe `t`, so a task reads one target image
-    // for 64 consecutive points (mostly of one host, in raster order): their patterns land
-    // close together, and one target's intensity plane stays in cache while it is swept.
+    // Phase 1, in parallel: every residual's linearisation, target-major. Slot `t·P + p`
+    // holds point `p`'s residual into keyframe `t`, so a task reads one target image for 64
+    // consecutive points (mostly of one host, in raster order): their patterns land close
+    // together, and one target's intensity plane stays in cache while it is swept. A task
+    // sums the pose/affine blocks of its inliers per host itself (`task_sums`), so only the
+    // small per-point terms go through memory; when the inliers are known only afterwards
+    // (DSO's thresholds come from these very energies) the blocks wait in `held` and are
+    // summed in a second pass, in the same order.
     let num_points = points.len();
-    // Not cleared: every slot is rewritten below, and a slot still holding a linearisation
-    // from the last call is refilled in place (no 680-byte enum copied per residual).
+    let tasks_per_target = num_points.div_ceil(POINTS_PER_TASK);
+    let num_tasks = n * tasks_per_target;
+    let hold = policy == StatePolicy::AssignDso;
+    let decide: Option<&[f64]> = match policy {
+        StatePolicy::Assign { thresholds } => Some(thresholds),
+        StatePolicy::Keep { .. } | StatePolicy::AssignDso => None,
+    };
     let mut slots = std::mem::take(&mut out.slots);
+    slots.clear();
     slots.resize(n * num_points, Slot::Absent);
+    let mut task_sums = std::mem::take(&mut out.task_sums);
+    task_sums.clear();
+    task_sums.resize(num_tasks * n, PairSums::default());
+    let mut held = std::mem::take(&mut out.held);
+    if hold {
+        held.clear();
+        held.resize(n * num_points, PairSums::default());
+    }
     {
         let points: &[ActivePoint] = points;
-        let mut tasks: Vec<(usize, usize, &mut [Slot])> = Vec::new();
+        let mut tasks: Vec<PhaseOneTask<'_>> = Vec::with_capacity(num_tasks);
+        let mut sums_chunks = task_sums.chunks_mut(n.max(1));
+        let mut held_targets = held.chunks_mut(num_points.max(1));
         for (t, target_slots) in slots.chunks_mut(num_points.max(1)).enumerate() {
+            let mut held_chunks = held_targets
+                .next()
+                .filter(|_| hold)
+                .map(|h| h.chunks_mut(POINTS_PER_TASK));
             for (c, chunk) in target_slots.chunks_mut(POINTS_PER_TASK).enumerate() {
-                tasks.push((t, c * POINTS_PER_TASK, chunk));
+                tasks.push(PhaseOneTask {
+                    target: t,
+                    first: c * POINTS_PER_TASK,
+                    slots: chunk,
+                    sums: sums_chunks.next().unwrap_or_default(),
+                    held: held_chunks.as_mut().and_then(Iterator::next),
+                });
             }
         }
-        tasks.par_iter_mut().for_each(|(t, first, task_slots)| {
-            for (k, slot) in task_slots.iter_mut().enumerate() {
-                linearize_into_target(
+        tasks.par_iter_mut().for_each(|task| {
+            let mut lin = ResidualLinearization::default();
+            for k in 0..task.slots.len() {
+                let point = &points[task.first + k];
+                let t = task.target;
+                let Some(h) = linearize_into_target(
                     ids,
                     frames,
                     states,
                     &models,
-                    &points[*first + k],
-                    *t,
+                    point,
+                    t,
                     huber,
                     policy,
-                    slot,
-                );
+                    &mut lin,
+                    &mut task.slots[k],
+                ) else {
+                    continue;
+                };
+                if let Some(held) = task.held.as_deref_mut() {
+                    held[k] = PairSums {
+                        h: lin.h_yy,
+                        g: lin.g_y,
+                    };
+                } else if decide.is_none_or(|th| !(lin.energy > th[t])) {
+                    task.sums[h].h += lin.h_yy;
+                    task.sums[h].g += lin.g_y;
+                }
             }
         });
     }
     out.thresholds.clear();
-    if policy == StatePolicy::AssignDso {
+    if hold {
         out.thresholds = slots
             .chunks(num_points.max(1))
             .map(|target_slots| {
@@ -274,79 +352,86 @@ pub fn linearize_window(
             })
             .collect();
         out.thresholds.resize(n, dso_threshold(&mut []));
-    }
-    // Phase 2, in point order: states and sums (the same float operations in the same order
-    // as a serial pass, so the result does not depend on the thread count).
-    for (p, point) in points.iter_mut().enumerate() {
-        #[allow(clippy::cast_possible_truncation)]
-        let begin = out.res_target.len() as u32;
-        let Some(h) = window_index(ids, point.host) else {
-            out.h_dd.push(0.0);
-            out.g_d.push(0.0);
-            out.host.push(0);
-            out.res_range.push((begin, begin));
-            continue;
-        };
-        let mut h_dd = point.idepth_prior;
-        let mut g_d = point.idepth_prior * (point.idepth - point.idepth_prior_mean);
-        out.energy += 0.5 * point.idepth_prior * (point.idepth - point.idepth_prior_mean).powi(2);
-        // Targets already met: a second residual into one keyframe has no slot of its own.
-        let mut seen = 0u64;
-        for res in &mut point.residuals {
-            let Some(t) = window_index(ids, res.target) else {
-                res.state = ResidualState::OutOfBounds;
-                continue;
-            };
-            if seen & (1 << t) != 0 {
-                continue;
-            }
-            seen |= 1 << t;
-            let lin = match &slots[t * num_points + p] {
-                Slot::Absent | Slot::Skip => continue,
-                Slot::Failed => {
-                    match policy {
-                        StatePolicy::Keep { penalty } => out.energy += 0.5 * penalty,
-                        StatePolicy::Assign { .. } | StatePolicy::AssignDso => {
-                            res.state = ResidualState::OutOfBounds;
-                        }
+        // The held blocks of the inliers, summed per task in point order as above.
+        let thresholds = &out.thresholds;
+        let (slots, held, points) = (&slots, &held, &*points);
+        task_sums
+            .par_chunks_mut(n.max(1))
+            .enumerate()
+            .for_each(|(task, sums)| {
+                let (t, c) = (task / tasks_per_target, task % tasks_per_target);
+                let first = c * POINTS_PER_TASK;
+                let last = (first + POINTS_PER_TASK).min(num_points);
+                for p in first..last {
+                    let Slot::Linearized(terms) = &slots[t * num_points + p] else {
+                        continue;
+                    };
+                    if terms.energy > thresholds[t] {
+                        continue;
                     }
-                    continue;
+                    let Some(h) = window_index(ids, points[p].host) else {
+                        continue;
+                    };
+                    let b = &held[t * num_points + p];
+                    sums[h].h += b.h;
+                    sums[h].g += b.g;
                 }
-                Slot::Linearized(lin) => lin,
-            };
-            #[allow(clippy::cast_possible_truncation)]
-            {
-                res.energy = lin.energy as f32;
-            }
-            let threshold = match policy {
-                StatePolicy::Assign { thresholds } => Some(thresholds[t]),
-                StatePolicy::AssignDso => Some(out.thresholds[t]),
-                StatePolicy::Keep { .. } => None,
-            };
-            if let Some(threshold) = threshold {
-                if lin.energy > threshold {
-                    res.state = ResidualState::Outlier;
-                    continue;
-                }
-                res.state = ResidualState::Inlier;
-            }
-            out.energy += 0.5 * lin.energy;
-            out.num_inliers += 1;
-            pair_h[h * n + t] += lin.h_yy;
-            pair_g[h * n + t] += lin.g_y;
-            h_dd += lin.h_dd;
-            g_d += lin.g_d;
-            #[allow(clippy::cast_possible_truncation)]
-            out.res_target.push(t as u8);
-            out.res_h_yd.push(lin.h_yd);
+            });
+    }
+    // The tasks' sums per (host, target), in task order.
+    for (task, sums) in task_sums.chunks(n.max(1)).enumerate() {
+        let t = task / tasks_per_target.max(1);
+        for (h, s) in sums.iter().enumerate() {
+            pair_h[h * n + t] += s.h;
+            pair_g[h * n + t] += s.g;
         }
-        point.idepth_hessian = h_dd - point.idepth_prior;
+    }
+    out.task_sums = task_sums;
+    out.held = held;
+    // Phase 2, per chunk of points in parallel: residual states and the per-point terms. The
+    // chunk size is fixed and the chunks are joined in order, so the result does not depend
+    // on the thread count.
+    {
+        let thresholds: Option<&[f64]> = match policy {
+            StatePolicy::Assign { thresholds } => Some(thresholds),
+            StatePolicy::AssignDso => Some(&out.thresholds),
+            StatePolicy::Keep { .. } => None,
+        };
+        let penalty = match policy {
+            StatePolicy::Keep { penalty } => Some(penalty),
+            _ => None,
+        };
+        let slots = &slots;
+        let num_chunks = num_points.div_ceil(POINTS_PER_CHUNK);
+        out.chunks.resize_with(num_chunks, ChunkSums::default);
+        out.chunks
+            .par_iter_mut()
+            .zip(points.par_chunks_mut(POINTS_PER_CHUNK))
+            .enumerate()
+            .for_each(|(c, (sums, chunk))| {
+                sums.reset();
+                for (k, point) in chunk.iter_mut().enumerate() {
+                    let p = c * POINTS_PER_CHUNK + k;
+                    let slot = |t: usize| &slots[t * num_points + p];
+                    sum_point(ids, point, slot, thresholds, penalty, sums);
+                }
+            });
+    }
+    for sums in &out.chunks {
+        out.energy += sums.energy;
+        out.num_inliers += sums.num_inliers;
         #[allow(clippy::cast_possible_truncation)]
-        let end = out.res_target.len() as u32;
-        out.h_dd.push(h_dd);
-        out.g_d.push(g_d);
-        out.host.push(h);
-        out.res_range.push((begin, end));
+        let offset = out.res_target.len() as u32;
+        out.h_dd.extend_from_slice(&sums.h_dd);
+        out.g_d.extend_from_slice(&sums.g_d);
+        out.host.extend_from_slice(&sums.host);
+        out.res_range.extend(
+            sums.res_range
+                .iter()
+                .map(|&(b, e)| (b + offset, e + offset)),
+        );
+        out.res_target.extend_from_slice(&sums.res_target);
+        out.res_h_yd.extend_from_slice(&sums.res_h_yd);
     }
     out.slots = slots;
     // The points' Schur terms, per host in parallel: each host's (t1, t2) blocks and
@@ -372,8 +457,14 @@ pub fn linearize_window(
                         let ti = res_target[i] as usize;
                         let hi = res_h_yd[i] * inv;
                         pair_sg[ti] += hi * g_ds[p];
+                        // Only the blocks with t1 <= t2 (a point's residuals have distinct
+                        // targets): the block (t2, t1) is this one's transpose.
                         for j in b..e {
-                            let k = ti * n + res_target[j] as usize;
+                            let tj = res_target[j] as usize;
+                            if tj < ti {
+                                continue;
+                            }
+                            let k = ti * n + tj;
                             triples[k] += hi * res_h_yd[j].transpose();
                             touched[k] = true;
                         }
@@ -415,7 +506,7 @@ pub fn linearize_window(
                     out.g[ti * FRAME_DOF + i] -= sg[i];
                 }
             }
-            for tj in 0..n {
+            for tj in ti..n {
                 let k = (h * n + ti) * n + tj;
                 if !out.touched[k] {
                     continue;
@@ -423,10 +514,17 @@ pub fn linearize_window(
                 let m = out.triples[k];
                 let jhi = &models.jacobian(h, ti).host;
                 let jhj = &models.jacobian(h, tj).host;
-                add_block(&mut out.h, h, h, &(-(jhi.transpose() * m * jhj)));
-                add_block(&mut out.h, h, tj, &(-(jhi.transpose() * m)));
-                add_block(&mut out.h, ti, h, &(-(m * jhj)));
-                add_block(&mut out.h, ti, tj, &(-m));
+                let mut add_pair =
+                    |ti: usize, tj: usize, m: &Matrix8, jhi: &Matrix8, jhj: &Matrix8| {
+                        add_block(&mut out.h, h, h, &(-(jhi.transpose() * m * jhj)));
+                        add_block(&mut out.h, h, tj, &(-(jhi.transpose() * m)));
+                        add_block(&mut out.h, ti, h, &(-(m * jhj)));
+                        add_block(&mut out.h, ti, tj, &(-m));
+                    };
+                add_pair(ti, tj, &m, jhi, jhj);
+                if tj != ti {
+                    add_pair(tj, ti, &m.transpose(), jhj, jhi);
+                }
             }
         }
     }
@@ -435,8 +533,113 @@ pub fn linearize_window(
     out.h = sym;
 }
 
+/// Points per chunk of phase 2 of [`linearize_window`]. Fixed, like [`POINTS_PER_TASK`].
+const POINTS_PER_CHUNK: usize = 256;
+
+/// What phase 2 of [`linearize_window`] sums over one chunk of points (buffers reused across
+/// calls): the same fields as [`Reduced`], local to the chunk (residual ranges relative to it).
+#[derive(Debug, Clone, Default)]
+struct ChunkSums {
+    energy: f64,
+    num_inliers: usize,
+    h_dd: Vec<f64>,
+    g_d: Vec<f64>,
+    host: Vec<usize>,
+    res_range: Vec<(u32, u32)>,
+    res_target: Vec<u8>,
+    res_h_yd: Vec<Vector8>,
+}
+
+impl ChunkSums {
+    fn reset(&mut self) {
+        self.energy = 0.0;
+        self.num_inliers = 0;
+        self.h_dd.clear();
+        self.g_d.clear();
+        self.host.clear();
+        self.res_range.clear();
+        self.res_target.clear();
+        self.res_h_yd.clear();
+    }
+}
+
+/// Phase 2 of [`linearize_window`] for one point: its residuals' states (under `thresholds`
+/// per target when the policy assigns them; `penalty` charged for an inlier that left the
+/// image when it keeps them) and its sums into `sums`. `slot(t)` is its phase-1 slot for
+/// target `t`.
+fn sum_point<'s>(
+    ids: &[u64],
+    point: &mut ActivePoint,
+    slot: impl Fn(usize) -> &'s Slot,
+    thresholds: Option<&[f64]>,
+    penalty: Option<f64>,
+    sums: &mut ChunkSums,
+) {
+    #[allow(clippy::cast_possible_truncation)]
+    let begin = sums.res_target.len() as u32;
+    let Some(h) = window_index(ids, point.host) else {
+        sums.h_dd.push(0.0);
+        sums.g_d.push(0.0);
+        sums.host.push(0);
+        sums.res_range.push((begin, begin));
+        return;
+    };
+    let mut h_dd = point.idepth_prior;
+    let mut g_d = point.idepth_prior * (point.idepth - point.idepth_prior_mean);
+    sums.energy += 0.5 * point.idepth_prior * (point.idepth - point.idepth_prior_mean).powi(2);
+    // Targets already met: a second residual into one keyframe has no slot of its own.
+    let mut seen = 0u64;
+    for res in &mut point.residuals {
+        let Some(t) = window_index(ids, res.target) else {
+            res.state = ResidualState::OutOfBounds;
+            continue;
+        };
+        if seen & (1 << t) != 0 {
+            continue;
+        }
+        seen |= 1 << t;
+        let lin = match slot(t) {
+            Slot::Absent | Slot::Skip => continue,
+            Slot::Failed => {
+                match penalty {
+                    Some(penalty) => sums.energy += 0.5 * penalty,
+                    None => res.state = ResidualState::OutOfBounds,
+                }
+                continue;
+            }
+            Slot::Linearized(lin) => lin,
+        };
+        #[allow(clippy::cast_possible_truncation)]
+        {
+            res.energy = lin.energy as f32;
+        }
+        if let Some(thresholds) = thresholds {
+            if lin.energy > thresholds[t] {
+                res.state = ResidualState::Outlier;
+                continue;
+            }
+            res.state = ResidualState::Inlier;
+        }
+        sums.energy += 0.5 * lin.energy;
+        sums.num_inliers += 1;
+        h_dd += lin.h_dd;
+        g_d += lin.g_d;
+        #[allow(clippy::cast_possible_truncation)]
+        sums.res_target.push(t as u8);
+        sums.res_h_yd.push(lin.h_yd);
+    }
+    point.idepth_hessian = h_dd - point.idepth_prior;
+    #[allow(clippy::cast_possible_truncation)]
+    let end = sums.res_target.len() as u32;
+    sums.h_dd.push(h_dd);
+    sums.g_d.push(g_d);
+    sums.host.push(h);
+    sums.res_range.push((begin, end));
+}
+
 /// Phase 1 of [`linearize_window`] for one (point, target) pair: the linearisation of the
-/// point's residual into window keyframe `t`, if it has one the policy linearises, into `slot`.
+/// point's residual into window keyframe `t`, if it has one the policy linearises, into `lin`
+/// (its per-point terms into `slot`). Returns the host's window index when it linearised.
 #[allow(clippy::too_many_arguments)]
 fn linearize_into_target(
     ids: &[u64],
@@ -447,26 +650,16 @@ fn linearize_into_target(
     t: usize,
     huber: f32,
     policy: StatePolicy<'_>,
+    lin: &mut ResidualLinearization,
     slot: &mut Slot,
-) {
-    let Some(h) = window_index(ids, point.host) else {
-        *slot = Slot::Absent;
-        return;
-    };
-    let Some(res) = point.residuals.iter().find(|r| r.target == ids[t]) else {
-        *slot = Slot::Absent;
-        return;
-    };
+) -> Option<usize> {
+    *slot = Slot::Absent;
+    let h = window_index(ids, point.host)?;
+    let res = point.residuals.iter().find(|r| r.target == ids[t])?;
     if matches!(policy, StatePolicy::Keep { .. }) && res.state != ResidualState::Inlier {
         *slot = Slot::Skip;
-        return;
+        return None;
     }
-    if !matches!(slot, Slot::Linearized(_)) {
-        *slot = Slot::Linearized(ResidualLinearization::default());
-    }
-    let Slot::Linearized(lin) = slot else {
-        return;
-    };
     #[allow(clippy::cast_possible_truncation)]
     let ok = linearize_residual_into(
         &point.patch,
@@ -479,7 +672,15 @@ fn linearize_into_target(
     );
     if !ok {
         *slot = Slot::Failed;
+        return None;
     }
+    *slot = Slot::Linearized(PointTerms {
+        energy: lin.energy,
+        h_yd: lin.h_yd,
+        h_dd: lin.h_dd,
+        g_d: lin.g_d,
+    });
+    Some(h)
 }
 
 /// DSO's outlier threshold of one keyframe from the energies of the residuals into it:
