@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -171,25 +172,33 @@ def run_odometry(
         ms = np.zeros(n)
         keyframes = 0
         start = time.perf_counter()
-        for i in range(n):
-            image = seq.rectified(i, photometric=photometric)
-            exposure = None if exposures is None else float(exposures[i])
-            if online is not None:
-                online.add(i, image)
-                image = online.correct(image)
-            result = odometry.track(image, float(stamps[i]), exposure)
-            if online is not None:
-                online.update(odometry, i)
-            statuses.append(result.status)
-            ms[i] = result.milliseconds
-            keyframes += int(result.is_keyframe)
-            if progress and (i % 10 == 0 or i == n - 1):
-                print(
-                    f"\r  frame {i + 1}/{n} {result.status:<12} points {result.active_points:5d}",
-                    end="",
-                    file=sys.stderr,
-                    flush=True,
-                )
+        # The next frame is read and rectified on a second thread while the engine (which
+        # releases the GIL) tracks this one: reading a 640×480 PNG is a tenth of a frame's
+        # time. One frame ahead at most; a read error surfaces at its own frame.
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="srvo-read") as reader:
+            pending = reader.submit(seq.rectified, 0, photometric=photometric)
+            for i in range(n):
+                image = pending.result()
+                if i + 1 < n:
+                    pending = reader.submit(seq.rectified, i + 1, photometric=photometric)
+                exposure = None if exposures is None else float(exposures[i])
+                if online is not None:
+                    online.add(i, image)
+                    image = online.correct(image)
+                result = odometry.track(image, float(stamps[i]), exposure)
+                if online is not None:
+                    online.update(odometry, i)
+                statuses.append(result.status)
+                ms[i] = result.milliseconds
+                keyframes += int(result.is_keyframe)
+                if progress and (i % 10 == 0 or i == n - 1):
+                    print(
+                        f"\r  frame {i + 1}/{n} {result.status:<12} "
+                        f"points {result.active_points:5d}",
+                        end="",
+                        file=sys.stderr,
+                        flush=True,
+                    )
         wall = time.perf_counter() - start
         if progress:
             print(file=sys.stderr)
