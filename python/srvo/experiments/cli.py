@@ -63,7 +63,8 @@ def add_experiment_subcommand(sub: argparse._SubParsersAction[argparse.ArgumentP
     t.add_argument(
         "--methods",
         default=None,
-        help="comma-separated rows among LR, bicubic, median+bicubic, paper, fast (default all)",
+        help="comma-separated rows among LR, bicubic, median+bicubic, paper, fast, rt "
+        "(default: all)",
     )
     t.add_argument(
         "--model",

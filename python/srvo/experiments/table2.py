@@ -4,7 +4,7 @@ For each sequence and each of its low-cost recordings (suite manifest; 320×240 
 the paper's noise otherwise), the render is degraded on the fly (repeat ``r`` uses the
 recording's seed + ``r``, so repeats differ in their noise and repeat 0 is the suite's folder)
 and tracked as it is (``LR``) or super-resolved to the render's size by each method: bicubic,
-switching median + bicubic, the shipped ``paper`` and ``fast`` models, and any ``--model
+switching median + bicubic, the shipped ``paper``, ``fast`` and ``rt`` models, and any ``--model
 LABEL=FILE`` (SRCNN / VDSR where trained). A model that does not serve a scale is an error cell,
 shown, not dropped.
 
@@ -44,8 +44,10 @@ DEFAULT_METHODS = (
     MethodSpec("median+bicubic", "median_bicubic"),
     MethodSpec("paper", "paper"),
     MethodSpec("fast", "fast"),
+    MethodSpec("rt", "rt"),
 )
-"""The rows we can run without training (SRCNN / VDSR come with ``--model``)."""
+"""The rows we can run without training (SRCNN / VDSR come with ``--model``); ``rt`` is the
+real-time model, the one fast enough to sit in front of the odometry."""
 
 PAPER_TABLE2 = {
     (320, 240): {"LR": 0.578, "bicubic": 0.597, "SRCNN": 0.564, "VDSR": 0.509, "proposed": 0.366},
