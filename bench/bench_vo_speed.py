@@ -12,6 +12,15 @@ output for any thread count).
 ``PYTHONPATH`` (e.g. the ``python/`` folder of an older checkout with its extension built), in
 alternation with this one, and reports the ratio: our machines are noisy, so speed-ups are
 stated against a baseline measured in the same run.
+
+``--tracking-bench`` runs the front end's criterion bench (``cargo bench -p vo-core --bench
+track -- track_640x480_2000_points``) before and after the timings and states the odometry
+issue's speed targets scaled by it, as the issue asks where DSO is not built beside us: the
+default preset ≥ 60 frames/s on a machine where that bench takes 0.95 ms (1.8× DSO's default
+preset), the fast preset ≥ 4× DSO's default (133 frames/s there). The machine's speed drifts
+by up to 2× within an hour, so the bench and the timings must come from the same minutes.
+``--rounds N`` repeats every configuration N times (alternating with the baseline) and
+reports the median.
 """
 
 from __future__ import annotations
@@ -19,6 +28,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
+import statistics
 import subprocess
 import sys
 from pathlib import Path
@@ -63,6 +74,40 @@ def run(
     return result
 
 
+#: The odometry issue's reference point: frames/s wanted where the tracking bench takes 0.95 ms.
+TARGET_AT_REFERENCE = {"default": 60.0, "fast": 4 * 60.0 / 1.8}
+REFERENCE_BENCH_MS = 0.95
+
+
+def tracking_bench_ms() -> float:
+    """Median time of the criterion tracking bench, milliseconds."""
+    proc = subprocess.run(
+        [
+            "cargo",
+            "bench",
+            "-p",
+            "vo-core",
+            "--bench",
+            "track",
+            "--",
+            "track_640x480_2000_points",
+            "--warm-up-time",
+            "2",
+            "--measurement-time",
+            "5",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    found = re.search(r"time:\s+\[\S+ \S+ (\S+) (\S+) \S+ \S+\]", proc.stdout)
+    if found is None:
+        raise RuntimeError(f"no criterion time in the bench output:\n{proc.stdout[-2000:]}")
+    value, unit = float(found.group(1)), found.group(2)
+    scale = {"ns": 1e-6, "µs": 1e-3, "us": 1e-3, "ms": 1.0, "s": 1e3}[unit]
+    return value * scale
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sequence", type=Path)
@@ -74,6 +119,12 @@ def main() -> int:
         type=Path,
         help="python/ folder of another build, timed alternately with this one",
     )
+    parser.add_argument("--rounds", type=int, default=1, help="repeats per configuration")
+    parser.add_argument(
+        "--tracking-bench",
+        action="store_true",
+        help="run the criterion tracking bench before and after; state the scaled targets",
+    )
     args = parser.parse_args()
     command = (
         f"python bench/bench_vo_speed.py {args.sequence} --frames {args.frames} "
@@ -81,6 +132,11 @@ def main() -> int:
     )
     if args.baseline is not None:
         command += f" --baseline {args.baseline}"
+    if args.rounds != 1:
+        command += f" --rounds {args.rounds}"
+    if args.tracking_bench:
+        command += " --tracking-bench"
+    bench_before = tracking_bench_ms() if args.tracking_bench else None
     lines = report_header("Odometry engine speed (srvo.Odometry, frames preloaded)", command)
     lines += [
         f"- load average at start: {os.getloadavg()[0]:.2f}",
@@ -90,20 +146,23 @@ def main() -> int:
         "|---|---|---|---|---|---|---|---|---|",
     ]
     digests: dict[str, set[str]] = {}
+    best: dict[str, float] = {}
     for preset in ("default", "fast"):
         for threads in args.threads:
-            base = (
-                None
-                if args.baseline is None
-                else run(args.sequence, preset, threads, args.frames, args.baseline)
-            )
-            r = run(args.sequence, preset, threads, args.frames)
-            digests.setdefault(preset, set()).add(str(r["digest"]))
-            fps = float(r["fps"])  # type: ignore[arg-type]
+            bases, ours = [], []
+            for _ in range(args.rounds):
+                if args.baseline is not None:
+                    bases.append(run(args.sequence, preset, threads, args.frames, args.baseline))
+                ours.append(run(args.sequence, preset, threads, args.frames))
+            r = ours[0]
+            for o in ours:
+                digests.setdefault(preset, set()).add(str(o["digest"]))
+            fps = statistics.median(float(o["fps"]) for o in ours)  # type: ignore[arg-type]
+            best[preset] = max(best.get(preset, 0.0), fps)
             cells = ["–", "–", "–"]  # baseline frames/s, ratio, baseline digest
-            if base is not None:
-                base_fps = float(base["fps"])  # type: ignore[arg-type]
-                cells = [f"{base_fps:.1f}", f"{fps / base_fps:.2f}×", f"`{base['digest']}`"]
+            if bases:
+                base_fps = statistics.median(float(b["fps"]) for b in bases)  # type: ignore[arg-type]
+                cells = [f"{base_fps:.1f}", f"{fps / base_fps:.2f}×", f"`{bases[0]['digest']}`"]
             lines.append(
                 f"| {preset} | {threads} | {r['frames']} | {r['keyframes']} | {fps:.1f} | "
                 f"{cells[0]} | {cells[1]} | `{r['digest']}` | {cells[2]} |"
@@ -115,6 +174,24 @@ def main() -> int:
         f"Same trajectory bytes for every thread count: {'yes' if same else 'NO'}.",
         f"- load average at end: {os.getloadavg()[0]:.2f}",
     ]
+    if bench_before is not None:
+        bench_after = tracking_bench_ms()
+        bench = max(bench_before, bench_after)
+        lines += [
+            "",
+            f"Tracking bench (`track_640x480_2000_points`): {bench_before:.3f} ms before, "
+            f"{bench_after:.3f} ms after the timings; the targets below scale by the slower "
+            f"({bench:.3f} ms) against the issue's {REFERENCE_BENCH_MS} ms.",
+            "",
+        ]
+        for preset, at_reference in TARGET_AT_REFERENCE.items():
+            target = at_reference * REFERENCE_BENCH_MS / bench
+            got = best.get(preset, 0.0)
+            verdict = "PASS" if got >= target else "FAIL"
+            lines.append(
+                f"- {preset}: {got:.1f} frames/s at the best thread count "
+                f"(target ≥ {target:.1f}): {verdict}"
+            )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.out.with_suffix(".tmp")
     tmp.write_text("\n".join(lines) + "\n")
