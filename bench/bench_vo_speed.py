@@ -21,6 +21,10 @@ preset), the fast preset ≥ 4× DSO's default (133 frames/s there). The machine
 by up to 2× within an hour, so the bench and the timings must come from the same minutes.
 ``--rounds N`` repeats every configuration N times (alternating with the baseline) and
 reports the median.
+
+``--long SEQ`` also tracks a long sequence (e.g. 3000 frames) with the default preset and
+compares the engine's mean time per frame over its first and last 300 frames (the odometry
+issue: per-frame time must not grow with sequence length).
 """
 
 from __future__ import annotations
@@ -54,6 +58,24 @@ wall = time.perf_counter() - start
 _, _, poses = odo.trajectory()
 print(json.dumps({"frames": n, "keyframes": keyframes, "fps": n / wall,
                   "digest": hashlib.sha256(poses.tobytes()).hexdigest()[:16]}))
+"""
+
+
+LONG_CHILD = r"""
+import json, sys
+import numpy as np
+from srvo.data import Sequence
+from srvo._srvo import Odometry
+seq = Sequence(sys.argv[1])
+odo = Odometry(seq.rectifier.output, "default")
+stamps, exposures = seq.timestamps_secs, seq.exposures_ms
+ms = []
+for i in range(len(seq)):
+    e = None if exposures is None else float(exposures[i])
+    r = odo.track(seq.rectified(i), float(stamps[i]), e)
+    ms.append(r.milliseconds)
+print(json.dumps({"ms": ms, "tracked": sum(s == "tracking" for s in odo.statuses()),
+                  "segments": len(set(odo.trajectory_segments()))}))
 """
 
 
@@ -120,6 +142,7 @@ def main() -> int:
         help="python/ folder of another build, timed alternately with this one",
     )
     parser.add_argument("--rounds", type=int, default=1, help="repeats per configuration")
+    parser.add_argument("--long", type=Path, help="a long sequence: first vs last 300 frames")
     parser.add_argument(
         "--tracking-bench",
         action="store_true",
@@ -136,6 +159,8 @@ def main() -> int:
         command += f" --rounds {args.rounds}"
     if args.tracking_bench:
         command += " --tracking-bench"
+    if args.long is not None:
+        command += f" --long {args.long}"
     bench_before = tracking_bench_ms() if args.tracking_bench else None
     lines = report_header("Odometry engine speed (srvo.Odometry, frames preloaded)", command)
     lines += [
@@ -192,6 +217,24 @@ def main() -> int:
                 f"- {preset}: {got:.1f} frames/s at the best thread count "
                 f"(target ≥ {target:.1f}): {verdict}"
             )
+    if args.long is not None:
+        proc = subprocess.run(
+            [sys.executable, "-c", LONG_CHILD, str(args.long)],
+            env=dict(os.environ, RAYON_NUM_THREADS="2"),
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        long = json.loads(proc.stdout.strip().splitlines()[-1])
+        ms = long["ms"]
+        first, last = sum(ms[:300]) / 300, sum(ms[-300:]) / 300
+        lines += [
+            "",
+            f"Long sequence `{args.long}` ({len(ms)} frames, default preset, 2 threads; "
+            f"{long['tracked']} tracked, {long['segments']} segment(s)): engine time per "
+            f"frame {first:.2f} ms over the first 300 frames, {last:.2f} ms over the last 300 "
+            f"({last / first:.2f}×; target: no slower): {'PASS' if last <= first else 'FAIL'}",
+        ]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.out.with_suffix(".tmp")
     tmp.write_text("\n".join(lines) + "\n")
