@@ -148,9 +148,10 @@ def write_report(results: list[dict[str, Any]], out: Path, *, workers: str) -> s
         "",
         "ATE RMSE in mm after Sim(3) alignment, mean ± std over the repeats that did not fail "
         "(repeats differ in their noise); fps = frames / wall clock of the whole cell (reading, "
-        "degradation, SR, odometry) while other cells ran beside it. *failed*: the completeness "
-        "rule (under 90 % of the frames estimated) or an impossible cell; reasons below and in "
-        "table2.csv. Rank: by mean ATE, every method with a failure after every method without.",
+        "degradation, SR, odometry), beside the other workers' cells if any. *failed*: the "
+        "completeness rule (under 90 % of the frames estimated) or an impossible cell; reasons "
+        "below and in table2.csv. Rank: by mean ATE, every method with a failure after every "
+        "method without.",
         "",
     ]
     failures: list[str] = []
