@@ -67,7 +67,8 @@ def main() -> int:
         "`python bench/bench_pipeline.py "
         f"--short {args.short} --long {args.long} --speed-frames {args.speed_frames} "
         f"--sr {' '.join(args.sr)}`. "
-        "The machine was shared with other work while this ran.",
+        f"Load average at the start: {os.getloadavg()[0]:.2f} (2 cores; above about 0.3 "
+        "something else was running).",
         "",
     ]
     with tempfile.TemporaryDirectory() as tmp:
