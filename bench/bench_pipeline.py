@@ -6,8 +6,9 @@ Run: ``python bench/bench_pipeline.py [--long 3000 --short 300]`` (after ``make 
    fly to 320×240 with 0.4 % salt-and-pepper, odometry on the LR frames), each in a fresh
    process; peak RSS (``ru_maxrss`` of the child) of each. Target (issue 11): the long run's peak
    is at most the short run's plus 10 %.
-2. Speed: ``srvo run`` 320×240 → 704×528 with each ``--sr`` model (fast, rt), end-to-end fps (wall clock), SR
-   alone, odometry alone. Target ≥ 15 frames/s on a 2-core machine (the paper: 18 on a GPU).
+2. Speed: ``srvo run`` 320×240 → 704×528 with each ``--sr`` model (fast, rt), end-to-end fps
+   (wall clock), SR alone, odometry alone. Target ≥ 15 frames/s on a 2-core machine (the
+   paper: 18 on a GPU).
 
 Writes ``bench/results/pipeline.md`` with the CPU model and the date.
 """
@@ -116,7 +117,8 @@ def main() -> int:
                 f"(0.4 % salt-and-pepper), {method} SR (1 onnxruntime thread) and odometry on two "
                 "threads.",
                 "",
-                f"- end to end: {fps:.2f} frames/s (target ≥ 15: {'PASS' if fps >= 15 else 'FAIL'})",
+                f"- end to end: {fps:.2f} frames/s "
+                f"(target ≥ 15: {'PASS' if fps >= 15 else 'FAIL'})",
                 f"- tracked: {summary['tracked']}/{summary['frames']}",
                 f"- SR alone: {float(summary['fps_sr']):.2f} frames/s "  # type: ignore[arg-type]
                 f"({float(summary['sr_ms_mean']):.0f} ms/frame)",  # type: ignore[arg-type]
