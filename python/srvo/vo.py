@@ -34,7 +34,8 @@ __all__ = [
     "write_ply",
 ]
 
-#: Odometry presets: ``default`` (DSO preset 0) and ``fast`` (DSO preset 2's point budget).
+#: Odometry presets: ``default`` (DSO preset 0) and ``fast`` (DSO preset 2: its point and
+#: keyframe budget, and frames reduced by pixel area to about 424×320 inside the engine).
 PRESETS = ("default", "fast")
 
 

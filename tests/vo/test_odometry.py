@@ -185,6 +185,38 @@ def test_bad_frames_raise_value_error_naming_the_problem(room: Path) -> None:
         Odometry(distorted)
 
 
+def test_fast_preset_works_at_dso_fast_resolution(room: Path) -> None:
+    # DSO's preset 2/3 runs at 424×320 whatever the input: the fast preset reduces 640×480
+    # frames by pixel area before anything sees them, and poses stay in the same world (the
+    # camera is scaled with the frame, so the trajectory is as accurate as a native run).
+    seq = Sequence(room)
+    stamps, exposures = seq.timestamps_secs, seq.exposures_ms
+    assert exposures is not None
+    odo = Odometry(_camera(seq), "fast")
+    wc = odo.working_camera
+    assert (wc.width, wc.height) == (424, 320)
+    np.testing.assert_allclose(wc.fx, _camera(seq).fx * 424 / 640)
+    full = Odometry(_camera(seq), {"preset": "fast", "max_working_pixels": 0})
+    assert (full.working_camera.width, full.working_camera.height) == (640, 480)
+    for i in range(FRAMES):
+        r = odo.track(seq.rectified(i), float(stamps[i]), float(exposures[i]))
+        assert r.status in ("initializing", "tracking"), (i, r.status)
+    assert odo.statuses().count("tracking") == FRAMES
+    _, t, poses = odo.trajectory()
+    truth = seq.groundtruth
+    assert truth is not None
+    from srvo.vo import ate_summary, trajectory_from_matrices
+
+    segments = np.asarray(odo.trajectory_segments(), dtype=np.int64)
+    s = ate_summary(truth, trajectory_from_matrices(t, poses), segments)
+    # Measured 0.067 % of the 1.0 m path (2026-12-21; OpenCV's INTER_AREA reduction fed to a
+    # 424×320 camera: 0.072 %); a camera left unscaled with the frame (640×480 focal lengths
+    # on 424×320 pixels) gave 10.6 %.
+    assert s["ate_percent_of_length"] < 0.5, s
+    with pytest.raises(ValueError, match="shape"):
+        odo.track(np.zeros((320, 424), np.float32), 99.0, 20.0)
+
+
 def test_reset_starts_a_new_initialisation(room: Path) -> None:
     seq = Sequence(room)
     odo = Odometry(_camera(seq), "fast")

@@ -68,6 +68,7 @@ fn config_from(config: Option<&Bound<'_, PyAny>>) -> PyResult<OdometryConfig> {
             "recovery_frames" => c.recovery_frames = value.extract().map_err(bad)?,
             "recovery_keyframes" => c.recovery_keyframes = value.extract().map_err(bad)?,
             "impulse_threshold" => c.impulse_threshold = value.extract().map_err(bad)?,
+            "max_working_pixels" => c.max_working_pixels = value.extract().map_err(bad)?,
             "init_snap_translation" => c.init_snap_translation = value.extract().map_err(bad)?,
             "init_snap_threshold" => c.init_snap_threshold = value.extract().map_err(bad)?,
             "init_snap_rmse_rise" => c.init_snap_rmse_rise = value.extract().map_err(bad)?,
@@ -80,7 +81,8 @@ fn config_from(config: Option<&Bound<'_, PyAny>>) -> PyResult<OdometryConfig> {
                     "config: unknown key {other:?}; known: preset, active_points, immature_points, \
                      min_keyframes, max_keyframes, ba_iterations, keyframe_weight, huber, \
                      optimize_affine, lost_rmse_factor, min_inlier_fraction, recovery_frames, \
-                     recovery_keyframes, impulse_threshold, marginalization_weight, \
+                     recovery_keyframes, impulse_threshold, max_working_pixels, \
+                     marginalization_weight, \
                      init_snap_threshold, init_snap_rmse_rise, init_snap_translation, \
                      init_frames_after_snap, max_frames_between_keyframes"
                 )))
@@ -329,6 +331,19 @@ impl Odometry {
     /// Forgets the map; the next frame starts a new initialisation in a new segment.
     fn reset(&mut self) {
         self.system.reset();
+    }
+
+    /// The camera the engine works in: the input camera, or its pixel-area reduction when
+    /// the configuration sets `max_working_pixels` (the fast preset: about 424×320). Poses and
+    /// points do not depend on it.
+    #[getter]
+    fn working_camera(&self) -> Camera {
+        Camera {
+            inner: vo_core::CameraModel {
+                pinhole: *self.system.camera(),
+                distortion: vo_core::Distortion::None,
+            },
+        }
     }
 
     /// Whether a map exists.

@@ -31,6 +31,7 @@ pub mod photometric;
 pub mod points;
 pub mod pyramid;
 pub mod rectify;
+pub mod resample;
 pub mod select;
 pub mod system;
 pub mod track;

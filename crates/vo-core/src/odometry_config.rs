@@ -12,6 +12,9 @@
 use crate::config::{SelectionConfig, TrackerConfig};
 use crate::error::{Result, VoError};
 
+/// The fast preset's pixel budget: DSO's `preset=2/3` resolution, 424×320.
+pub const FAST_WORKING_PIXELS: usize = 424 * 320;
+
 /// Everything the odometry can be tuned by.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OdometryConfig {
@@ -116,6 +119,12 @@ pub struct OdometryConfig {
     /// an impulse and replaced by its 3×3 median before anything else sees the frame (40, in
     /// 0–255 units; 0 turns the filter off; see [`crate::impulse`]).
     pub impulse_threshold: f32,
+    /// Ingestion: frames with more pixels than this are reduced by pixel area to the working
+    /// size [`crate::resample::working_size`] (aspect kept, sides multiples of 8) after the
+    /// impulse filter and before anything else; poses and points are unaffected (the camera
+    /// is scaled with the frame). 0 keeps the input resolution (default); the fast preset
+    /// uses DSO's 424·320 (640×480 → 424×320, as DSO's `preset=2/3`).
+    pub max_working_pixels: usize,
 }
 
 impl Default for OdometryConfig {
@@ -169,10 +178,12 @@ impl OdometryConfig {
             recovery_frames: 30,
             recovery_keyframes: 2,
             impulse_threshold: 40.0,
+            max_working_pixels: 0,
         }
     }
 
-    /// DSO's preset 2 (its "fast" setting) at the input resolution.
+    /// DSO's preset 2 (its "fast" setting): fewer points and keyframes, fewer iterations, and
+    /// frames reduced to about 424×320 pixels.
     #[must_use]
     pub fn preset_fast() -> Self {
         let d = Self::preset_default();
@@ -185,6 +196,7 @@ impl OdometryConfig {
             min_keyframes: 4,
             max_keyframes: 6,
             ba_iterations: 4,
+            max_working_pixels: FAST_WORKING_PIXELS,
             ..d
         }
     }

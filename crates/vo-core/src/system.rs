@@ -38,6 +38,7 @@ use crate::odometry_config::OdometryConfig;
 use crate::photometric::AffineBrightness;
 use crate::points::{ActivePoint, ImmaturePoint, PointId, PointResidual, ResidualState};
 use crate::pyramid::Pyramid;
+use crate::resample::{working_size, AreaDownsampler};
 use crate::select::PixelSelector;
 use crate::track::{
     loss_reason, motion_hypotheses, LossReason, LossTest, Tracker, TrackingPrior,
@@ -115,7 +116,15 @@ pub struct KeyframePose {
 #[derive(Debug)]
 pub struct System {
     config: OdometryConfig,
+    /// The camera of the frames given to [`System::track`].
+    input_camera: Pinhole,
+    /// The working camera: `input_camera`, or its reduction under
+    /// [`OdometryConfig::max_working_pixels`]. Everything past ingestion uses this one.
     camera: Pinhole,
+    /// Pixel-area reduction to the working camera, when it differs from the input's.
+    downsampler: Option<AreaDownsampler>,
+    /// The reduced frame, reused per frame.
+    reduced: Vec<f32>,
     tracker: Tracker,
     selector: PixelSelector,
     init_selector: PixelSelector,
@@ -161,13 +170,25 @@ pub struct System {
 }
 
 impl System {
-    /// A system for rectified frames of `camera`.
+    /// A system for rectified frames of `camera` (reduced to the working size first when
+    /// [`OdometryConfig::max_working_pixels`] asks for it).
     ///
     /// # Errors
     /// [`VoError::InvalidArgument`] for an invalid configuration,
-    /// [`VoError::TooFewPyramidLevels`] for a camera too small for the pyramid.
-    pub fn new(camera: Pinhole, config: OdometryConfig) -> Result<Self> {
+    /// [`VoError::TooFewPyramidLevels`] for a (working) camera too small for the pyramid.
+    pub fn new(input_camera: Pinhole, config: OdometryConfig) -> Result<Self> {
         config.validate()?;
+        let (w, h) = working_size(
+            input_camera.width,
+            input_camera.height,
+            config.max_working_pixels,
+        );
+        let downsampler = if (w, h) == (input_camera.width, input_camera.height) {
+            None
+        } else {
+            Some(AreaDownsampler::new(input_camera, w, h)?)
+        };
+        let camera = downsampler.as_ref().map_or(input_camera, |d| *d.output());
         let levels = crate::pyramid::pyramid_level_count(camera.width, camera.height);
         if levels < crate::config::MIN_PYRAMID_LEVELS {
             return Err(VoError::TooFewPyramidLevels {
@@ -181,7 +202,10 @@ impl System {
         init_selection.target_points = config.active_points;
         Ok(Self {
             config,
+            input_camera,
             camera,
+            downsampler,
+            reduced: Vec::new(),
             tracker: Tracker::new(config.tracker)?,
             selector: PixelSelector::new(config.selection)?,
             init_selector: PixelSelector::new(init_selection)?,
@@ -225,10 +249,18 @@ impl System {
         &self.config
     }
 
-    /// The camera.
+    /// The working camera: the input camera, or its reduction when the configuration sets a
+    /// pixel budget ([`OdometryConfig::max_working_pixels`]). Poses and points do not depend
+    /// on it.
     #[must_use]
     pub fn camera(&self) -> &Pinhole {
         &self.camera
+    }
+
+    /// The camera of the frames [`System::track`] takes.
+    #[must_use]
+    pub fn input_camera(&self) -> &Pinhole {
+        &self.input_camera
     }
 
     /// Forgets everything: the next frame starts a new initialisation in a new segment.
@@ -237,7 +269,7 @@ impl System {
         let frames_seen = self.index_offset + self.frames.len();
         let segment = self.segment + usize::from(!self.frames.is_empty());
         let config = self.config;
-        let camera = self.camera;
+        let camera = self.input_camera;
         if let Ok(fresh) = Self::new(camera, config) {
             *self = fresh;
         }
@@ -268,7 +300,7 @@ impl System {
         self.backlog.clear();
     }
 
-    /// Processes a rectified `f32` frame (0–255 units, row-major, the camera's size).
+    /// Processes a rectified `f32` frame (0–255 units, row-major, the input camera's size).
     ///
     /// `exposure_ms` is the exposure time when known (it must then be given for every frame).
     ///
@@ -309,27 +341,50 @@ impl System {
         // Impulses go before anything sees the frame (the backlog included, so that a
         // re-run initialisation reads the same pixels). Taken out of `self` for the borrow;
         // with the filter off the frame is used as given, without a copy.
-        let mut result = if self.config.impulse_threshold > 0.0 {
-            let mut despiked = std::mem::take(&mut self.despiked);
-            crate::impulse::suppress_impulses(
-                image,
-                self.camera.width,
-                self.camera.height,
-                self.config.impulse_threshold,
-                &mut despiked,
-            );
-            let result = self.track_despiked(&despiked, (timestamp, exposure));
-            self.despiked = despiked;
-            result?
-        } else {
-            self.track_despiked(image, (timestamp, exposure))?
-        };
+        // Then the reduction to the working size, when there is one.
+        let mut despiked = std::mem::take(&mut self.despiked);
+        let mut reduced = std::mem::take(&mut self.reduced);
+        let result = self.ingest(image, &mut despiked, &mut reduced, (timestamp, exposure));
+        self.despiked = despiked;
+        self.reduced = reduced;
+        let mut result = result?;
         result.milliseconds = start.elapsed().as_secs_f64() * 1e3;
         result.active_points = self.active.len();
         Ok(result)
     }
 
-    /// [`System::track`] after ingestion: `image` is the frame with its impulses suppressed.
+    /// Impulse filter and reduction into the given buffers (taken out of `self` by the
+    /// caller), then [`System::track_despiked`] on whichever image is the last of them.
+    fn ingest(
+        &mut self,
+        image: &[f32],
+        despiked: &mut Vec<f32>,
+        reduced: &mut Vec<f32>,
+        frame: (f64, f64),
+    ) -> Result<FrameResult> {
+        let filtered = if self.config.impulse_threshold > 0.0 {
+            crate::impulse::suppress_impulses(
+                image,
+                self.input_camera.width,
+                self.input_camera.height,
+                self.config.impulse_threshold,
+                despiked,
+            );
+            despiked.as_slice()
+        } else {
+            image
+        };
+        match self.downsampler.as_mut() {
+            Some(d) => {
+                d.reduce_into(filtered, reduced)?;
+                self.track_despiked(reduced, frame)
+            }
+            None => self.track_despiked(filtered, frame),
+        }
+    }
+
+    /// [`System::track`] after ingestion: `image` is the frame with its impulses suppressed,
+    /// at the working size.
     fn track_despiked(
         &mut self,
         image: &[f32],
