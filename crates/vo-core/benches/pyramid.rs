@@ -1,4 +1,5 @@
-//! Pyramid and gradient construction at 640×480 (a rendered frame).
+//! Pyramid and gradient construction at 640×480 (a rendered frame), and the fast preset's
+//! pixel-area reduction of that frame to 424×320.
 #![allow(missing_docs, clippy::unwrap_used)]
 
 #[path = "../tests/common/mod.rs"]
@@ -6,6 +7,7 @@ mod common;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
+use vo_core::resample::AreaDownsampler;
 use vo_core::Pyramid;
 
 fn pyramid(c: &mut Criterion) {
@@ -17,6 +19,15 @@ fn pyramid(c: &mut Criterion) {
     let camera = common::pinhole();
     c.bench_function("pyramid_gradients_640x480", |b| {
         b.iter(|| Pyramid::from_f32(&camera, black_box(&frame.intensity)).unwrap());
+    });
+    let mut reduce = AreaDownsampler::new(camera, 424, 320).unwrap();
+    let mut out = Vec::new();
+    c.bench_function("area_reduce_640x480_to_424x320", |b| {
+        b.iter(|| {
+            reduce
+                .reduce_into(black_box(&frame.intensity), &mut out)
+                .unwrap()
+        });
     });
 }
 

@@ -20,47 +20,51 @@ use crate::error::{Result, VoError};
 /// Sides of a working frame are multiples of this (the pyramid halves them three times).
 const SIDE_MULTIPLE: usize = 8;
 
-/// One axis of the area filter: for every output pixel, its first input pixel and weights.
+/// One axis of the area filter: for every output pixel, its first input pixel and `taps`
+/// weights (a fixed count per axis, zero-padded, so the inner loops have a constant length;
+/// a window that would run past the last input pixel starts earlier instead).
 #[derive(Debug, Clone, PartialEq)]
 struct AxisTaps {
     /// First input index of output pixel `j`.
     start: Vec<usize>,
-    /// Offset of output pixel `j`'s weights in `weights` (`offset[j]..offset[j + 1]`).
-    offset: Vec<usize>,
+    /// Weights per output pixel: `weights[j * taps..(j + 1) * taps]`.
     weights: Vec<f32>,
+    taps: usize,
 }
 
 impl AxisTaps {
     #[allow(clippy::cast_precision_loss, clippy::cast_possible_truncation)]
     fn new(n_in: usize, n_out: usize) -> Self {
         let step = n_in as f64 / n_out as f64;
-        let mut start = Vec::with_capacity(n_out);
-        let mut offset = Vec::with_capacity(n_out + 1);
-        let mut weights = Vec::new();
-        offset.push(0);
-        for j in 0..n_out {
+        let footprint = |j: usize| {
             let (lo, hi) = (j as f64 * step, (j + 1) as f64 * step);
             let first = lo.floor() as usize;
-            let last = ((hi.ceil() as usize).max(first + 1)).min(n_in);
-            start.push(first);
+            let last = (hi.ceil() as usize).max(first + 1).min(n_in);
+            (lo, hi, first, last)
+        };
+        let taps = (0..n_out)
+            .map(|j| {
+                let (_, _, first, last) = footprint(j);
+                last - first
+            })
+            .max()
+            .unwrap_or(1);
+        let mut start = Vec::with_capacity(n_out);
+        let mut weights = vec![0.0f32; n_out * taps];
+        for j in 0..n_out {
+            let (lo, hi, first, last) = footprint(j);
+            let s = first.min(n_in - taps);
+            start.push(s);
             for i in first..last {
                 let overlap = (hi.min((i + 1) as f64) - lo.max(i as f64)).max(0.0);
-                weights.push((overlap / step) as f32);
+                weights[j * taps + (i - s)] = (overlap / step) as f32;
             }
-            offset.push(weights.len());
         }
         Self {
             start,
-            offset,
             weights,
+            taps,
         }
-    }
-
-    fn taps(&self, j: usize) -> (usize, &[f32]) {
-        (
-            self.start[j],
-            &self.weights[self.offset[j]..self.offset[j + 1]],
-        )
     }
 }
 
@@ -141,29 +145,73 @@ impl AreaDownsampler {
                 value: f64::from(src[index]),
             });
         }
-        self.scratch.resize(hi * wo, 0.0);
-        for (row, out) in src.chunks_exact(wi).zip(self.scratch.chunks_exact_mut(wo)) {
-            for (j, o) in out.iter_mut().enumerate() {
-                let (first, w) = self.columns.taps(j);
-                *o = row[first..first + w.len()]
-                    .iter()
-                    .zip(w)
-                    .map(|(v, w)| v * w)
-                    .sum();
-            }
-        }
-        dst.clear();
-        dst.resize(ho * wo, 0.0);
-        for (j, out) in dst.chunks_exact_mut(wo).enumerate() {
-            let (first, w) = self.rows.taps(j);
+        // Rows first: each reduced row is a weighted sum of whole input rows (contiguous,
+        // vectorised), so the horizontal pass then runs on `ho` rows instead of `hi`.
+        self.scratch.clear();
+        self.scratch.resize(ho * wi, 0.0);
+        let rows = &self.rows;
+        for (j, out) in self.scratch.chunks_exact_mut(wi).enumerate() {
+            let w = &rows.weights[j * rows.taps..(j + 1) * rows.taps];
             for (k, &wk) in w.iter().enumerate() {
-                let row = &self.scratch[(first + k) * wo..(first + k + 1) * wo];
+                if wk == 0.0 {
+                    continue;
+                }
+                let row = &src[(rows.start[j] + k) * wi..(rows.start[j] + k + 1) * wi];
                 for (o, v) in out.iter_mut().zip(row) {
                     *o += wk * v;
                 }
             }
         }
+        dst.clear();
+        dst.resize(ho * wo, 0.0);
+        let columns = &self.columns;
+        match columns.taps {
+            1 => reduce_rows::<1>(&self.scratch, wi, columns, dst),
+            2 => reduce_rows::<2>(&self.scratch, wi, columns, dst),
+            3 => reduce_rows::<3>(&self.scratch, wi, columns, dst),
+            4 => reduce_rows::<4>(&self.scratch, wi, columns, dst),
+            _ => reduce_rows_any(&self.scratch, wi, columns, dst),
+        }
         Ok(())
+    }
+}
+
+/// The horizontal pass with `K` taps per output pixel (unrolled: reductions of up to 3× in
+/// x, the odometry's case, have at most 4).
+fn reduce_rows<const K: usize>(src: &[f32], wi: usize, columns: &AxisTaps, dst: &mut [f32]) {
+    let wo = columns.start.len();
+    for (row, out) in src.chunks_exact(wi).zip(dst.chunks_exact_mut(wo)) {
+        for ((o, &s), w) in out
+            .iter_mut()
+            .zip(&columns.start)
+            .zip(columns.weights.chunks_exact(K))
+        {
+            let (Ok(v), Ok(w)) = (
+                <&[f32; K]>::try_from(&row[s..s + K]),
+                <&[f32; K]>::try_from(w),
+            ) else {
+                continue;
+            };
+            let mut acc = 0.0;
+            for k in 0..K {
+                acc += v[k] * w[k];
+            }
+            *o = acc;
+        }
+    }
+}
+
+/// The horizontal pass for any tap count.
+fn reduce_rows_any(src: &[f32], wi: usize, columns: &AxisTaps, dst: &mut [f32]) {
+    let (wo, taps) = (columns.start.len(), columns.taps);
+    for (row, out) in src.chunks_exact(wi).zip(dst.chunks_exact_mut(wo)) {
+        for ((o, &s), w) in out
+            .iter_mut()
+            .zip(&columns.start)
+            .zip(columns.weights.chunks_exact(taps))
+        {
+            *o = row[s..s + taps].iter().zip(w).map(|(v, w)| v * w).sum();
+        }
     }
 }
 
