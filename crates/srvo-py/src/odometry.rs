@@ -236,7 +236,9 @@ impl Odometry {
             let s = a
                 .as_slice()
                 .map_err(|e| PyValueError::new_err(e.to_string()))?;
-            if let Some(i) = s.iter().position(|v| !v.is_finite()) {
+            if let Err(vo_core::VoError::NonFinite { index: i, .. }) =
+                vo_core::image::check_finite("image", s)
+            {
                 return Err(PyValueError::new_err(format!(
                     "image: pixel ({}, {}) is {} (frames must be finite)",
                     i % w,

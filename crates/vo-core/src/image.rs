@@ -5,6 +5,30 @@
 
 use crate::error::{Result, VoError};
 
+/// Checks that every value of `data` is finite; the error names `what` and the first bad
+/// index.
+///
+/// Every frame passes through this, so it tests blocks of 256 values branch-free (the compiler
+/// vectorises the block's fold; an early-exit `position` does not vectorise and cost a third
+/// of the fast preset's frame reduction) and searches for the index only on failure.
+///
+/// # Errors
+/// [`VoError::NonFinite`] at the first NaN or infinity.
+pub fn check_finite(what: &'static str, data: &[f32]) -> Result<()> {
+    let all_finite = data
+        .chunks(256)
+        .all(|block| block.iter().fold(true, |ok, v| ok & v.is_finite()));
+    if all_finite {
+        return Ok(());
+    }
+    let index = data.iter().position(|v| !v.is_finite()).unwrap_or(0);
+    Err(VoError::NonFinite {
+        what,
+        index,
+        value: f64::from(data[index]),
+    })
+}
+
 /// A one-channel image stored row-major in a contiguous `Vec`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Image<T> {
@@ -143,6 +167,28 @@ fn bilinear_at(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn check_finite_names_the_first_bad_value() {
+        let mut v = vec![1.0f32; 1000];
+        assert!(check_finite("x", &v).is_ok());
+        assert!(check_finite("x", &[]).is_ok());
+        v[700] = f32::INFINITY;
+        v[900] = f32::NAN;
+        assert!(matches!(
+            check_finite("x", &v),
+            Err(VoError::NonFinite {
+                what: "x",
+                index: 700,
+                ..
+            })
+        ));
+        v[3] = f32::NEG_INFINITY;
+        assert!(matches!(
+            check_finite("x", &v),
+            Err(VoError::NonFinite { index: 3, .. })
+        ));
+    }
 
     #[test]
     fn bilinear_is_exact_on_planes() {

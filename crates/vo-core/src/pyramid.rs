@@ -256,13 +256,7 @@ impl Pyramid {
     /// [`VoError::NonFinite`] for a NaN or infinite pixel.
     pub fn from_f32(camera: &Pinhole, image: &[f32]) -> Result<Self> {
         check_size(camera, image.len())?;
-        if let Some(index) = image.iter().position(|v| !v.is_finite()) {
-            return Err(VoError::NonFinite {
-                what: "image",
-                index,
-                value: f64::from(image[index]),
-            });
-        }
+        crate::image::check_finite("image", image)?;
         Self::build(camera, image.to_vec())
     }
 
@@ -278,13 +272,7 @@ impl Pyramid {
             return Ok(());
         }
         check_size(camera, image.len())?;
-        if let Some(index) = image.iter().position(|v| !v.is_finite()) {
-            return Err(VoError::NonFinite {
-                what: "image",
-                index,
-                value: f64::from(image[index]),
-            });
-        }
+        crate::image::check_finite("image", image)?;
         self.levels[0].plane.clear();
         self.levels[0].plane.extend_from_slice(image);
         for l in 0..self.levels.len() {

@@ -138,13 +138,7 @@ impl AreaDownsampler {
                 height: hi,
             });
         }
-        if let Some(index) = src.iter().position(|v| !v.is_finite()) {
-            return Err(VoError::NonFinite {
-                what: "image",
-                index,
-                value: f64::from(src[index]),
-            });
-        }
+        crate::image::check_finite("image", src)?;
         // Rows first: each reduced row is a weighted sum of whole input rows (contiguous,
         // vectorised), so the horizontal pass then runs on `ho` rows instead of `hi`.
         self.scratch.clear();
