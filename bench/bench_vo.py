@@ -9,7 +9,9 @@ runs do not share memory.
 
 ``--suite hard`` (alone, or with ``--pan``) writes ``bench/results/vo_hard.md`` instead: every
 input of the ``hard`` suite (150-frame cut unless ``--frames``) run twice, with the folder's
-true ``pcalib.txt`` / ``vignette.png`` applied and without them (``srvo vo --no-photometric``),
+true ``pcalib.txt`` / ``vignette.png`` applied and without them (``srvo vo --no-photometric``;
+with ``--online-vignette`` those runs estimate the vignetting online, as ``srvo vo
+--no-photometric --online-vignette``),
 reporting frames tracked, lost, segments, the ATE of the longest segment and over all frames
 (every segment Sim(3)-aligned on its own), completeness and fps, then a pass/fail line per
 target of the robustness issue. ``--scene``, ``--seed``, ``--size`` and ``--preset-filter``
@@ -37,7 +39,12 @@ import numpy as np
 from srvo.data import Sequence
 from srvo.eval import rpe
 from srvo.vo import run_odometry
-run = run_odometry(sys.argv[1], preset=sys.argv[2], photometric=sys.argv[3] == "1")
+run = run_odometry(
+    sys.argv[1],
+    preset=sys.argv[2],
+    photometric=sys.argv[3] == "1",
+    online_vignette=sys.argv[4] == "1",
+)
 s = dict(run.summary)
 t = run.trajectory
 s["finite_poses"] = bool(np.isfinite(t.positions).all() and np.isfinite(t.quaternions_xyzw).all())
@@ -54,9 +61,12 @@ print(json.dumps(s))
 """
 
 
-def run_one(folder: Path, preset: str, *, photometric: bool = True) -> dict[str, object]:
+def run_one(
+    folder: Path, preset: str, *, photometric: bool = True, online_vignette: bool = False
+) -> dict[str, object]:
+    flags = ["1" if photometric else "0", "1" if online_vignette else "0"]
     proc = subprocess.run(
-        [sys.executable, "-c", CHILD, str(folder), preset, "1" if photometric else "0"],
+        [sys.executable, "-c", CHILD, str(folder), preset, *flags],
         capture_output=True,
         text=True,
         check=False,
@@ -101,6 +111,11 @@ def main() -> int:
         "--preset-filter", action="append", default=None, help="only this camera preset"
     )
     hard.add_argument("--pan", action="store_true", help="add the pan test")
+    hard.add_argument(
+        "--online-vignette",
+        action="store_true",
+        help="no-calib runs estimate the vignetting online (srvo vo --online-vignette)",
+    )
     hard.add_argument("--pan-frames", type=int, default=150)
     hard.add_argument("--pan-size", action="append", default=None, help="pan input WxH")
     hard.add_argument(
@@ -362,7 +377,15 @@ def hard_main(args: argparse.Namespace) -> int:
         todo += build_pan(args)
     for folder, meta in todo:
         for calibrated in (True, False):
-            r = {**run_one(folder, args.preset, photometric=calibrated), **meta}
+            r = {
+                **run_one(
+                    folder,
+                    args.preset,
+                    photometric=calibrated,
+                    online_vignette=args.online_vignette,
+                ),
+                **meta,
+            }
             r["calibrated"] = calibrated
             rows.append(r)
             print(json.dumps(r), flush=True)
@@ -384,8 +407,14 @@ def hard_main(args: argparse.Namespace) -> int:
     lines += [
         "",
         "Each input runs twice: **calib** applies the folder's true `pcalib.txt` / "
-        "`vignette.png`, **no calib** feeds the raw frames (`srvo vo --no-photometric`; the "
-        "exposures of `times.txt` are used either way). ATE: every trajectory segment "
+        "`vignette.png`, **no calib** feeds the raw frames (`srvo vo --no-photometric`"
+        + (
+            "; here with `--online-vignette`: the vignetting is estimated from the tracked "
+            "points and divided out once converged"
+            if args.online_vignette
+            else ""
+        )
+        + "; the exposures of `times.txt` are used either way). ATE: every trajectory segment "
         "Sim(3)-aligned on its own; *all* pools the errors of every segment, % of the ground "
         "truth's path length; *longest* is the longest segment, % of the path it covers. "
         "Completeness: estimated frames over all frames. *init*: frames never given a pose "
