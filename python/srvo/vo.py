@@ -319,7 +319,13 @@ def add_vo_subcommand(sub: Any) -> None:
     p = sub.add_parser("vo", help="monocular odometry over a sequence folder")
     p.add_argument("sequence", type=Path, help="sequence folder (TUM monoVO layout)")
     p.add_argument("--out", type=Path, required=True, help="trajectory to write (TUM)")
-    p.add_argument("--preset", choices=PRESETS, default="default")
+    p.add_argument(
+        "--preset",
+        choices=PRESETS,
+        default="default",
+        help="default: DSO's preset 0 at the input resolution; fast: DSO's preset 2 (800 "
+        "points, 4-6 keyframes, frames reduced to about 424x320 inside the engine)",
+    )
     p.add_argument("--max-frames", type=positive, default=None)
     p.add_argument(
         "--no-photometric",
