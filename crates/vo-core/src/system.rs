@@ -116,12 +116,10 @@ pub struct KeyframePose {
 #[derive(Debug)]
 pub struct System {
     config: OdometryConfig,
-    /// The camera of the frames given to [`System::track`].
-    input_camera: Pinhole,
-    /// The working camera: `input_camera`, or its reduction under
+    /// The working camera: the input camera, or its reduction under
     /// [`OdometryConfig::max_working_pixels`]. Everything past ingestion uses this one.
     camera: Pinhole,
-    /// Pixel-area reduction to the working camera, when it differs from the input's.
+    /// Pixel-area reduction from the input camera to the working camera, when they differ.
     downsampler: Option<AreaDownsampler>,
     /// The reduced frame, reused per frame.
     reduced: Vec<f32>,
@@ -202,7 +200,6 @@ impl System {
         init_selection.target_points = config.active_points;
         Ok(Self {
             config,
-            input_camera,
             camera,
             downsampler,
             reduced: Vec::new(),
@@ -260,7 +257,9 @@ impl System {
     /// The camera of the frames [`System::track`] takes.
     #[must_use]
     pub fn input_camera(&self) -> &Pinhole {
-        &self.input_camera
+        self.downsampler
+            .as_ref()
+            .map_or(&self.camera, |d| d.input())
     }
 
     /// Forgets everything: the next frame starts a new initialisation in a new segment.
@@ -269,7 +268,7 @@ impl System {
         let frames_seen = self.index_offset + self.frames.len();
         let segment = self.segment + usize::from(!self.frames.is_empty());
         let config = self.config;
-        let camera = self.input_camera;
+        let camera = *self.input_camera();
         if let Ok(fresh) = Self::new(camera, config) {
             *self = fresh;
         }
@@ -363,10 +362,11 @@ impl System {
         frame: (f64, f64),
     ) -> Result<FrameResult> {
         let filtered = if self.config.impulse_threshold > 0.0 {
+            let input = *self.input_camera();
             crate::impulse::suppress_impulses(
                 image,
-                self.input_camera.width,
-                self.input_camera.height,
+                input.width,
+                input.height,
                 self.config.impulse_threshold,
                 despiked,
             );
