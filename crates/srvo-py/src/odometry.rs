@@ -62,6 +62,10 @@ fn config_from(config: Option<&Bound<'_, PyAny>>) -> PyResult<OdometryConfig> {
             "marginalization_weight" => {
                 c.marginalization_weight = value.extract().map_err(bad)?;
             }
+            "first_estimate_jacobians" => {
+                c.first_estimate_jacobians = value.extract().map_err(bad)?;
+            }
+            "keep_marginal_gradient" => c.keep_marginal_gradient = value.extract().map_err(bad)?,
             "optimize_affine" => c.tracker.optimize_affine = value.extract().map_err(bad)?,
             "lost_rmse_factor" => c.lost_rmse_factor = value.extract().map_err(bad)?,
             "min_inlier_fraction" => c.min_inlier_fraction = value.extract().map_err(bad)?,
@@ -82,7 +86,7 @@ fn config_from(config: Option<&Bound<'_, PyAny>>) -> PyResult<OdometryConfig> {
                      min_keyframes, max_keyframes, ba_iterations, keyframe_weight, huber, \
                      optimize_affine, lost_rmse_factor, min_inlier_fraction, recovery_frames, \
                      recovery_keyframes, impulse_threshold, max_working_pixels, \
-                     marginalization_weight, \
+                     marginalization_weight, first_estimate_jacobians, keep_marginal_gradient, \
                      init_snap_threshold, init_snap_rmse_rise, init_snap_translation, \
                      init_frames_after_snap, max_frames_between_keyframes"
                 )))

@@ -102,6 +102,7 @@ fn window(c: &mut Criterion) {
                 &ids,
                 &problem,
                 black_box(&states),
+                None,
                 &mut pts,
                 9.0,
                 StatePolicy::Assign {
@@ -123,6 +124,7 @@ fn window(c: &mut Criterion) {
         lambda: 1e-4,
         project_gauge: true,
         force_accept: false,
+        first_estimate_jacobians: false,
     };
     c.bench_function("window_ba_iteration_7kf_2000_points", |b| {
         b.iter(|| {

@@ -347,6 +347,7 @@ impl Initializer {
                 lambda: 0.1,
                 project_gauge: false,
                 force_accept: false,
+                first_estimate_jacobians: false,
             };
             let points = &mut self.levels[l];
             let report = optimize(

@@ -54,6 +54,18 @@ pub struct OdometryConfig {
     pub min_idepth_hessian_marginalize: f64,
     /// Weight of the marginalisation prior (DSO `setting_margWeightFac` = 0.25).
     pub marginalization_weight: f64,
+    /// Linearise the window's residuals at the keyframes' first estimates (DSO's FEJ: the
+    /// geometric and affine Jacobian factors at each keyframe's state when it entered the
+    /// window, residuals and image gradients at the current state) instead of at their current
+    /// states. Then the window and its marginalisation prior share one linearisation point per
+    /// keyframe, and the rigid gauge stays in the null space of what is marginalised.
+    pub first_estimate_jacobians: bool,
+    /// Keep the gradient of the marginalised points' information in the prior (DSO does);
+    /// when off, the prior gets their Hessian only, centred on the current estimate. Ignored
+    /// without [`OdometryConfig::first_estimate_jacobians`]: then the gradient is taken at
+    /// other linearisation points than the prior's, and the window's scale ran away within
+    /// 60 frames (measured).
+    pub keep_marginal_gradient: bool,
     /// A keyframe leaves the window when fewer than this fraction of its points remain (0.05).
     pub min_points_remaining: f64,
     /// ... or its brightness differs from the newest by more than this in `|log a|` (0.7).
@@ -157,6 +169,8 @@ impl OdometryConfig {
             min_idepth_hessian_activate: 100.0,
             min_idepth_hessian_marginalize: 50.0,
             marginalization_weight: 0.25,
+            first_estimate_jacobians: true,
+            keep_marginal_gradient: true,
             min_points_remaining: 0.05,
             max_log_affine_in_window: 0.7,
             affine_prior_a: 1e12,

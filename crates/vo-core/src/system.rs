@@ -940,6 +940,7 @@ impl System {
             lambda: 1e-4,
             project_gauge: true,
             force_accept: false,
+            first_estimate_jacobians: self.config.first_estimate_jacobians,
         };
         {
             let frames = problem_frames(&self.window);
@@ -1075,24 +1076,33 @@ impl System {
         let frames = problem_frames(&self.window);
         let mut reduced = Reduced::default();
         reduced.share_buffer_from(&mut self.scratch);
+        let first_estimates = (self.config.first_estimate_jacobians
+            && self.prior.ids() == ids.as_slice())
+        .then(|| self.prior.linearization_points().to_vec());
+        let fej_used = first_estimates.is_some();
         linearize_window(
             &ids,
             &frames,
             &states,
+            first_estimates.as_deref(),
             &mut good,
             self.config.huber,
             StatePolicy::Keep { penalty: 0.0 },
             &mut reduced,
         );
         self.scratch.share_buffer_from(&mut reduced);
-        // The marginal information enters as a quadratic centred on the current (just
-        // optimised) estimate: its Hessian only. Its gradient is dropped on purpose: it is
-        // evaluated off the first estimates of the other keyframes, and along the weakly
-        // observed scale and gauge directions that inconsistency would pull the window
-        // arbitrarily far (measured: scale runaway within 60 frames with it kept).
+        // With first-estimate Jacobians the marginal information (H, g) is linearised at the
+        // prior's points and enters whole, as in DSO. Without them only its Hessian enters,
+        // as a quadratic centred on the current estimate: a gradient evaluated off the first
+        // estimates pulls the window along the weakly observed scale and gauge directions
+        // (measured: scale runaway within 60 frames).
         let w = self.config.marginalization_weight;
         let h = &reduced.h * w;
-        let g: nalgebra::DVector<f64> = nalgebra::DVector::zeros(reduced.g.len());
+        let g: nalgebra::DVector<f64> = if self.config.keep_marginal_gradient && fej_used {
+            &reduced.g * w
+        } else {
+            nalgebra::DVector::zeros(reduced.g.len())
+        };
         if h.iter().all(|v| v.is_finite()) && g.iter().all(|v| v.is_finite()) {
             self.prior.add(&h, &g, &states);
         }
@@ -1209,7 +1219,7 @@ impl System {
         let ids = self.window_ids();
         let states = self.window_states();
         let frames = problem_frames(&self.window);
-        let models = PairModels::new(&frames, &states);
+        let models = PairModels::new(&frames, &states, None);
         let min_q = self.config.min_trace_quality;
         let max_i = self.config.max_activation_interval;
         let mut keep = Vec::with_capacity(self.immature.len());

@@ -104,6 +104,21 @@ pub fn residual_energy(
     e.is_finite().then_some(f64::from(e))
 }
 
+/// Where a residual's Jacobian factors are evaluated: the host→target warp (with `a_th`) and
+/// the host's offset `b_h` of the linearisation point. The residual and the image gradients
+/// always come from the current state; the geometric factors (`∂p'/∂ξ`, `∂p'/∂d`) and the
+/// affine factor `a_th (c − b_h)` come from here. At the current state this is the current
+/// model; with first-estimate Jacobians (DSO's FEJ) it is the keyframes' first estimates, so
+/// that every residual into a keyframe, the marginalised ones included, is linearised at one
+/// point and the window's Hessian keeps the gauge and scale null space.
+#[derive(Debug, Clone, Copy)]
+pub struct JacobianPoint<'a> {
+    /// Host→target warp of the linearisation point.
+    pub model: &'a WarpModel,
+    /// Host offset `b_h` of the linearisation point.
+    pub b_host: f32,
+}
+
 /// Linearises one residual at the current state: `model` is the host→target warp of the
 /// level (with `a_th`, `b_th`), `b_host` the host's offset `b_h`.
 #[must_use]
@@ -116,25 +131,39 @@ pub fn linearize_residual(
     huber: f32,
 ) -> Option<ResidualLinearization> {
     let mut out = ResidualLinearization::default();
-    linearize_residual_into(patch, idepth, target, model, b_host, huber, &mut out).then_some(out)
+    let at = JacobianPoint { model, b_host };
+    linearize_residual_into(patch, idepth, target, model, at, huber, &mut out).then_some(out)
 }
 
-/// [`linearize_residual`] written into `out` in place (the window fills a buffer of them);
-/// `false`, with `out` unspecified, when the residual leaves the target.
+/// [`linearize_residual`] written into `out` in place (the window fills a buffer of them),
+/// with the Jacobian factors taken at `at`; `false`, with `out` unspecified, when the residual
+/// leaves the target.
 #[must_use]
 pub fn linearize_residual_into(
     patch: &HostPatch,
     idepth: f32,
     target: &PyramidLevel,
     model: &WarpModel,
-    b_host: f32,
+    at: JacobianPoint<'_>,
     huber: f32,
     out: &mut ResidualLinearization,
 ) -> bool {
-    let Some((r, grad, (cu, cv, cz))) = sample_pattern(patch, idepth, target, model, b_host) else {
+    let Some((r, grad, (su, sv, _))) = sample_pattern(patch, idepth, target, model, at.b_host)
+    else {
         return false;
     };
-    let a_rel = model.a_rel();
+    // The centre as the linearisation point projects it (the sampled centre when `at` is the
+    // current model: the same arithmetic).
+    let (cu, cv, cz) = at.model.warp(
+        patch.u + PATTERN[PATTERN_CENTRE][0],
+        patch.v + PATTERN[PATTERN_CENTRE][1],
+        idepth,
+    );
+    if !(cz > 0.0) {
+        return false;
+    }
+    let b_host = at.b_host;
+    let a_rel = at.model.a_rel();
     let (mut s_gg, mut s_ga, mut s_gr) = ([0.0f32; 3], [0.0f32; 2], [0.0f32; 2]);
     let mut s_gb = [0.0f32; 2];
     let (mut s_aa, mut s_ab, mut s_bb, mut s_ar, mut s_br) = (0.0f32, 0.0, 0.0, 0.0, 0.0);
@@ -164,8 +193,8 @@ pub fn linearize_residual_into(
     if !energy.is_finite() {
         return false;
     }
-    let geo = model.geometric_jacobian(cu, cv, idepth, cz);
-    let kt = model.kt();
+    let geo = at.model.geometric_jacobian(cu, cv, idepth, cz);
+    let kt = at.model.kt();
     let gd = Vector2::new(
         f64::from((kt[0] - cu * kt[2]) / cz),
         f64::from((kt[1] - cv * kt[2]) / cz),
@@ -208,7 +237,7 @@ pub fn linearize_residual_into(
     out.energy = f64::from(energy);
     out.h_dd = gd.dot(&(gg * gd));
     out.g_d = gd.dot(&gr);
-    out.centre = (cu, cv);
+    out.centre = (su, sv);
     true
 }
 

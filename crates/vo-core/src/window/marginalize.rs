@@ -61,6 +61,12 @@ impl MarginalPrior {
         &self.ids
     }
 
+    /// Each keyframe's linearisation point `x₀` (the order of [`MarginalPrior::ids`]).
+    #[must_use]
+    pub fn linearization_points(&self) -> &[FrameState] {
+        &self.lin
+    }
+
     /// The Hessian `H` (at the linearisation points).
     #[must_use]
     pub fn hessian(&self) -> &DMatrix<f64> {

@@ -45,6 +45,10 @@ pub struct BaParams {
     pub project_gauge: bool,
     /// Accept every step (DSO's `setting_forceAceptStep`) instead of LM's energy test.
     pub force_accept: bool,
+    /// Evaluate the Jacobians' geometric and affine factors at the keyframes' first estimates
+    /// (the prior's linearisation points) instead of their current states (DSO's FEJ): the
+    /// window and its marginalisation prior are then linearised at one point per keyframe.
+    pub first_estimate_jacobians: bool,
 }
 
 /// The 7 gauge directions of the window (window order, `8N` each): a left perturbation
@@ -122,7 +126,7 @@ pub fn frame_thresholds(
     points: &[ActivePoint],
     huber: f32,
 ) -> Vec<f64> {
-    let models = PairModels::new(frames, states);
+    let models = PairModels::new(frames, states, None);
     let n = ids.len();
     let mut energies: Vec<Vec<f32>> = vec![Vec::new(); n];
     for point in points {
@@ -225,10 +229,15 @@ pub fn optimize(
     params: &BaParams,
     scratch: &mut Reduced,
 ) -> BaReport {
+    let first_estimates: Option<Vec<FrameState>> = (params.first_estimate_jacobians
+        && prior.ids() == ids)
+        .then(|| prior.linearization_points().to_vec());
+    let fej = first_estimates.as_deref();
     linearize_window(
         ids,
         frames,
         states,
+        fej,
         points,
         params.huber,
         StatePolicy::AssignDso,
@@ -249,17 +258,18 @@ pub fn optimize(
             continue;
         };
         if params.project_gauge {
-            project_out(&mut dx, &gauge_directions(states));
+            project_out(&mut dx, &gauge_directions(fej.unwrap_or(states)));
         }
         let saved_states: Vec<FrameState> = states.to_vec();
         let saved_idepths: Vec<f64> = points.iter().map(|p| p.idepth).collect();
-        let models = PairModels::new(frames, states);
+        let models = PairModels::new(frames, states, fej);
         apply_step(&models, states, points, scratch, &dx);
         trial.share_buffer_from(scratch);
         linearize_window(
             ids,
             frames,
             states,
+            fej,
             points,
             params.huber,
             StatePolicy::Keep { penalty },

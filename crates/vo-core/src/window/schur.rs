@@ -16,7 +16,7 @@ use nalgebra::{DMatrix, DVector, Isometry3};
 use rayon::prelude::*;
 
 use super::linearize::{
-    linearize_residual_into, residual_energy, PairJacobian, ResidualLinearization,
+    linearize_residual_into, residual_energy, JacobianPoint, PairJacobian, ResidualLinearization,
 };
 use super::marginalize::FRAME_DOF;
 use crate::frame::FrameState;
@@ -33,38 +33,46 @@ pub struct ProblemFrame<'a> {
     pub exposure: f64,
 }
 
-/// Host→target models of every ordered pair of the window.
+/// Host→target models of every ordered pair of the window: the warps of the current states
+/// (residuals and image gradients) and those of the linearisation points (Jacobian factors and
+/// the relative-to-absolute maps), which are the current states too unless first estimates
+/// are given.
 #[derive(Debug, Clone)]
 pub struct PairModels {
     n: usize,
     warps: Vec<WarpModel>,
+    /// `None`: the linearisation points are the current states (`warps`, `b_current`).
+    first_estimates: Option<(Vec<WarpModel>, Vec<f32>)>,
+    b_current: Vec<f32>,
     jacobians: Vec<PairJacobian>,
 }
 
 impl PairModels {
-    /// Models for `states` (window order) seen through the level-0 cameras of `frames`.
+    /// Models for `states` (window order) seen through the level-0 cameras of `frames`, with
+    /// the Jacobians at `first_estimates` (window order) when given, else at `states`.
     #[must_use]
-    pub fn new(frames: &[ProblemFrame<'_>], states: &[FrameState]) -> Self {
+    pub fn new(
+        frames: &[ProblemFrame<'_>],
+        states: &[FrameState],
+        first_estimates: Option<&[FrameState]>,
+    ) -> Self {
         let n = states.len();
-        let mut warps = Vec::with_capacity(n * n);
-        let mut jacobians = Vec::with_capacity(n * n);
-        for h in 0..n {
-            for t in 0..n {
-                let t_th: Isometry3<f64> =
-                    states[t].cam_from_world * states[h].cam_from_world.inverse();
-                let (a, b) = AffineBrightness::transfer(
-                    states[h].affine,
-                    states[t].affine,
-                    frames[h].exposure,
-                    frames[t].exposure,
-                );
-                warps.push(WarpModel::new(frames[t].level.camera(), &t_th, a, b));
-                jacobians.push(PairJacobian::new(&t_th, a));
+        let (warps, jac_current) = pair_warps(frames, states);
+        #[allow(clippy::cast_possible_truncation)]
+        let b_of = |s: &[FrameState]| s.iter().map(|f| f.affine.b as f32).collect::<Vec<f32>>();
+        let b_current = b_of(states);
+        let (first_estimates, jacobians) = match first_estimates.filter(|f| f.len() == n) {
+            Some(fej) => {
+                let (w, j) = pair_warps(frames, fej);
+                (Some((w, b_of(fej))), j)
             }
-        }
+            None => (None, jac_current),
+        };
         Self {
             n,
             warps,
+            first_estimates,
+            b_current,
             jacobians,
         }
     }
@@ -75,11 +83,51 @@ impl PairModels {
         &self.warps[h * self.n + t]
     }
 
-    /// The relative-to-absolute Jacobian of pair `(h, t)`.
+    /// Where the Jacobian factors of pair `(h, t)` are evaluated.
+    #[must_use]
+    pub fn jacobian_point(&self, h: usize, t: usize) -> JacobianPoint<'_> {
+        match &self.first_estimates {
+            Some((w, b)) => JacobianPoint {
+                model: &w[h * self.n + t],
+                b_host: b[h],
+            },
+            None => JacobianPoint {
+                model: &self.warps[h * self.n + t],
+                b_host: self.b_current[h],
+            },
+        }
+    }
+
+    /// The relative-to-absolute Jacobian of pair `(h, t)` (at the linearisation points).
     #[must_use]
     pub fn jacobian(&self, h: usize, t: usize) -> &PairJacobian {
         &self.jacobians[h * self.n + t]
     }
+}
+
+/// The warp and relative-to-absolute Jacobian of every ordered pair for `states`.
+fn pair_warps(
+    frames: &[ProblemFrame<'_>],
+    states: &[FrameState],
+) -> (Vec<WarpModel>, Vec<PairJacobian>) {
+    let n = states.len();
+    let mut warps = Vec::with_capacity(n * n);
+    let mut jacobians = Vec::with_capacity(n * n);
+    for h in 0..n {
+        for t in 0..n {
+            let t_th: Isometry3<f64> =
+                states[t].cam_from_world * states[h].cam_from_world.inverse();
+            let (a, b) = AffineBrightness::transfer(
+                states[h].affine,
+                states[t].affine,
+                frames[h].exposure,
+                frames[t].exposure,
+            );
+            warps.push(WarpModel::new(frames[t].level.camera(), &t_th, a, b));
+            jacobians.push(PairJacobian::new(&t_th, a));
+        }
+    }
+    (warps, jacobians)
 }
 
 /// The reduced system and what back-substitution needs.
@@ -231,6 +279,7 @@ pub fn linearize_window(
     ids: &[u64],
     frames: &[ProblemFrame<'_>],
     states: &[FrameState],
+    first_estimates: Option<&[FrameState]>,
     points: &mut [ActivePoint],
     huber: f32,
     policy: StatePolicy<'_>,
@@ -238,7 +287,7 @@ pub fn linearize_window(
 ) {
     let n = states.len();
     let dim = n * FRAME_DOF;
-    let models = PairModels::new(frames, states);
+    let models = PairModels::new(frames, states, first_estimates);
     let mut pair_h = vec![Matrix8::zeros(); n * n];
     let mut pair_g = vec![Vector8::zeros(); n * n];
     out.h = DMatrix::zeros(dim, dim);
@@ -312,7 +361,6 @@ pub fn linearize_window(
                 let Some(h) = linearize_into_target(
                     ids,
                     frames,
-                    states,
                     &models,
                     point,
                     t,
@@ -644,7 +692,6 @@ fn sum_point<'s>(
 fn linearize_into_target(
     ids: &[u64],
     frames: &[ProblemFrame<'_>],
-    states: &[FrameState],
     models: &PairModels,
     point: &ActivePoint,
     t: usize,
@@ -666,7 +713,7 @@ fn linearize_into_target(
         point.idepth as f32,
         frames[t].level,
         models.warp(h, t),
-        states[h].affine.b as f32,
+        models.jacobian_point(h, t),
         huber,
         lin,
     );
@@ -711,7 +758,7 @@ pub fn window_energy(
     points: &[ActivePoint],
     huber: f32,
 ) -> f64 {
-    let models = PairModels::new(frames, states);
+    let models = PairModels::new(frames, states, None);
     let mut e = 0.0;
     for point in points {
         let Some(h) = window_index(ids, point.host) else {
@@ -902,11 +949,21 @@ mod tests {
         let assign = StatePolicy::Assign {
             thresholds: &thresholds,
         };
-        linearize_window(&ids, &frames, &states, &mut by_pass, 9.0, assign, &mut a);
         linearize_window(
             &ids,
             &frames,
             &states,
+            None,
+            &mut by_pass,
+            9.0,
+            assign,
+            &mut a,
+        );
+        linearize_window(
+            &ids,
+            &frames,
+            &states,
+            None,
             &mut fused,
             9.0,
             StatePolicy::AssignDso,
@@ -926,6 +983,62 @@ mod tests {
         assert!(fused_states.contains(&ResidualState::Inlier));
     }
 
+    /// With first-estimate Jacobians the window's reduced Hessian keeps the rigid gauge of
+    /// the first estimates in its null space after the states have moved (a world motion
+    /// changes no relative pose, and every Jacobian is taken at one point per keyframe);
+    /// linearised at the moved states it does not. At the current states they equal the
+    /// plain linearisation bit for bit.
+    #[test]
+    fn first_estimate_jacobians_keep_the_rigid_gauge_in_the_null_space() {
+        let levels = [level(0.0), level(0.3), level(0.7)];
+        let (frames, first, ids, points) = problem(&levels);
+        let moved: Vec<FrameState> = first
+            .iter()
+            .enumerate()
+            .map(|(k, s)| {
+                let f = f64::from(u8::try_from(k).unwrap()) + 1.0;
+                FrameState {
+                    cam_from_world: exp_se3(&Vector6::new(
+                        0.004 * f,
+                        -0.003,
+                        0.002 * f,
+                        0.004,
+                        -0.003 * f,
+                        0.002,
+                    )) * s.cam_from_world,
+                    affine: s.affine,
+                }
+            })
+            .collect();
+        let thresholds = [f64::INFINITY; 3];
+        let policy = StatePolicy::Assign {
+            thresholds: &thresholds,
+        };
+        let run = |states: &[FrameState], fej: Option<&[FrameState]>| {
+            let mut pts = points.clone();
+            let mut out = Reduced::default();
+            linearize_window(&ids, &frames, states, fej, &mut pts, 9.0, policy, &mut out);
+            out
+        };
+        let plain = run(&moved, None);
+        let same = run(&moved, Some(&moved));
+        assert_eq!(
+            (&plain.h, &plain.g, plain.energy),
+            (&same.h, &same.g, same.energy)
+        );
+        let fej = run(&moved, Some(&first));
+        // The residuals come from the moved states either way.
+        assert_eq!(fej.energy, plain.energy);
+        let gauge = super::super::gauge_directions(&first);
+        let relative = |h: &DMatrix<f64>, v: &DVector<f64>| (h * v).norm() / (h.norm() * v.norm());
+        for v in gauge.iter().take(6) {
+            let with_fej = relative(&fej.h, v);
+            let without = relative(&plain.h, v);
+            assert!(with_fej < 1e-9, "FEJ: |Hv|/(|H||v|) = {with_fej:e}");
+            assert!(without > 1e3 * with_fej.max(1e-12), "current: {without:e}");
+        }
+    }
+
     #[test]
     fn schur_reduction_equals_the_dense_reference() {
         let levels = [level(0.0), level(0.3), level(0.7)];
@@ -936,6 +1049,7 @@ mod tests {
             &ids,
             &frames,
             &states,
+            None,
             &mut points,
             9.0,
             StatePolicy::Assign {
@@ -948,7 +1062,7 @@ mod tests {
         let np = points.len();
         let mut h = DMatrix::<f64>::zeros(nf + np, nf + np);
         let mut g = DVector::<f64>::zeros(nf + np);
-        let models = PairModels::new(&frames, &states);
+        let models = PairModels::new(&frames, &states, None);
         for (p, point) in points.iter().enumerate() {
             let hw = window_index(&ids, point.host).unwrap();
             h[(nf + p, nf + p)] += point.idepth_prior;
