@@ -90,6 +90,33 @@ def test_an_initialisation_that_pushes_the_points_to_infinity_is_refused(
     assert s["ate_percent_of_length"] < 0.5, s
 
 
+def test_frames_of_a_failed_initialisation_try_are_tracked_backwards(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    # The first 40 frames of the hard suite's open s3 at 704x528 through the `mild` camera
+    # (blur, noise, JPEG, exposure drift, vignetting; the true calibration applied): the first
+    # initialisation try fails and a later one succeeds at frame 10. The failed try's frames
+    # used to stay `initializing` (30 of 40 tracked); now they are tracked backwards from the
+    # first keyframe along the extrapolated path (measured 2026-12-21: 40 of 40, 20
+    # backfilled, per-frame errors 0.5-1.2 mm on the first ten, ATE 0.05 % of the 1.3 m path).
+    from srvo.data.suites import build_suite
+
+    root = tmp_path_factory.mktemp("vo") / "hard"
+    build_suite(
+        "hard",
+        root,
+        frames=40,
+        sequences=lambda s: s.scene == "open" and s.seed == 3,
+        inputs=lambda i: (i.width, i.height, i.preset) == (704, 528, "mild"),
+        subset="open s3 704x528 mild (test)",
+    )
+    s = run_odometry(root / "open_s3_704x528" / "704x528_mild").summary
+    assert s["lost"] == 0 and s["segments"] == 1, s
+    assert s["tracked"] == 40, s
+    assert s["backfilled"] > 10, s  # more than the successful try's own frames
+    assert s["ate_percent_of_length"] < 0.2, s
+
+
 def test_results_do_not_depend_on_the_thread_count(room: Path, tmp_path: Path) -> None:
     # Linearisation and tracing run on rayon's pool in fixed-size tasks summed in point
     # order, so the bytes out must not change with the pool's size (a process each: the pool

@@ -112,6 +112,20 @@ pub struct KeyframePose {
     pub world_from_cam: Isometry3<f64>,
 }
 
+/// The first keyframe and the path the frames seen while initialising lie on: the hand-over
+/// keyframe's pose relative to the first (`kf1_from_kf0`, `baseline` its length), `span`
+/// frames apart.
+#[derive(Debug, Clone, Copy)]
+struct BackfillPath {
+    kf0_id: KeyframeId,
+    kf0_index: usize,
+    kf0_state: FrameState,
+    kf0_exposure: f64,
+    kf1_from_kf0: Isometry3<f64>,
+    baseline: f64,
+    span: f64,
+}
+
 /// The monocular odometry.
 #[derive(Debug)]
 pub struct System {
@@ -473,8 +487,8 @@ impl System {
     }
 
     fn start_init(&mut self, pyramid: Pyramid, index: usize, timestamp: f64, exposure: f64) {
-        // Frames of an earlier try will get no pose (see `backfill_initialization`).
-        self.backlog.clear();
+        // Frames of an earlier try stay in the backlog: once a later try succeeds they are
+        // tracked backwards (see `backfill_initialization`).
         let pixels = match self.init_selector.select(&pyramid) {
             Ok(p) => p.to_vec(),
             Err(_) => {
@@ -492,13 +506,16 @@ impl System {
         self.init_first_time = (timestamp, exposure);
     }
 
-    /// Gives the frames of the successful initialisation try their poses, each tracked
-    /// against the first keyframe's map (see [`crate::backlog`]) in order, from the last
-    /// one's motion, stopping at the first frame that does not track (it and the rest stay
-    /// `Initializing`). Frames of earlier, failed tries get none: tracked backwards from the
-    /// first keyframe they gave garbage (the frames where initialisation failed are the hard
-    /// ones; measured on a 320×240 render: 30–80 mm per-frame errors, ATE 428 mm instead of
-    /// 31 mm).
+    /// Gives the frames seen while initialising their poses, each tracked against the first
+    /// keyframe's map (see [`crate::backlog`]): those of the successful try forwards, those of
+    /// earlier, failed tries backwards from the first keyframe, each chain from the last
+    /// frame's motion and stopping at the first frame that does not track or leaves the
+    /// path (it and the rest stay `Initializing`).
+    ///
+    /// The path is the hand-over keyframe's pose relative to the first, interpolated
+    /// between them and extrapolated at the same velocity before the first. Without that
+    /// test the backward chain gave garbage on a 320×240 render (30–80 mm per-frame errors,
+    /// ATE 428 mm instead of 31 mm): the frames where initialisation failed are the hard ones.
     fn backfill_initialization(&mut self, handover_index: usize) {
         let pending = self.backlog.take();
         let Some(kf0) = self.window.first() else {
@@ -530,13 +547,43 @@ impl System {
         let baseline = kf1_from_kf0.translation.vector.norm();
         #[allow(clippy::cast_precision_loss)]
         let span = (handover_index - kf0_index) as f64;
-        let after: Vec<&crate::backlog::PendingFrame> = pending
+        let after = pending
             .iter()
-            .filter(|f| f.index > kf0_index && f.index < handover_index)
-            .collect();
+            .filter(|f| f.index > kf0_index && f.index < handover_index);
+        let before = pending.iter().rev().filter(|f| f.index < kf0_index);
+        let path = BackfillPath {
+            kf0_id,
+            kf0_index,
+            kf0_state,
+            kf0_exposure,
+            kf1_from_kf0,
+            baseline,
+            span,
+        };
+        self.backfill_chain(&reference, &path, after);
+        self.backfill_chain(&reference, &path, before);
+    }
+
+    /// Tracks `frames` one after the other against the first keyframe's map (see
+    /// [`System::backfill_initialization`]).
+    fn backfill_chain<'f>(
+        &mut self,
+        reference: &TrackingReference,
+        path: &BackfillPath,
+        frames: impl Iterator<Item = &'f crate::backlog::PendingFrame>,
+    ) {
+        let BackfillPath {
+            kf0_id,
+            kf0_index,
+            kf0_state,
+            kf0_exposure,
+            kf1_from_kf0,
+            baseline,
+            span,
+        } = *path;
         let mut last = Isometry3::identity();
         let mut motion = Isometry3::identity();
-        for f in after {
+        for f in frames {
             let Ok(pyramid) = Pyramid::from_f32(&self.camera, &f.image()) else {
                 break;
             };
@@ -545,14 +592,13 @@ impl System {
                 exposure_ratio: f.exposure / kf0_exposure,
                 last_rmse: None,
             };
+            // Negative before the first keyframe: the path extrapolated backwards.
             #[allow(clippy::cast_precision_loss)]
-            let alpha = (f.index - kf0_index) as f64 / span;
+            let alpha = (f.index as f64 - kf0_index as f64) / span;
             let guess = renormalized(scale_pose(&kf1_from_kf0, alpha));
             let mut hypotheses = vec![guess];
             hypotheses.extend(motion_hypotheses(&last, &motion));
-            let tracked = self
-                .tracker
-                .track(&reference, &pyramid, &hypotheses, &prior);
+            let tracked = self.tracker.track(reference, &pyramid, &hypotheses, &prior);
             let Ok(r) = tracked else {
                 break;
             };
