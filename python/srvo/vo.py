@@ -238,7 +238,7 @@ def run_odometry(
             "fps": n / wall if wall > 0 else float("inf"),
             "ms_per_frame_mean": float(ms.mean()),
             "ms_per_frame_max": float(ms.max()),
-            "vignette": _vignette_summary(calibrated_vignette, online),
+            "vignette": vignette_summary(calibrated_vignette, online),
         }
         gt = seq.groundtruth
         if gt is not None and len(run.trajectory) >= 3:
@@ -248,7 +248,9 @@ def run_odometry(
         seq.close()
 
 
-def _vignette_summary(calibrated: bool, online: Any) -> dict[str, Any]:
+def vignette_summary(calibrated: bool, online: Any) -> dict[str, Any]:
+    """``summary["vignette"]`` of a run: where its vignetting correction came from (the
+    calibration file, an :class:`srvo.vignetting.OnlineVignette`, or none) and the estimate."""
     if calibrated:
         return {"source": "vignette.png"}
     if online is None:

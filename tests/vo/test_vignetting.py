@@ -77,6 +77,32 @@ def test_online_estimate_of_a_rendered_30_percent_fall_off(
     assert report["estimate"]["corner_factor"] == pytest.approx(1 - FALL_OFF, abs=TOLERANCE)
 
 
+def test_the_pipeline_estimates_the_vignette_as_srvo_vo_does(vignetted: Path) -> None:
+    # `srvo run --no-photometric --online-vignette` (no SR): the same estimate, the same
+    # corrected frames, so exactly the poses of `srvo vo` with the same options.
+    from srvo.pipeline import run
+    from srvo.vo import run_odometry
+
+    streamed = run(vignetted, photometric=False, online_vignette=True, queue_size=2)
+    reference = run_odometry(vignetted, photometric=False, online_vignette=True)
+    np.testing.assert_array_equal(streamed.trajectory.positions, reference.trajectory.positions)
+    report = streamed.summary["vignette"]
+    assert report == reference.summary["vignette"]
+    assert report["source"] == "online" and report["converged"], report
+    calibrated = run(vignetted, online_vignette=True, max_frames=12)
+    assert calibrated.summary["vignette"] == {"source": "vignette.png"}
+
+
+def test_srvo_run_takes_the_photometric_options(
+    vignetted: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["run", str(vignetted), "--out", str(tmp_path / "run"), "--max-frames", "12"]
+    assert main([*args, "--no-photometric", "--online-vignette", "--no-plot", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)["run"]
+    assert summary["vignette"]["source"] == "online"
+    assert summary["frames"] == 12
+
+
 def test_with_the_true_vignette_applied_there_is_nothing_to_estimate(
     vignetted: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

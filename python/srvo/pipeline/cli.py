@@ -46,6 +46,17 @@ def add_run_subcommand(sub: argparse._SubParsersAction[argparse.ArgumentParser])
     vo.add_argument("--preset", choices=PRESETS, default="default")
     vo.add_argument("--max-frames", type=positive_int, default=None)
     vo.add_argument("--queue", type=int_range(1, 1024), default=4, help="frames buffered")
+    vo.add_argument(
+        "--no-photometric",
+        action="store_true",
+        help="do not apply the photometric calibration (run as a camera without the files)",
+    )
+    vo.add_argument(
+        "--online-vignette",
+        action="store_true",
+        help="without a vignette, estimate it from the tracked points and correct the frames "
+        "once it has converged (as srvo vo --online-vignette)",
+    )
     out = p.add_argument_group("output")
     out.add_argument("--no-plot", action="store_true")
     out.add_argument("--json", action="store_true", help="print run.json and metrics as JSON")
@@ -114,6 +125,8 @@ def _run(args: argparse.Namespace) -> int:
         max_frames=args.max_frames,
         queue_size=args.queue,
         sr_threads=args.sr_threads,
+        photometric=not args.no_photometric,
+        online_vignette=args.online_vignette,
         overwrite=args.overwrite,
         plot=not args.no_plot,
         progress=True,

@@ -97,6 +97,8 @@ def run(
     max_frames: int | None = None,
     queue_size: int = DEFAULT_QUEUE_SIZE,
     sr_threads: int = 1,
+    photometric: bool = True,
+    online_vignette: bool = False,
     overwrite: bool = False,
     plot: bool = True,
     progress: bool = False,
@@ -118,6 +120,12 @@ def run(
         max_frames: Only the first ``max_frames`` frames.
         queue_size: Frames buffered between SR and odometry.
         sr_threads: onnxruntime intra-op threads.
+        photometric: Apply the photometric calibration (the folder's files, or the on-the-fly
+            camera model's); ``False`` runs as a camera without calibration files.
+        online_vignette: When no vignette is applied, estimate it from the tracked points
+            (:class:`srvo.vignetting.OnlineVignette`, as ``srvo vo --online-vignette``) and
+            correct the frames the odometry sees once it has converged; ``summary["vignette"]``
+            reports it.
         overwrite: Replace an existing run folder srvo wrote.
         plot: Write ``trajectory.png``.
         progress: Log progress every 50 frames (``logging.INFO``).
@@ -134,7 +142,7 @@ def run(
     """
     from srvo._srvo import Odometry
     from srvo.outputs import AtomicDir
-    from srvo.vo import PRESETS, final_statuses, trajectory_from_matrices
+    from srvo.vo import PRESETS, final_statuses, trajectory_from_matrices, vignette_summary
 
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; expected one of {', '.join(PRESETS)}")
@@ -151,6 +159,7 @@ def run(
             degrade=_degrade_config(degrade, noise, camera, seed),
             sr_threads=sr_threads,
             max_frames=max_frames,
+            photometric=photometric,
         )
         try:
             if source.frames < 2:
@@ -158,6 +167,13 @@ def run(
                     f"{sequence}: {source.frames} frame(s); monocular odometry needs at least 2"
                 )
             odometry = Odometry(source.camera, preset)
+            calibrated_vignette = source.photometric.vignette is not None
+            online = None
+            if online_vignette and not calibrated_vignette:
+                from srvo.vignetting import OnlineVignette
+
+                cam = source.camera
+                online = OnlineVignette(cam.width, cam.height, cam.k_matrix())
 
             def report(row: FrameRow) -> None:
                 if progress and (row.index % 50 == 0 or row.index == source.frames - 1):
@@ -170,7 +186,9 @@ def run(
                         row.queue_depth,
                     )
 
-            rows, times = stream_frames(source, odometry, queue_size=queue_size, on_row=report)
+            rows, times = stream_frames(
+                source, odometry, queue_size=queue_size, on_row=report, online_vignette=online
+            )
             final, backfilled = final_statuses(odometry, [r.status for r in rows])
             frame_segments = list(odometry.segments())
             rows = [
@@ -183,6 +201,7 @@ def run(
             groundtruth = source.sequence.groundtruth
             summary = _summary(sequence, source, rows, times, preset, sr, size, queue_size)
             summary["backfilled"] = backfilled
+            summary["vignette"] = vignette_summary(calibrated_vignette, online)
             ids, counts = np.unique(segments, return_counts=True)
             summary["segments"] = len(ids)
             summary["longest_segment_frames"] = int(counts.max()) if len(counts) else 0

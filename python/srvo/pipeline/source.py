@@ -102,6 +102,9 @@ class FrameSource:
         degrade: Degrade on the fly first (``None``: use the frames as they are).
         sr_threads: onnxruntime intra-op threads.
         max_frames: Use only the first ``max_frames`` frames.
+        photometric: Apply the photometric calibration (the folder's ``pcalib.txt`` /
+            ``vignette.png``, or the on-the-fly camera model's); ``False`` runs as a camera
+            without calibration files.
 
     The SR model is loaded here, so a missing or corrupt model file fails before any frame is
     read.
@@ -122,6 +125,7 @@ class FrameSource:
         degrade: DegradeConfig | None = None,
         sr_threads: int = 1,
         max_frames: int | None = None,
+        photometric: bool = True,
     ) -> None:
         from srvo.sr import SuperResolver
 
@@ -132,21 +136,25 @@ class FrameSource:
             seq = self.sequence
             self.degrader = FrameDegrader(seq, degrade) if degrade is not None else None
             calibration = seq.calibration if self.degrader is None else self.degrader.calibration
-            photometric = seq.photometric
+            calibration_files = seq.photometric
             if self.degrader is not None:
-                photometric = self.degrader.photometric or PhotometricCalibration(None, None)
+                calibration_files = self.degrader.photometric or PhotometricCalibration(None, None)
+            if not photometric:
+                calibration_files = PhotometricCalibration(None, None)
             self.input_size = (calibration.camera.width, calibration.camera.height)
             self.resolver: Any = None
             if sr != NO_SR:
                 self.resolver = SuperResolver(sr, size=size, model=model, threads=sr_threads)
                 model_file = self.resolver.model_for(self.input_size)  # fails early on a bad size
                 self.model_path = None if model_file is None else model_file.path
-                calibration, photometric = resized_calibration(calibration, photometric, *size)
+                calibration, calibration_files = resized_calibration(
+                    calibration, calibration_files, *size
+                )
             else:
                 self.model_path = None
             self.sr = sr
             self.calibration = calibration
-            self.photometric = photometric
+            self.photometric = calibration_files
             self.rectifier: Rectifier = calibration.rectifier()
             exposures = seq.exposures_ms
             if self.degrader is not None and not self.degrader.reports_exposure:

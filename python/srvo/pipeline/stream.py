@@ -93,6 +93,7 @@ def stream_frames(
     *,
     queue_size: int = DEFAULT_QUEUE_SIZE,
     on_row: Callable[[FrameRow], None] | None = None,
+    online_vignette: Any = None,
 ) -> tuple[list[FrameRow], StreamTimes]:
     """Runs every frame of ``source`` through ``odometry`` (an :class:`srvo._srvo.Odometry`).
 
@@ -101,6 +102,10 @@ def stream_frames(
         odometry: The engine, built for ``source.camera``.
         queue_size: Frames buffered between the threads (at least 1).
         on_row: Called with each frame's row as soon as it is tracked (progress).
+        online_vignette: An :class:`srvo.vignetting.OnlineVignette` for ``source.camera``:
+            it sees every frame, corrects it once converged, and refits from the odometry's
+            map after each frame, as in :func:`srvo.vo.run_odometry` (its time counts as the
+            odometry's).
 
     Returns:
         One row per frame and the timings.
@@ -153,7 +158,14 @@ def stream_frames(
             assert isinstance(item, PreparedFrame)
             depth = frames.qsize()
             t0 = time.perf_counter()
-            result = odometry.track(item.image, item.timestamp_secs, item.exposure_ms)
+            image = item.image
+            if online_vignette is not None:
+                online_vignette.add(item.index, image)
+                image = online_vignette.correct(image)
+            result = odometry.track(image, item.timestamp_secs, item.exposure_ms)
+            if online_vignette is not None:
+                online_vignette.update(odometry, item.index)
+            del image
             spent = time.perf_counter() - t0
             vo_secs += spent
             row = FrameRow(
