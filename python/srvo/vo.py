@@ -14,8 +14,10 @@ scale. ``srvo vo`` writes each trajectory row's segment to a sidecar next to the
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
+from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -115,6 +117,7 @@ def run_odometry(
     photometric: bool = True,
     online_vignette: bool = False,
     impulse_threshold: float | None = None,
+    settings: Mapping[str, float | int | bool] | None = None,
 ) -> VoRun:
     """Runs the odometry over a sequence folder (TUM monoVO layout).
 
@@ -132,6 +135,9 @@ def run_odometry(
         impulse_threshold: The engine's impulse filter (0–255 units; a pixel beyond all
             eight neighbours by more is replaced by its 3×3 median; 0 turns it off; ``None``
             keeps the engine's default, 40).
+        settings: Engine config overrides on top of ``preset`` (the keys of
+            :class:`srvo.Odometry`'s config dict, e.g. ``{"huber": 12.0}``; an unknown key
+            raises ``ValueError`` listing the known ones). ``summary["settings"]`` echoes them.
 
     Returns:
         The :class:`VoRun`; ``summary`` holds frames tracked, keyframes, lost frames, the
@@ -157,9 +163,10 @@ def run_odometry(
         if n < 2:
             raise ValueError(f"{sequence}: {n} frame(s); monocular odometry needs at least 2")
         camera = seq.rectifier.output
-        config: Any = preset
+        overrides: dict[str, Any] = dict(settings or {})
         if impulse_threshold is not None:
-            config = {"preset": preset, "impulse_threshold": float(impulse_threshold)}
+            overrides["impulse_threshold"] = float(impulse_threshold)
+        config: Any = {"preset": preset, **overrides} if overrides else preset
         odometry = Odometry(camera, config)
         stamps = seq.timestamps_secs
         exposures = seq.exposures_ms
@@ -220,6 +227,7 @@ def run_odometry(
         run.summary = {
             "sequence": str(sequence),
             "preset": preset,
+            "settings": overrides,
             "photometric_calibration": photometric
             and (
                 seq.photometric.inverse_response is not None or seq.photometric.vignette is not None
@@ -305,6 +313,32 @@ def ate_summary(gt: Any, est: Any, segments: NDArray[np.int64]) -> dict[str, Any
     }
 
 
+def parse_setting(text: str) -> tuple[str, float | int | bool]:
+    """``KEY=VALUE`` of ``srvo vo --set``: ``true``/``false`` give a bool, an integer literal
+    an int, anything else must parse as a finite float.
+
+    Raises:
+        ValueError: No ``=``, an empty key, or a value that is none of those.
+    """
+    key, sep, raw = text.partition("=")
+    key, raw = key.strip(), raw.strip()
+    if not sep or not key:
+        raise ValueError(f"expected KEY=VALUE, got {text!r}")
+    if raw.lower() in ("true", "false"):
+        return key, raw.lower() == "true"
+    try:
+        return key, int(raw)
+    except ValueError:
+        pass
+    try:
+        value = float(raw)
+    except ValueError:
+        raise ValueError(f"{key}: expected a number or true/false, got {raw!r}") from None
+    if not math.isfinite(value):
+        raise ValueError(f"{key}: expected a finite number, got {raw!r}")
+    return key, value
+
+
 def add_vo_subcommand(sub: Any) -> None:
     """Adds ``srvo vo`` to the CLI's subparsers."""
     import argparse
@@ -317,6 +351,12 @@ def add_vo_subcommand(sub: Any) -> None:
         if v < 1:
             raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
         return v
+
+    def setting(text: str) -> tuple[str, float | int | bool]:
+        try:
+            return parse_setting(text)
+        except ValueError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
 
     p = sub.add_parser("vo", help="monocular odometry over a sequence folder")
     p.add_argument("sequence", type=Path, help="sequence folder (TUM monoVO layout)")
@@ -354,6 +394,16 @@ def add_vo_subcommand(sub: Any) -> None:
         help="impulse filter: a pixel more than T (0-255 units) beyond all eight neighbours "
         "is replaced by its 3x3 median (default 40; 0 turns it off)",
     )
+    p.add_argument(
+        "--set",
+        dest="settings",
+        type=setting,
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one engine setting of the preset (repeatable), e.g. --set huber=12 "
+        "--set max_keyframes=8; an unknown key is refused with the list of known ones",
+    )
     p.add_argument("--keyframes-out", type=Path, default=None, help="keyframe poses (TUM)")
     p.add_argument("--points-out", type=Path, default=None, help="map points (PLY)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -376,6 +426,7 @@ def _run_vo(args: Any) -> int:
         photometric=not args.no_photometric,
         online_vignette=args.online_vignette or args.vignette_out is not None,
         impulse_threshold=args.impulse_threshold,
+        settings=dict(args.settings),
     )
     if args.vignette_out is not None and run.vignette is None:
         raise ValueError(  # before any output is written

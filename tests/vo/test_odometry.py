@@ -14,7 +14,7 @@ import pytest
 from srvo._srvo import Camera, Odometry
 from srvo.cli import main
 from srvo.data import Sequence, SynthConfig, synthesize
-from srvo.vo import run_odometry
+from srvo.vo import parse_setting, run_odometry
 
 # Past 50 frames: a pose whose rotation drifts off SO(3) (the motion model's feedback) first
 # shows there, as a lost scale.
@@ -293,6 +293,42 @@ def test_srvo_vo_rejects_bad_options(room: Path, tmp_path: Path) -> None:
     with pytest.raises(SystemExit):
         main(["vo", str(room), "--out", str(tmp_path / "t.txt"), "--max-frames", "0"])
     assert main(["vo", str(tmp_path / "missing"), "--out", str(tmp_path / "t.txt")]) == 1
+
+
+def test_srvo_vo_set_overrides_engine_settings(
+    room: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    def run(*sets: str) -> dict[str, object]:
+        args = ["vo", str(room), "--out", str(tmp_path / "t.txt"), "--max-frames", "20", "--json"]
+        for s in sets:
+            args += ["--set", s]
+        assert main(args) == 0
+        return json.loads(capsys.readouterr().out)
+
+    plain = run()
+    # A window of at most 3 keyframes gives another trajectory than the preset's 7, and the
+    # summary says which settings ran.
+    small = run("max_keyframes=3", "min_keyframes=2", "huber=12.5")
+    assert small["settings"] == {"max_keyframes": 3, "min_keyframes": 2, "huber": 12.5}
+    assert plain["settings"] == {}
+    assert small["ate_sim3_m"] != plain["ate_sim3_m"]
+    # A typo is refused with the known keys; a bad value by argparse; neither writes a file.
+    assert main(["vo", str(room), "--out", str(tmp_path / "u.txt"), "--set", "hubr=3"]) == 1
+    assert "unknown key" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["vo", str(room), "--out", str(tmp_path / "u.txt"), "--set", "huber=abc"])
+    with pytest.raises(SystemExit):
+        main(["vo", str(room), "--out", str(tmp_path / "u.txt"), "--set", "huber"])
+    assert not (tmp_path / "u.txt").exists()
+
+
+def test_parse_setting_types() -> None:
+    assert parse_setting("huber=9") == ("huber", 9)
+    assert parse_setting(" huber = 9.5 ") == ("huber", 9.5)
+    assert parse_setting("first_estimate_jacobians=False") == ("first_estimate_jacobians", False)
+    for bad in ("=3", "huber", "huber=nan", "huber=inf", "huber=x"):
+        with pytest.raises(ValueError, match=r"KEY=VALUE|number"):
+            parse_setting(bad)
 
 
 def test_srvo_vo_checks_its_outputs_before_running(

@@ -49,48 +49,58 @@ fn config_from(config: Option<&Bound<'_, PyAny>>) -> PyResult<OdometryConfig> {
     };
     for (key, value) in dict.iter() {
         let key: String = key.extract()?;
+        if key == "preset" {
+            continue;
+        }
         let bad = |e: PyErr| PyValueError::new_err(format!("config[{key:?}]: {e}"));
-        match key.as_str() {
-            "preset" => {}
-            "active_points" => c.active_points = value.extract().map_err(bad)?,
-            "immature_points" => c.selection.target_points = value.extract().map_err(bad)?,
-            "min_keyframes" => c.min_keyframes = value.extract().map_err(bad)?,
-            "max_keyframes" => c.max_keyframes = value.extract().map_err(bad)?,
-            "ba_iterations" => c.ba_iterations = value.extract().map_err(bad)?,
-            "keyframe_weight" => c.keyframe_weight = value.extract().map_err(bad)?,
-            "huber" => c.huber = value.extract().map_err(bad)?,
-            "marginalization_weight" => {
-                c.marginalization_weight = value.extract().map_err(bad)?;
-            }
-            "first_estimate_jacobians" => {
-                c.first_estimate_jacobians = value.extract().map_err(bad)?;
-            }
-            "keep_marginal_gradient" => c.keep_marginal_gradient = value.extract().map_err(bad)?,
-            "optimize_affine" => c.tracker.optimize_affine = value.extract().map_err(bad)?,
-            "lost_rmse_factor" => c.lost_rmse_factor = value.extract().map_err(bad)?,
-            "min_inlier_fraction" => c.min_inlier_fraction = value.extract().map_err(bad)?,
-            "recovery_frames" => c.recovery_frames = value.extract().map_err(bad)?,
-            "recovery_keyframes" => c.recovery_keyframes = value.extract().map_err(bad)?,
-            "impulse_threshold" => c.impulse_threshold = value.extract().map_err(bad)?,
-            "max_working_pixels" => c.max_working_pixels = value.extract().map_err(bad)?,
-            "init_snap_translation" => c.init_snap_translation = value.extract().map_err(bad)?,
-            "init_snap_threshold" => c.init_snap_threshold = value.extract().map_err(bad)?,
-            "init_snap_rmse_rise" => c.init_snap_rmse_rise = value.extract().map_err(bad)?,
-            "init_frames_after_snap" => c.init_frames_after_snap = value.extract().map_err(bad)?,
-            "max_frames_between_keyframes" => {
-                c.max_frames_between_keyframes = value.extract().map_err(bad)?;
-            }
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "config: unknown key {other:?}; known: preset, active_points, immature_points, \
-                     min_keyframes, max_keyframes, ba_iterations, keyframe_weight, huber, \
-                     optimize_affine, lost_rmse_factor, min_inlier_fraction, recovery_frames, \
-                     recovery_keyframes, impulse_threshold, max_working_pixels, \
-                     marginalization_weight, first_estimate_jacobians, keep_marginal_gradient, \
-                     init_snap_threshold, init_snap_rmse_rise, init_snap_translation, \
-                     init_frames_after_snap, max_frames_between_keyframes"
-                )))
-            }
+        // Each config key and the field it sets; the list in the error message is this table.
+        macro_rules! keys {
+            ($($name:literal => $($field:ident).+),* $(,)?) => {
+                match key.as_str() {
+                    $($name => c.$($field).+ = value.extract().map_err(bad)?,)*
+                    other => {
+                        let known: &[&str] = &["preset", $($name),*];
+                        return Err(PyValueError::new_err(format!(
+                            "config: unknown key {other:?}; known: {}",
+                            known.join(", ")
+                        )));
+                    }
+                }
+            };
+        }
+        keys! {
+            "active_points" => active_points,
+            "immature_points" => selection.target_points,
+            "min_keyframes" => min_keyframes,
+            "max_keyframes" => max_keyframes,
+            "ba_iterations" => ba_iterations,
+            "keyframe_weight" => keyframe_weight,
+            "keyframe_rmse_factor" => keyframe_rmse_factor,
+            "huber" => huber,
+            "gradient_weight_c2" => gradient_weight_c2,
+            "trace_outlier_energy" => trace_outlier_energy,
+            "max_pixel_search" => max_pixel_search,
+            "min_trace_quality" => min_trace_quality,
+            "max_activation_interval" => max_activation_interval,
+            "trace_slack_interval" => trace_slack_interval,
+            "min_idepth_hessian_activate" => min_idepth_hessian_activate,
+            "min_idepth_hessian_marginalize" => min_idepth_hessian_marginalize,
+            "min_points_remaining" => min_points_remaining,
+            "marginalization_weight" => marginalization_weight,
+            "first_estimate_jacobians" => first_estimate_jacobians,
+            "keep_marginal_gradient" => keep_marginal_gradient,
+            "optimize_affine" => tracker.optimize_affine,
+            "lost_rmse_factor" => lost_rmse_factor,
+            "min_inlier_fraction" => min_inlier_fraction,
+            "recovery_frames" => recovery_frames,
+            "recovery_keyframes" => recovery_keyframes,
+            "impulse_threshold" => impulse_threshold,
+            "max_working_pixels" => max_working_pixels,
+            "init_snap_translation" => init_snap_translation,
+            "init_snap_threshold" => init_snap_threshold,
+            "init_snap_rmse_rise" => init_snap_rmse_rise,
+            "init_frames_after_snap" => init_frames_after_snap,
+            "max_frames_between_keyframes" => max_frames_between_keyframes,
         }
     }
     to_py(c.validate())?;
