@@ -12,6 +12,10 @@ about which points and keyframes happened to be chosen than about the method, an
 median that crosses a target under one of them. The report gives, per run, the ATE under every
 variant and its spread (largest over smallest), and per variant the median / mean / worst,
 so that a change of the engine can be judged against the noise of the figure it moves.
+
+``--variants "preset,robustness off"`` measures instead what the robustness machinery (impulse
+filter, loss tests) costs on clean input, in accuracy and frames/s (``--workers 1`` for fps
+that no other run shares).
 """
 
 from __future__ import annotations
@@ -36,7 +40,16 @@ VARIANTS: list[tuple[str, dict[str, float | int]]] = [
     ("keyframes ×0.8", {"keyframe_weight": 0.8}),
     ("keyframes ×1.25", {"keyframe_weight": 1.25}),
     ("12 BA iterations", {"ba_iterations": 12}),
+    # Not a small change: the robustness machinery of the engine switched off (no impulse
+    # filter; the loss tests can never fire, so neither can recovery). On clean input it
+    # should cost neither accuracy nor speed (the robustness issue's "ideal" target).
+    (
+        "robustness off",
+        {"impulse_threshold": 0.0, "lost_rmse_factor": 1e9, "min_inlier_fraction": 0.0},
+    ),
 ]
+# The variants run when --variants is not given.
+DEFAULT_VARIANTS = [label for label, _ in VARIANTS if label != "robustness off"]
 
 CHILD = r"""
 import json, sys
@@ -69,6 +82,13 @@ def main() -> int:
     parser.add_argument("--preset", choices=("default", "fast"), default="default")
     parser.add_argument("--workers", type=int, default=2, help="runs at once (default 2)")
     parser.add_argument(
+        "--variants",
+        default=",".join(DEFAULT_VARIANTS),
+        help="comma-separated labels of the variants to run (default: "
+        + ", ".join(DEFAULT_VARIANTS)
+        + f"; known: {', '.join(label for label, _ in VARIANTS)})",
+    )
+    parser.add_argument(
         "--out", type=Path, default=Path(__file__).parent / "results" / "vo_sensitivity.md"
     )
     parser.add_argument("--note", default=None, help="a line for the report (e.g. the commit)")
@@ -80,10 +100,16 @@ def main() -> int:
             [sys.executable, "-m", "srvo", "suite", "ideal", str(suite), "--frames", "300"],
             check=True,
         )
+    known = dict(VARIANTS)
+    chosen = [v.strip() for v in args.variants.split(",") if v.strip()]
+    unknown = [v for v in chosen if v not in known]
+    if unknown or not chosen:
+        parser.error(f"unknown variant(s) {unknown}; known: {', '.join(known)}")
+    variants = [(label, known[label]) for label in chosen]
     folders = [f for f in inputs(suite) if f.parent.name.endswith(args.size)]
     if not folders:
         parser.error(f"no {args.size} input in {suite}")
-    jobs = [(f, label, settings) for f in folders for label, settings in VARIANTS]
+    jobs = [(f, label, settings) for f in folders for label, settings in variants]
     with ThreadPoolExecutor(max_workers=max(1, args.workers)) as pool:
         results = list(pool.map(lambda j: run_one(j[0], args.preset, j[2]), jobs))
     table: dict[str, dict[str, dict[str, object]]] = {}
@@ -91,7 +117,7 @@ def main() -> int:
         table.setdefault(folder.parent.name, {})[label] = res
         print(folder.parent.name, label, res, flush=True)
 
-    labels = [label for label, _ in VARIANTS]
+    labels = [label for label, _ in variants]
     command = "python bench/bench_vo_sensitivity.py " + " ".join(sys.argv[1:])
     lines = report_header("Odometry accuracy under small setting changes", command)
     if args.note:
@@ -103,7 +129,7 @@ def main() -> int:
         "setting of the preset (`srvo vo --set`): "
         + "; ".join(
             f"**{label}** `{json.dumps(s)}`" if s else f"**{label}** (none)"
-            for label, s in VARIANTS
+            for label, s in variants
         )
         + ". *spread*: a run's largest ATE over its smallest. A run that was not tracked "
         "in full is marked `*`.",
@@ -126,21 +152,23 @@ def main() -> int:
         values = [v for v in (ate(row[label]) for label in labels) if v is not None]
         spread = f"{max(values) / min(values):.2f}×" if values and min(values) > 0 else "–"
         lines.append(f"| {run} | " + " | ".join(cell(row[lb]) for lb in labels) + f" | {spread} |")
-    lines += ["", "| variant | median | mean | worst | runs tracked in full |"]
-    lines += ["|---|---|---|---|---|"]
+    lines += ["", "| variant | median | mean | worst | runs tracked in full | mean fps |"]
+    lines += ["|---|---|---|---|---|---|"]
     medians = []
     for label in labels:
         col = [table[run][label] for run in table]
         values = [v for v in (ate(r) for r in col) if v is not None]
         full = sum(1 for r in col if "error" not in r and r["tracked"] == r["frames"])
+        fps = [float(r["fps"]) for r in col if isinstance(r.get("fps"), (int, float))]
+        mean_fps = f"{statistics.mean(fps):.1f}" if fps else "–"
         if values:
             medians.append(statistics.median(values))
             lines.append(
                 f"| {label} | {statistics.median(values):.3f} | {statistics.mean(values):.3f} "
-                f"| {max(values):.3f} | {full}/{len(col)} |"
+                f"| {max(values):.3f} | {full}/{len(col)} | {mean_fps} |"
             )
         else:
-            lines.append(f"| {label} | – | – | – | {full}/{len(col)} |")
+            lines.append(f"| {label} | – | – | – | {full}/{len(col)} | {mean_fps} |")
     if medians:
         lines += [
             "",
