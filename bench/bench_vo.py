@@ -350,8 +350,10 @@ def target_lines(rows: list[dict[str, object]]) -> list[str]:
             [r for r in pan if not r["calibrated"]],
             full_one_segment,
         ),
-        "- not measured: the `ideal` table within 5 % of vo.md's ATE and 10 % of its fps "
-        "(run `bench/bench_vo.py ROOT --suite ideal` and compare with bench/results/vo.md)",
+        "- not measured here: the `ideal` table within 5 % of vo.md's ATE and 10 % of its fps "
+        "with the robustness machinery on against off (`bench/bench_vo_sensitivity.py ROOT "
+        '--variants "preset,robustness off" --workers 1`, to bench/results/'
+        "vo_robustness_cost.md)",
     ]
     return lines
 
