@@ -50,6 +50,13 @@ def _add_synth(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     cam.add_argument(
         "--blur-samples", type=int_range(1, 64), default=1, help="sub-frame renders for motion blur"
     )
+    cam.add_argument(
+        "--supersample",
+        type=int_range(1, 8),
+        default=1,
+        help="render at N x the size and average N x N blocks, as a sensor integrates its "
+        "pixel (default 1: one sample per pixel; fine texture then aliases)",
+    )
     out = p.add_argument_group("output")
     out.add_argument("--format", choices=("png", "jpg"), default="png")
     out.add_argument("--overwrite", action="store_true")
@@ -73,6 +80,7 @@ def _run_synth(args: argparse.Namespace) -> int:
         exposure_stops=args.exposure_stops,
         vignette=args.vignette,
         blur_samples=args.blur_samples,
+        supersample=args.supersample,
         image_format=args.format,
     )
     print(synthesize(args.out, config, overwrite=args.overwrite))

@@ -150,6 +150,25 @@ def test_motion_blur_smooths_the_frame(tmp_path: Path) -> None:
     assert sharpness(blurred.path) < 0.95 * sharpness(sharp.path)
 
 
+def test_supersampled_frames_average_a_finer_render(tmp_path: Path) -> None:
+    base = {"frames": 2, "scene": "room", "seed": 4}
+    coarse = synthesize(tmp_path / "one", SynthConfig(width=80, height=60, **base))
+    fine = synthesize(tmp_path / "fine", SynthConfig(width=160, height=120, **base))
+    ss = synthesize(tmp_path / "ss", SynthConfig(width=80, height=60, supersample=2, **base))
+    one, fine_seq, ss_seq = Sequence(coarse.path), Sequence(fine.path), Sequence(ss.path)
+    for i in range(2):
+        # Each pixel is the mean of the 2x2 block of the 2x render (8-bit rounding apart) ...
+        blocks = fine_seq.frame(i).astype(np.float64).reshape(60, 2, 80, 2).mean(axis=(1, 3))
+        assert np.abs(ss_seq.frame(i).astype(np.float64) - blocks).max() <= 2.0
+        # ... which is not the one-sample render, while depth and poses are exactly its.
+        assert np.abs(ss_seq.frame(i).astype(np.int16) - one.frame(i)).max() > 10
+        np.testing.assert_array_equal(ss_seq.depth(i), one.depth(i))
+    assert ss_seq.calibration.camera == one.calibration.camera
+    np.testing.assert_array_equal(ss_seq.groundtruth.positions, one.groundtruth.positions)
+    assert '"supersample": 2' in (ss.path / "synth.json").read_text()
+    assert "supersample" not in (coarse.path / "synth.json").read_text()
+
+
 @pytest.mark.parametrize(
     ("kwargs", "fragment"),
     [
@@ -159,6 +178,8 @@ def test_motion_blur_smooths_the_frame(tmp_path: Path) -> None:
         ({"exposure_ms": 50.0}, "does not fit"),
         ({"vignette": 1.5}, "vignette must be"),
         ({"width": 8}, "at least 16x16"),
+        ({"supersample": 0}, "supersample must be"),
+        ({"supersample": 9}, "supersample must be"),
     ],
 )
 def test_bad_settings(tmp_path: Path, kwargs: dict[str, object], fragment: str) -> None:

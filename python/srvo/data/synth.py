@@ -61,6 +61,11 @@ class SynthConfig:
         exposure_stops: Amplitude, in stops, of a smooth exposure drift (0 = fixed exposure).
         vignette: Vignetting strength ``v`` of ``1 − v·r²`` (r normalised to the half-diagonal).
         blur_samples: Sub-frame renders averaged for motion blur (1 = none).
+        supersample: Renders at ``supersample`` × the size and averages each
+            ``supersample``² block, as a sensor integrates over its pixel (1 = one sample per
+            pixel: textures mip-mapped, only geometric edges supersampled, so fine texture
+            aliases; ``bench/results/vo_aliasing.md`` measures what that costs the odometry).
+            The depth maps stay the z-depth along each pixel's centre ray.
         image_format: ``"png"`` or ``"jpg"``.
     """
 
@@ -77,6 +82,7 @@ class SynthConfig:
     exposure_stops: float = 0.0
     vignette: float = 0.0
     blur_samples: int = 1
+    supersample: int = 1
     image_format: str = "png"
 
     def validate(self) -> None:
@@ -108,6 +114,11 @@ class SynthConfig:
             raise ValueError(f"rotation_scale must be >= 0, got {self.rotation_scale}")
         if self.blur_samples < 1:
             raise ValueError(f"blur_samples must be >= 1, got {self.blur_samples}")
+        if not 1 <= self.supersample <= 8:
+            raise ValueError(f"supersample must be in [1, 8], got {self.supersample}")
+        check_image_size(
+            self.width * self.supersample, self.height * self.supersample, "supersampled size"
+        )
 
 
 @dataclass(frozen=True)
@@ -206,6 +217,14 @@ def synthesize(
     scene = scene_spec.compile()
     calibration = make_camera(config.lens, config.width, config.height)
     renderer = Renderer(calibration.camera)
+    n = config.supersample
+    # The same lens at n× the size (the pixel-centre rule: both make_camera intrinsics scale
+    # exactly): radiance is rendered there and averaged down; depth comes from `renderer`.
+    fine = (
+        renderer
+        if n == 1
+        else Renderer(make_camera(config.lens, n * config.width, n * config.height).camera)
+    )
     vignette = (
         vignette_map(config.width, config.height, config.vignette) if config.vignette > 0 else None
     )
@@ -224,13 +243,18 @@ def synthesize(
         for t in times:
             pose = path.world_from_camera(float(t))
             radiance, depth = renderer.render(scene, pose)
+            if n > 1:
+                radiance = _box_reduce(fine.render(scene, pose)[0], n)
             exposure = _exposure_ms(config, float(t), phase)
             if config.blur_samples > 1:
                 offsets = (np.arange(config.blur_samples) + 0.5) / config.blur_samples - 0.5
                 sub = [
-                    renderer.render(
-                        scene, path.world_from_camera(float(t) + o * exposure / 1000.0)
-                    )[0]
+                    _box_reduce(
+                        fine.render(
+                            scene, path.world_from_camera(float(t) + o * exposure / 1000.0)
+                        )[0],
+                        n,
+                    )
                     for o in offsets
                 ]
                 radiance = np.mean(sub, axis=0, dtype=np.float32)
@@ -264,10 +288,23 @@ def synthesize(
     return summary
 
 
+def _box_reduce(image: NDArray[np.float32], n: int) -> NDArray[np.float32]:
+    """The mean of every ``n``×``n`` block (``n`` = 1: the image itself)."""
+    if n == 1:
+        return image
+    h, w = image.shape[0] // n, image.shape[1] // n
+    reduced: NDArray[np.float32] = (
+        image[: h * n, : w * n].reshape(h, n, w, n).mean(axis=(1, 3), dtype=np.float64)
+    ).astype(np.float32)
+    return reduced
+
+
 def _config_json(config: SynthConfig, camera_path: CameraPath | PanPath | None = None) -> str:
     import json
 
     record: dict[str, object] = asdict(config)
+    if config.supersample == 1:  # the default renders' bytes stay as they were
+        del record["supersample"]
     if camera_path is not None:  # only then: the default renders' bytes stay as they were
         record["camera_path"] = {"type": type(camera_path).__name__, **asdict(camera_path)}
     return json.dumps(record, indent=2, sort_keys=True)
