@@ -30,6 +30,7 @@ from pathlib import Path
 
 from bench_data import report_header  # type: ignore[import-not-found]
 from bench_vo import inputs  # type: ignore[import-not-found]
+from srvo.outputs import atomic_write_text
 
 # Each variant: a label and the settings it changes (none: the preset itself).
 VARIANTS: list[tuple[str, dict[str, float | int]]] = [
@@ -176,9 +177,7 @@ def main() -> int:
             f"{max(medians):.3f} % of length.",
         ]
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_name(args.out.name + ".tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    tmp.replace(args.out)
+    atomic_write_text(args.out, "\n".join(lines) + "\n")
     print(f"wrote {args.out}")
     return 0
 
