@@ -243,7 +243,7 @@ def synthesize(
         for t in times:
             pose = path.world_from_camera(float(t))
             radiance, depth = renderer.render(scene, pose)
-            if n > 1:
+            if n > 1 and config.blur_samples == 1:  # with blur, the sub-frames replace it
                 radiance = _box_reduce(fine.render(scene, pose)[0], n)
             exposure = _exposure_ms(config, float(t), phase)
             if config.blur_samples > 1:
