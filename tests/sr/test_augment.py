@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,7 @@ from srvo.sr.augment import (
     package_photos,
     reduce,
 )
-from srvo.sr.pairs import split_sequences, split_train_val_test
+from srvo.sr.pairs import degrade_lr, iter_photo_pairs, split_sequences, split_train_val_test
 
 
 @pytest.mark.parametrize("count", [1, 2, 3, 4, 5, 6, 9, 15, 23])
@@ -146,3 +147,32 @@ def test_package_photos_keep_the_held_out_ones_out() -> None:
     assert not set(train) & set(held)
     for image in (*train.values(), *held.values()):
         assert image.dtype == np.uint8 and image.ndim == 2 and min(image.shape) >= 150
+
+
+def test_test_pairs_per_kernel() -> None:
+    """``degrade_lr``'s kernel: the paper's by default, the others as :func:`reduce` gives."""
+    hr = np.clip(np.rint(_texture()[:66, :66] * 255), 0, 255).astype(np.uint8)
+    default = degrade_lr(hr, (30, 30), noise=0.0)
+    np.testing.assert_array_equal(default, degrade_lr(hr, (30, 30), noise=0.0, kernel="bicubic_aa"))
+    for kernel in ("area", "decimate"):
+        lr = degrade_lr(hr, (30, 30), noise=0.0, kernel=kernel)
+        expect = reduce(hr.astype(np.float32) / 255, 30, 30, kernel)
+        np.testing.assert_array_equal(lr, np.clip(np.rint(expect * 255), 0, 255).astype(np.uint8))
+        assert not np.array_equal(lr, default)
+    with pytest.raises(ValueError, match="unknown kernel"):
+        degrade_lr(hr, (30, 30), kernel="nearest")
+    noisy = degrade_lr(hr, (30, 30), kernel="area", index=3)
+    again = degrade_lr(hr, (30, 30), kernel="area", index=3)
+    np.testing.assert_array_equal(noisy, again)  # the noise is seeded by (seed, index)
+    assert int((noisy != degrade_lr(hr, (30, 30), noise=0.0, kernel="area")).sum()) > 0
+
+
+def test_photo_pairs_are_the_held_out_photos_at_exact_scales() -> None:
+    for scale in (Fraction(11, 5), Fraction(11, 3)):
+        pairs = list(iter_photo_pairs(scale, kernel="area"))
+        assert sorted(p.sequence for p in pairs) == sorted(HELD_OUT_PHOTOS)
+        for pair in pairs:
+            h, w = pair.hr.shape
+            assert h % 11 == 0 and w % 11 == 0
+            assert pair.lr.shape == (h * scale.denominator // 11, w * scale.denominator // 11)
+            assert pair.lr.dtype == np.uint8

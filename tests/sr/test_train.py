@@ -132,6 +132,44 @@ def test_seeded_training_is_reproducible(sr_data: Path, tmp_path: Path) -> None:
     assert all(torch.equal(sa[k], sb[k]) for k in sa)
 
 
+def test_camera_degradations_with_photos_train_reproducibly(sr_data: Path, tmp_path: Path) -> None:
+    """``degradations="camera"`` + ``photos``: real per-patch draws over renders and photos.
+
+    The photos enlarge the epoch (each visited ``photo_repeat`` times), two seeded runs give the
+    same weights, and another seed gives other weights (the draws are not ignored).
+    """
+    pytest.importorskip("skimage")
+    base = TrainConfig(
+        data=str(sr_data),
+        out=str(tmp_path / "a"),
+        model="lr",
+        model_kwargs={"features": 4, "layers": 1},
+        lr_sizes=[(320, 240)],
+        patch=44,
+        batch_size=8,
+        epochs=1,
+        patches_per_frame=2,
+        val_frames=1,
+        progress=False,
+        seed=5,
+        degradations="camera",
+        photos=True,
+        photo_repeat=1,
+    )
+    a = train(base)
+    b = train(replace(base, out=str(tmp_path / "b")))
+    c = train(replace(base, out=str(tmp_path / "c"), seed=6))
+    assert a.history[0]["loss"] == b.history[0]["loss"]
+    assert a.history[0]["loss"] != c.history[0]["loss"]
+    sa, sb = load_checkpoint(a.last)["state_dict"], load_checkpoint(b.last)["state_dict"]
+    assert all(torch.equal(sa[k], sb[k]) for k in sa)
+    assert math.isfinite(a.best_psnr)
+    assert load_checkpoint(a.last)["config"]["degradations"] == "camera"
+    plain = train(replace(base, out=str(tmp_path / "p"), degradations="paper", photos=False))
+    # 12 training photos × 1 visit × 2 patches join the render's 6 frames × 2 patches
+    assert a.history[0]["steps"] > plain.history[0]["steps"]
+
+
 def test_checkpoint_errors(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError):
         load_checkpoint(tmp_path / "missing.pt")
@@ -152,6 +190,9 @@ def test_checkpoint_errors(tmp_path: Path) -> None:
         ({"amp": "fp16"}, "amp"),
         ({"epochs": 0}, "positive"),
         ({"lr": 0.0}, "learning rate"),
+        ({"degradations": "jpeg"}, "degradations"),
+        ({"photos": True}, "photos need"),
+        ({"degradations": "camera", "photos": True, "photo_repeat": 0}, "photo_repeat"),
     ],
 )
 def test_bad_settings(sr_data: Path, tmp_path: Path, change: dict, message: str) -> None:

@@ -56,6 +56,18 @@ def _add_train(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     d.add_argument(
         "--noise-range", type=float_range(0, 1), nargs=2, default=None, metavar=("LOW", "HIGH")
     )
+    d.add_argument(
+        "--degradations",
+        choices=("paper", "camera"),
+        default="paper",
+        help="paper: antialiased bicubic + --noise impulses per frame (default); camera: "
+        "per-patch random kernel, blur, sensor noise, JPEG, exposure, 0-1 %% impulses",
+    )
+    d.add_argument(
+        "--photos",
+        action="store_true",
+        help="also train on scikit-image's photographs (held-out ones excluded; needs camera)",
+    )
     d.add_argument("--holdout-every", type=positive_int, default=5)
     d.add_argument(
         "--val-frames", type=int_range(0), default=2, help="per held-out sequence and size"
@@ -127,6 +139,8 @@ def _run_train(args: argparse.Namespace) -> int:
         device=args.device,
         workers=args.workers,
         progress=not args.no_progress,
+        degradations=args.degradations,
+        photos=args.photos,
     )
     result = train(config, resume=args.resume, init=args.init, overwrite=args.overwrite)
     print(

@@ -37,6 +37,7 @@ __all__ = [
     "downscale",
     "find_sequences",
     "hr_frame",
+    "iter_photo_pairs",
     "iter_test_pairs",
     "scale_of",
     "split_sequences",
@@ -184,9 +185,21 @@ def degrade_lr(
     noise: float = PAPER_NOISE,
     seed: int = 0,
     index: int = 0,
+    kernel: str = "bicubic_aa",
 ) -> NDArray[np.uint8]:
-    """The degraded LR frame for ``hr``, noise from ``default_rng([seed, index])``."""
-    lr = downscale(hr, lr_size)
+    """The degraded LR frame for ``hr``, noise from ``default_rng([seed, index])``.
+
+    ``kernel`` is the reduction (:data:`srvo.sr.augment.KERNELS`): the paper's antialiased
+    bicubic by default; ``"area"`` (pixel integration, what a low-resolution sensor does) or
+    ``"decimate"`` (plain cubic, aliased) test how a model copes with another camera.
+    """
+    if kernel == "bicubic_aa":
+        lr = downscale(hr, lr_size)
+    else:
+        from srvo.sr.augment import reduce
+
+        reduced = reduce(hr.astype(np.float32) / np.float32(255.0), *lr_size, kernel)
+        lr = np.clip(np.rint(reduced * 255.0), 0, 255).astype(np.uint8)
     if noise > 0:
         lr, _ = salt_and_pepper(lr, noise, np.random.default_rng([seed, index]))
     return lr
@@ -200,6 +213,7 @@ def iter_test_pairs(
     noise: float = PAPER_NOISE,
     seed: int = 0,
     frames_per_sequence: int | None = None,
+    kernel: str = "bicubic_aa",
 ) -> Iterator[FramePair]:
     """Deterministic LR/HR pairs for evaluation (noise from ``default_rng([seed, index])``).
 
@@ -211,6 +225,7 @@ def iter_test_pairs(
         seed: Noise seed.
         frames_per_sequence: Use this many frames spread evenly over each sequence (all if
             ``None``).
+        kernel: Reduction kernel (see :func:`degrade_lr`).
     """
     for root in sequences:
         seq = Sequence(root)
@@ -222,7 +237,38 @@ def iter_test_pairs(
                 indices = sorted({int(i) for i in np.linspace(0, n - 1, frames_per_sequence)})
             for i in indices:
                 hr = hr_frame(seq, i, hr_size)
-                lr = degrade_lr(hr, lr_size, noise=noise, seed=seed, index=i)
+                lr = degrade_lr(hr, lr_size, noise=noise, seed=seed, index=i, kernel=kernel)
                 yield FramePair(Path(root).name, i, lr, hr)
         finally:
             seq.close()
+
+
+def iter_photo_pairs(
+    scale: Fraction,
+    *,
+    noise: float = PAPER_NOISE,
+    seed: int = 0,
+    kernel: str = "bicubic_aa",
+    names: tuple[str, ...] | None = None,
+) -> Iterator[FramePair]:
+    """LR/HR pairs from real photographs no shipped model trains on (the held-out set).
+
+    Each photo (default :data:`srvo.sr.augment.HELD_OUT_PHOTOS`, from scikit-image) is centre
+    cropped to whole multiples of ``scale.numerator`` on both sides, so the LR size is exact at
+    ``scale``, and degraded like the test renders (:func:`degrade_lr`; noise from
+    ``default_rng([seed, k])`` for the k-th photo).
+    """
+    from srvo.sr.augment import package_photos
+
+    photos = package_photos(names, held_out=names is None)
+    num, den = scale.numerator, scale.denominator
+    for k, (name, image) in enumerate(sorted(photos.items())):
+        h, w = image.shape
+        hh, ww = h // num * num, w // num * num
+        if hh == 0 or ww == 0:
+            continue
+        top, left = (h - hh) // 2, (w - ww) // 2
+        hr = np.ascontiguousarray(image[top : top + hh, left : left + ww])
+        lr_size = (ww * den // num, hh * den // num)
+        lr = degrade_lr(hr, lr_size, noise=noise, seed=seed, index=k, kernel=kernel)
+        yield FramePair(name, k, lr, hr)

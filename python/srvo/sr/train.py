@@ -37,6 +37,7 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader
 
 from srvo.outputs import MARKER, atomic_write_text, check_output, mark_output
+from srvo.sr.augment import AugmentConfig, package_photos
 from srvo.sr.baselines import bicubic_upsample, to_uint8
 from srvo.sr.dataset import PatchConfig, PatchStream
 from srvo.sr.distributed import DistInfo, cleanup, setup
@@ -66,6 +67,8 @@ logger = logging.getLogger(__name__)
 
 DEFAULT_BATCH = {"srcnn": 32, "vdsr": 4, "paper": 8}
 """The paper's batch sizes; other models default to 8."""
+DEGRADATIONS = ("paper", "camera")
+"""Training degradations (:attr:`TrainConfig.degradations`)."""
 
 
 @dataclass
@@ -98,6 +101,13 @@ class TrainConfig:
         device: ``"cpu"``, ``"cuda"`` or ``None`` (CUDA when available).
         workers: DataLoader worker processes.
         progress: Show a progress bar (tqdm, off when not a TTY).
+        degradations: ``"paper"`` (the paper's: antialiased bicubic + 0.4 % salt-and-pepper,
+            per frame, with ``noise``/``noise_range``) or ``"camera"`` (per-patch random
+            degradations of real low-cost cameras, :class:`srvo.sr.augment.AugmentConfig`'s
+            defaults: reduction kernel, blur, sensor noise, JPEG, exposure, 0–1 % impulses).
+        photos: Also train on the photographs that ship with scikit-image, minus the held-out
+            ones (:func:`srvo.sr.augment.package_photos`); needs ``degradations="camera"``.
+        photo_repeat: Visits of each photograph per epoch.
     """
 
     data: str
@@ -125,6 +135,9 @@ class TrainConfig:
     device: str | None = None
     workers: int = 0
     progress: bool = True
+    degradations: str = "paper"
+    photos: bool = False
+    photo_repeat: int = 4
 
     @property
     def batch(self) -> int:
@@ -181,6 +194,7 @@ class TrainConfig:
             ("lr_gamma must be in (0, 1]", 0.0 < self.lr_gamma <= 1.0, self.lr_gamma),
             ("workers must be >= 0", self.workers >= 0, self.workers),
             ("threads must be >= 1", self.threads is None or self.threads >= 1, self.threads),
+            ("photo_repeat must be >= 1", self.photo_repeat >= 1, self.photo_repeat),
         ]
         for message, ok, value in checks:
             if not ok:
@@ -191,6 +205,12 @@ class TrainConfig:
                 raise ValueError(
                     f"noise_range must satisfy 0 <= LOW <= HIGH <= 1, got {low} {high}"
                 )
+        if self.degradations not in DEGRADATIONS:
+            raise ValueError(
+                f"degradations must be one of {DEGRADATIONS}, got {self.degradations!r}"
+            )
+        if self.photos and self.degradations != "camera":
+            raise ValueError("photos need degradations='camera' (per-patch degradations)")
         if self.device is not None and not _DEVICE_RE.fullmatch(self.device):
             raise ValueError(f"device must be 'cpu', 'cuda' or 'cuda:N', got {self.device!r}")
 
@@ -206,7 +226,8 @@ class TrainResult:
         last: Path of ``last.pt``.
         best: Path of ``best.pt`` (the last checkpoint when there is no validation).
         best_psnr: Best mean validation PSNR (NaN without validation).
-        history: One dict per epoch (``epoch``, ``loss``, ``val_psnr``, ``lr``, ``seconds``).
+        history: One dict per epoch (``epoch``, ``loss``, ``val_psnr``, ``lr``, ``seconds``,
+            ``steps``).
     """
 
     last: Path
@@ -446,9 +467,19 @@ def _train(
         patches_per_frame=config.patches_per_frame,
         noise=config.noise,
         noise_range=config.noise_range,
+        degradations=AugmentConfig() if config.degradations == "camera" else None,
     )
+    photos = package_photos() if config.photos else None
+    if photos is not None:
+        logger.info("training photographs: %s", ", ".join(sorted(photos)))
     stream = PatchStream(
-        train_seqs, patch_cfg, seed=config.seed, rank=info.rank, world_size=info.world_size
+        train_seqs,
+        patch_cfg,
+        seed=config.seed,
+        rank=info.rank,
+        world_size=info.world_size,
+        photos=photos,
+        photo_repeat=config.photo_repeat,
     )
     loader = DataLoader(stream, batch_size=config.batch, num_workers=config.workers, drop_last=True)
     net: nn.Module = model
@@ -509,6 +540,7 @@ def _train(
             "val_psnr": val,
             "lr": lr_now,
             "seconds": time.perf_counter() - t0,
+            "steps": float(count),
         }
         history.append(row)
         improved = not math.isnan(val) and val > best
