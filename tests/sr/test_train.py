@@ -78,6 +78,37 @@ def test_init_starts_from_weights(tiny_runs: dict, tmp_path: Path) -> None:
     assert load_checkpoint(tuned.last)["epoch"] == 0
 
 
+def test_init_from_an_exported_onnx_file(tiny_runs: dict, tmp_path: Path) -> None:
+    """``init`` also takes a ``.onnx`` from ``srvo export``: the weights come back exactly."""
+    from srvo.sr.export import export_onnx, onnx_weights
+
+    config, result = tiny_runs["lr"]
+    onnx_path = tmp_path / "lr.onnx"
+    export_onnx(model_from_checkpoint(result.last), onnx_path)
+    trained = load_checkpoint(result.last)["state_dict"]
+    found = onnx_weights(onnx_path)
+    assert found.arch == "lr"
+    for key, value in trained.items():
+        assert torch.equal(found.tensors[key], value), key
+    # one epoch at learning rate ~0 leaves the weights where the file put them
+    tuned = train(
+        replace(config, out=str(tmp_path / "ft"), epochs=1, val_frames=0, lr=1e-12),
+        init=onnx_path,
+    )
+    state = load_checkpoint(tuned.last)["state_dict"]
+    assert all(torch.allclose(state[k], trained[k], atol=1e-9) for k in trained)
+    wider = replace(
+        config, out=str(tmp_path / "w"), model_kwargs={**config.model_kwargs, "features": 9}
+    )
+    with pytest.raises(ValueError, match="other shapes"):
+        train(wider, init=onnx_path)
+    paper = replace(config, out=str(tmp_path / "p"), model="paper", model_kwargs={})
+    with pytest.raises(ValueError, match="not 'paper'"):
+        train(paper, init=onnx_path)
+    with pytest.raises(FileNotFoundError):
+        train(replace(config, out=str(tmp_path / "m")), init=tmp_path / "missing.onnx")
+
+
 def test_init_may_add_zero_initialised_parts_but_not_drop_weights(
     sr_data: Path, tmp_path: Path
 ) -> None:

@@ -93,7 +93,10 @@ def _add_train(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         help="delete an existing run folder (one srvo wrote) and start afresh",
     )
     o.add_argument(
-        "--init", type=Path, default=None, help="start from a checkpoint's weights (fine-tune)"
+        "--init",
+        type=Path,
+        default=None,
+        help="start from the weights of a checkpoint or an exported .onnx file (fine-tune)",
     )
     r = p.add_argument_group("resources")
     r.add_argument(

@@ -31,7 +31,15 @@ from torch.export import Dim
 from srvo.sr.baselines import bicubic_upsample
 from srvo.sr.models import BlockNet, SRModel
 
-__all__ = ["MAX_ABS_DIFF", "ExportReport", "export_onnx", "model_inputs", "probe_frame"]
+__all__ = [
+    "MAX_ABS_DIFF",
+    "ExportReport",
+    "OnnxWeights",
+    "export_onnx",
+    "model_inputs",
+    "onnx_weights",
+    "probe_frame",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -80,6 +88,54 @@ def model_inputs(
     else:
         x = lr.astype(np.float32) / np.float32(255.0)
     return np.ascontiguousarray(x[None, None])
+
+
+@dataclass(frozen=True)
+class OnnxWeights:
+    """The weights an exported file carries, to train on from a shipped model.
+
+    Attributes:
+        arch: ``srvo.arch`` of the file.
+        kwargs: ``srvo.kwargs`` (the constructor arguments it was exported with).
+        tensors: Every initializer, by name: the exporter names a model's parameters and
+            buffers by their ``state_dict`` keys; the rest are graph constants.
+    """
+
+    arch: str
+    kwargs: dict[str, object]
+    tensors: dict[str, torch.Tensor]
+
+
+def onnx_weights(path: str | Path) -> OnnxWeights:
+    """Reads an exported model's weights (``srvo train --init FILE.onnx``).
+
+    Checkpoints of the shipped models are not shipped, only their ONNX files; this lets a
+    training run start from one. A file exported from a re-parameterised model (``rep=True``)
+    holds the folded weights, which no longer fit the unfolded model: loading them into it
+    fails on the shapes.
+
+    Raises:
+        FileNotFoundError: No such file.
+        ValueError: Not an ONNX file, or one without ``srvo.arch`` metadata.
+    """
+    from onnx import numpy_helper
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such model file")
+    try:
+        proto = onnx.load(str(path))
+    except Exception as error:  # protobuf raises its own DecodeError
+        raise ValueError(f"{path}: not a readable ONNX file ({error})") from error
+    meta = {p.key: p.value for p in proto.metadata_props}
+    if "srvo.arch" not in meta:
+        raise ValueError(f"{path}: no srvo.arch metadata (not exported by srvo export)")
+    tensors = {
+        t.name: torch.from_numpy(np.array(numpy_helper.to_array(t)))
+        for t in proto.graph.initializer
+    }
+    kwargs = json.loads(meta.get("srvo.kwargs", "{}"))
+    return OnnxWeights(meta["srvo.arch"], kwargs, tensors)
 
 
 def _metadata(model: SRModel) -> dict[str, str]:

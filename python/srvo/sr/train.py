@@ -348,6 +348,38 @@ def model_from_checkpoint(path: str | Path) -> SRModel:
     return model.eval()
 
 
+def _init_weights(path: str | Path, model: SRModel) -> tuple[str, dict[str, torch.Tensor]]:
+    """The architecture and weights to start from: a checkpoint or an exported ``.onnx``.
+
+    Of an ONNX file's initializers, those named like the model's ``state_dict`` entries are
+    its weights (the exporter keeps the names); the others are graph constants and are left
+    out. A weight of another shape is an error (e.g. other ``--model-arg`` values).
+    """
+    if Path(path).suffix.lower() != ".onnx":
+        start = load_checkpoint(path)
+        return str(start["arch"]), start["state_dict"]
+    from srvo.sr.export import onnx_weights
+
+    found = onnx_weights(path)
+    if found.arch != model.arch:
+        return found.arch, {}  # the caller names the mismatch
+    own = model.state_dict()
+    weights = {k: v for k, v in found.tensors.items() if k in own}
+    wrong = [
+        f"{k} {tuple(v.shape)} (model: {tuple(own[k].shape)})"
+        for k, v in weights.items()
+        if v.shape != own[k].shape
+    ]
+    if wrong:
+        raise ValueError(
+            f"{path}: weights of other shapes than the model's: {', '.join(wrong)}; "
+            f"the file was exported with {found.kwargs}"
+        )
+    if not weights:
+        raise ValueError(f"{path}: none of its initializers is a weight of this model")
+    return found.arch, weights
+
+
 def _save(path: Path, model: SRModel, opt: torch.optim.Optimizer, sched: Any, **extra: Any) -> None:
     ckpt = {
         "arch": model.arch,
@@ -379,8 +411,9 @@ def train(
     Args:
         config: The run's settings.
         resume: A ``last.pt`` to continue from (its model must match ``config.model``).
-        init: A checkpoint whose weights start this run (fine-tuning): a fresh optimiser,
-            schedule and epoch count. Ignored with ``resume``.
+        init: A checkpoint, or an exported ``.onnx`` file (e.g. a shipped model), whose
+            weights start this run (fine-tuning): a fresh optimiser, schedule and epoch count.
+            Ignored with ``resume``.
         overwrite: Delete an existing run folder (one srvo wrote) and start afresh. Without it
             (and without ``resume``) an existing run folder is refused, so its checkpoints are
             never silently replaced.
@@ -428,12 +461,12 @@ def _train(
     start_epoch, best = 0, -math.inf
     out = Path(config.out)
     if init is not None and resume is None:
-        start = load_checkpoint(init)
-        if start["arch"] != model.arch:
-            raise ValueError(f"{init}: a {start['arch']!r} checkpoint, not {model.arch!r}")
+        arch, weights = _init_weights(init, model)
+        if arch != model.arch:
+            raise ValueError(f"{init}: a {arch!r} model, not {model.arch!r}")
         # A model that adds zero-initialised parts (BlockNet's front end) may start from one
         # without them; anything the checkpoint has that the model lacks is an error.
-        missing, unexpected = model.load_state_dict(start["state_dict"], strict=False)
+        missing, unexpected = model.load_state_dict(weights, strict=False)
         if unexpected:
             raise ValueError(f"{init}: weights the model does not have: {sorted(unexpected)}")
         if missing:
