@@ -12,6 +12,8 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
+from srvo.sr.augment import AugmentConfig  # noqa: E402
+from srvo.sr.metrics import psnr  # noqa: E402
 from srvo.sr.pairs import iter_test_pairs  # noqa: E402
 from srvo.sr.train import (  # noqa: E402
     TrainConfig,
@@ -196,6 +198,17 @@ def test_camera_degradations_with_photos_train_reproducibly(sr_data: Path, tmp_p
     assert all(torch.equal(sa[k], sb[k]) for k in sa)
     assert math.isfinite(a.best_psnr)
     assert load_checkpoint(a.last)["config"]["degradations"] == "camera"
+    # validation (the selection criterion) averages the kernels, not the paper's alone
+    model = model_from_checkpoint(a.last)
+    split = json.loads((tmp_path / "a" / "split.json").read_text())
+    val = [sr_data / name for name in split["val"]]
+    per_kernel = {}
+    for kernel in ("bicubic_aa", "area", "decimate"):
+        pairs = iter_test_pairs(val, (320, 240), frames_per_sequence=1, seed=5, kernel=kernel)
+        scores = [psnr(run_model(model, p.lr, 704, 528), p.hr, shave=3) for p in pairs]
+        per_kernel[kernel] = float(np.mean(scores))
+    assert a.history[-1]["val_psnr"] == pytest.approx(np.mean(list(per_kernel.values())))
+    assert per_kernel["decimate"] != pytest.approx(per_kernel["bicubic_aa"])
     plain = train(replace(base, out=str(tmp_path / "p"), degradations="paper", photos=False))
     # 12 training photos × 1 visit × 2 patches join the render's 6 frames × 2 patches
     assert a.history[0]["steps"] > plain.history[0]["steps"]
@@ -224,6 +237,9 @@ def test_checkpoint_errors(tmp_path: Path) -> None:
         ({"degradations": "jpeg"}, "degradations"),
         ({"photos": True}, "photos need"),
         ({"degradations": "camera", "photos": True, "photo_repeat": 0}, "photo_repeat"),
+        ({"augment": {"blur_prob": 0.1}}, "augment settings need"),
+        ({"degradations": "camera", "augment": {"blurr": 0.1}}, "unknown augment keys"),
+        ({"degradations": "camera", "augment": {"blur_prob": 2.0}}, "blur_prob"),
     ],
 )
 def test_bad_settings(sr_data: Path, tmp_path: Path, change: dict, message: str) -> None:
@@ -235,6 +251,15 @@ def test_bad_settings(sr_data: Path, tmp_path: Path, change: dict, message: str)
 def test_config_round_trip_and_model_args() -> None:
     config = TrainConfig(data="d", out="o", noise_range=(0.001, 0.01))
     assert TrainConfig.from_dict(config.to_dict()) == config
+    camera = TrainConfig(
+        data="d", out="o", degradations="camera", augment={"shot": (0.0, 3e-4), "jpeg_prob": 0.2}
+    )
+    back = TrainConfig.from_dict(json.loads(json.dumps(camera.to_dict())))
+    assert back.augment_config() == camera.augment_config()
+    aug = camera.augment_config()
+    assert aug is not None and aug.shot == (0.0, 3e-4) and aug.jpeg_prob == 0.2
+    assert aug.blur_prob == AugmentConfig().blur_prob  # the rest keep their defaults
+    assert TrainConfig(data="d", out="o").augment_config() is None
     with pytest.raises(ValueError, match="unknown training options"):
         TrainConfig.from_dict({"data": "d", "out": "o", "momentum": 0.9})
     assert parse_model_args(["features=48", "scale=11/5", "denoise=False"]) == {

@@ -68,6 +68,14 @@ def _add_train(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         action="store_true",
         help="also train on scikit-image's photographs (held-out ones excluded; needs camera)",
     )
+    d.add_argument(
+        "--augment",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="with --degradations camera: replace a default of srvo.sr.augment.AugmentConfig, "
+        "repeatable (e.g. blur_prob=0.25, shot=0,5e-4)",
+    )
     d.add_argument("--holdout-every", type=positive_int, default=5)
     d.add_argument(
         "--val-frames", type=int_range(0), default=2, help="per held-out sequence and size"
@@ -144,6 +152,7 @@ def _run_train(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         degradations=args.degradations,
         photos=args.photos,
+        augment=parse_model_args(args.augment),
     )
     result = train(config, resume=args.resume, init=args.init, overwrite=args.overwrite)
     print(

@@ -108,6 +108,9 @@ class TrainConfig:
         photos: Also train on the photographs that ship with scikit-image, minus the held-out
             ones (:func:`srvo.sr.augment.package_photos`); needs ``degradations="camera"``.
         photo_repeat: Visits of each photograph per epoch.
+        augment: With ``degradations="camera"``, values that replace
+            :class:`srvo.sr.augment.AugmentConfig`'s defaults (e.g. ``{"blur_prob": 0.25,
+            "shot": (0.0, 5e-4)}``); ranges as 2-tuples or lists.
     """
 
     data: str
@@ -138,6 +141,30 @@ class TrainConfig:
     degradations: str = "paper"
     photos: bool = False
     photo_repeat: int = 4
+    augment: dict[str, Any] = field(default_factory=dict)
+
+    def augment_config(self) -> AugmentConfig | None:
+        """The per-patch degradations (``None`` for the paper's).
+
+        Raises:
+            ValueError: An ``augment`` key that is not an :class:`AugmentConfig` field, or a
+                value out of range.
+        """
+        if self.degradations != "camera":
+            return None
+        names = {f.name for f in fields(AugmentConfig)}
+        unknown = sorted(set(self.augment) - names)
+        if unknown:
+            raise ValueError(f"unknown augment keys {unknown}; expected some of {sorted(names)}")
+        values: dict[str, Any] = {
+            k: tuple(v) if isinstance(v, list | tuple) else v for k, v in self.augment.items()
+        }
+        try:
+            config = AugmentConfig(**values)
+        except TypeError as error:
+            raise ValueError(f"bad augment values {self.augment}: {error}") from error
+        config.validate()
+        return config
 
     @property
     def batch(self) -> int:
@@ -152,6 +179,7 @@ class TrainConfig:
         d["lr_sizes"] = [list(s) for s in self.lr_sizes]
         d["hr_size"] = list(self.hr_size)
         d["noise_range"] = list(self.noise_range) if self.noise_range is not None else None
+        d["augment"] = {k: list(v) if isinstance(v, tuple) else v for k, v in self.augment.items()}
         return d
 
     @classmethod
@@ -211,6 +239,9 @@ class TrainConfig:
             )
         if self.photos and self.degradations != "camera":
             raise ValueError("photos need degradations='camera' (per-patch degradations)")
+        if self.augment and self.degradations != "camera":
+            raise ValueError("augment settings need degradations='camera'")
+        self.augment_config()
         if self.device is not None and not _DEVICE_RE.fullmatch(self.device):
             raise ValueError(f"device must be 'cpu', 'cuda' or 'cuda:N', got {self.device!r}")
 
@@ -294,24 +325,34 @@ def run_model(
 
 
 def _validate(model: SRModel, sequences: list[Path], config: TrainConfig) -> float:
+    """Mean PSNR over the validation frames (the checkpoint selection's criterion).
+
+    With the paper's degradations, on the paper's degradation; with ``"camera"``, averaged
+    over the augmentation's reduction kernels (each with the paper's impulses), so that
+    ``best.pt`` is the model that serves all of them best rather than the paper's alone.
+    """
     if not sequences or config.val_frames < 1:
         return math.nan
+    augment = config.augment_config()
+    kernels = augment.kernels if augment is not None else ("bicubic_aa",)
     was_training = model.training
     model.eval()
     scores: list[float] = []
     for size in config.lr_sizes:
         shave = default_shave(scale_of(size, config.hr_size))
-        pairs = iter_test_pairs(
-            sequences,
-            size,
-            hr_size=config.hr_size,
-            noise=config.noise,
-            seed=config.seed,
-            frames_per_sequence=config.val_frames,
-        )
-        for pair in pairs:
-            sr = run_model(model, pair.lr, config.hr_size[0], config.hr_size[1])
-            scores.append(psnr(sr, pair.hr, shave=shave))
+        for kernel in kernels:
+            pairs = iter_test_pairs(
+                sequences,
+                size,
+                hr_size=config.hr_size,
+                noise=config.noise,
+                seed=config.seed,
+                frames_per_sequence=config.val_frames,
+                kernel=kernel,
+            )
+            for pair in pairs:
+                sr = run_model(model, pair.lr, config.hr_size[0], config.hr_size[1])
+                scores.append(psnr(sr, pair.hr, shave=shave))
     model.train(was_training)
     return float(np.mean(scores))
 
@@ -500,7 +541,7 @@ def _train(
         patches_per_frame=config.patches_per_frame,
         noise=config.noise,
         noise_range=config.noise_range,
-        degradations=AugmentConfig() if config.degradations == "camera" else None,
+        degradations=config.augment_config(),
     )
     photos = package_photos() if config.photos else None
     if photos is not None:
