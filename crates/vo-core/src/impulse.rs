@@ -29,24 +29,94 @@ pub fn suppress_impulses(
 ) -> usize {
     dst.clear();
     dst.extend_from_slice(src);
-    if !(threshold.is_finite() && threshold > 0.0)
-        || width < 3
-        || height < 3
-        || src.len() != width * height
-    {
+    if !applies(src, width, height, threshold) {
         return 0;
     }
+    first_impulse_row(src, width, height, threshold)
+        .map_or(0, |y| replace_from(src, width, height, threshold, y, dst))
+}
+
+/// [`suppress_impulses`] without the copy when there is nothing to replace: the filtered
+/// frame is `src` itself when no pixel is flagged (a clean camera's usual frame, so the
+/// odometry's ingestion skips a frame-sized copy), else the copy in `scratch`. Returns it
+/// with the number of pixels replaced; the same pixels as [`suppress_impulses`] either way.
+pub fn suppress_impulses_or_borrow<'a>(
+    src: &'a [f32],
+    width: usize,
+    height: usize,
+    threshold: f32,
+    scratch: &'a mut Vec<f32>,
+) -> (&'a [f32], usize) {
+    if !applies(src, width, height, threshold) {
+        return (src, 0);
+    }
+    let Some(y) = first_impulse_row(src, width, height, threshold) else {
+        return (src, 0);
+    };
+    scratch.clear();
+    scratch.extend_from_slice(src);
+    let replaced = replace_from(src, width, height, threshold, y, scratch);
+    (scratch.as_slice(), replaced)
+}
+
+/// Whether the filter runs at all (see [`suppress_impulses`]).
+fn applies(src: &[f32], width: usize, height: usize, threshold: f32) -> bool {
+    threshold.is_finite()
+        && threshold > 0.0
+        && width >= 3
+        && height >= 3
+        && src.len() == width * height
+}
+
+/// The three rows around interior row `y`.
+fn rows_around(src: &[f32], width: usize, y: usize) -> [&[f32]; 3] {
+    [
+        &src[(y - 1) * width..y * width],
+        &src[y * width..(y + 1) * width],
+        &src[(y + 1) * width..(y + 2) * width],
+    ]
+}
+
+/// The first interior row holding an impulse, if any: the flags alone, no copy.
+fn first_impulse_row(src: &[f32], width: usize, height: usize, threshold: f32) -> Option<usize> {
+    (1..height - 1).find(|&y| {
+        let rows = rows_around(src, width, y);
+        let mut x0 = 1;
+        while x0 < width - 1 {
+            let x1 = (x0 + CHUNK).min(width - 1);
+            let mut flags = [0u8; CHUNK];
+            if flag_span(rows, x0, x1, threshold, &mut flags) {
+                return true;
+            }
+            x0 = x1;
+        }
+        false
+    })
+}
+
+/// Replaces the impulses of rows `first_row ..` of `src` in `dst` (a copy of `src`); returns
+/// how many.
+fn replace_from(
+    src: &[f32],
+    width: usize,
+    height: usize,
+    threshold: f32,
+    first_row: usize,
+    dst: &mut [f32],
+) -> usize {
     let mut replaced = 0;
-    for y in 1..height - 1 {
-        let above = &src[(y - 1) * width..y * width];
-        let row = &src[y * width..(y + 1) * width];
-        let below = &src[(y + 1) * width..(y + 2) * width];
+    for y in first_row..height - 1 {
+        let rows = rows_around(src, width, y);
+        let [above, row, below] = rows;
         // Columns in chunks with their flags on the stack: no allocation per frame.
         let mut x0 = 1;
         while x0 < width - 1 {
             let x1 = (x0 + CHUNK).min(width - 1);
             let mut flags = [0u8; CHUNK];
-            flag_span(above, row, below, x0, x1, threshold, &mut flags);
+            if !flag_span(rows, x0, x1, threshold, &mut flags) {
+                x0 = x1;
+                continue;
+            }
             for (k, _) in flags[..x1 - x0].iter().enumerate().filter(|(_, &f)| f != 0) {
                 let x = x0 + k;
                 let mut window = [
@@ -70,31 +140,50 @@ pub fn suppress_impulses(
     replaced
 }
 
+/// The left, centre and right neighbours of columns `x0 .. x0 + n` of `line`.
+fn taps(line: &[f32], x0: usize, n: usize) -> (&[f32], &[f32], &[f32]) {
+    (
+        &line[x0 - 1..x0 - 1 + n],
+        &line[x0..x0 + n],
+        &line[x0 + 1..x0 + 1 + n],
+    )
+}
+
 /// Columns flagged per pass of [`flag_span`].
 const CHUNK: usize = 64;
 
-/// `flags[x - x0] = 1` where `row[x]` (`x0 <= x < x1`, interior columns) is an impulse.
-/// Branch-free, so that it vectorises: the scan costs about as much as a copy.
+/// `flags[x - x0] = 1` where `row[x]` (`x0 <= x < x1`, interior columns) is an impulse;
+/// returns whether any is. Branch-free over slices of one length (no bounds checks in the
+/// loop), so that it vectorises: the scan costs about as much as a copy.
 fn flag_span(
-    above: &[f32],
-    row: &[f32],
-    below: &[f32],
+    [above, row, below]: [&[f32]; 3],
     x0: usize,
     x1: usize,
     threshold: f32,
     flags: &mut [u8; CHUNK],
-) {
+) -> bool {
     let max = |a: f32, b: f32| if a > b { a } else { b };
     let min = |a: f32, b: f32| if a < b { a } else { b };
-    for (f, x) in flags.iter_mut().zip(x0..x1) {
-        let (a0, a1, a2) = (above[x - 1], above[x], above[x + 1]);
-        let (b0, b2) = (row[x - 1], row[x + 1]);
-        let (c0, c1, c2) = (below[x - 1], below[x], below[x + 1]);
-        let hi = max(max(max(a0, a1), max(a2, b0)), max(max(b2, c0), max(c1, c2)));
-        let lo = min(min(min(a0, a1), min(a2, b0)), min(min(b2, c0), min(c1, c2)));
-        let v = row[x];
-        *f = u8::from(v - hi > threshold) | u8::from(lo - v > threshold);
+    let n = x1 - x0;
+    let flags = &mut flags[..n];
+    let ((a0, a1, a2), (b0, b1, b2), (c0, c1, c2)) =
+        (taps(above, x0, n), taps(row, x0, n), taps(below, x0, n));
+    let mut any = 0u8;
+    for i in 0..n {
+        let hi = max(
+            max(max(a0[i], a1[i]), max(a2[i], b0[i])),
+            max(max(b2[i], c0[i]), max(c1[i], c2[i])),
+        );
+        let lo = min(
+            min(min(a0[i], a1[i]), min(a2[i], b0[i])),
+            min(min(b2[i], c0[i]), min(c1[i], c2[i])),
+        );
+        let v = b1[i];
+        let f = u8::from(v - hi > threshold) | u8::from(lo - v > threshold);
+        flags[i] = f;
+        any |= f;
     }
+    any != 0
 }
 
 #[cfg(test)]
@@ -212,5 +301,32 @@ mod tests {
         let mut nan = img.clone();
         nan[4] = f32::NAN;
         assert_eq!(suppress_impulses(&nan, 3, 3, 40.0, &mut out), 0);
+    }
+
+    #[test]
+    fn borrows_a_clean_frame_and_filters_like_the_copy() {
+        let (w, h) = (150, 41);
+        let clean = ramp(w, h);
+        let mut scratch = Vec::new();
+        let (out, n) = suppress_impulses_or_borrow(&clean, w, h, 40.0, &mut scratch);
+        assert_eq!((out.as_ptr(), n), (clean.as_ptr(), 0));
+        // Impulses in several rows and column chunks, the first one late in the frame.
+        let mut img = clean.clone();
+        for &(x, y, v) in &[
+            (70, 20, 255.0),
+            (3, 25, 0.0),
+            (140, 25, 255.0),
+            (100, 39, 0.0),
+        ] {
+            img[y * w + x] = v;
+        }
+        let mut copy = Vec::new();
+        let want_n = suppress_impulses(&img, w, h, 40.0, &mut copy);
+        assert_eq!((copy.clone(), want_n), reference(&img, w, h, 40.0));
+        let (out, n) = suppress_impulses_or_borrow(&img, w, h, 40.0, &mut scratch);
+        assert_eq!((out, n), (copy.as_slice(), want_n));
+        assert_eq!(n, 4);
+        let (out, n) = suppress_impulses_or_borrow(&img, w, h, 0.0, &mut scratch);
+        assert_eq!((out.as_ptr(), n), (img.as_ptr(), 0));
     }
 }

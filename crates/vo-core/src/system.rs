@@ -377,14 +377,15 @@ impl System {
     ) -> Result<FrameResult> {
         let filtered = if self.config.impulse_threshold > 0.0 {
             let input = *self.input_camera();
-            crate::impulse::suppress_impulses(
+            // The frame itself when it has no impulse: no frame-sized copy.
+            crate::impulse::suppress_impulses_or_borrow(
                 image,
                 input.width,
                 input.height,
                 self.config.impulse_threshold,
                 despiked,
-            );
-            despiked.as_slice()
+            )
+            .0
         } else {
             image
         };
