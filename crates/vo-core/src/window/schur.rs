@@ -322,15 +322,18 @@ pub fn linearize_window(
         StatePolicy::Assign { thresholds } => Some(thresholds),
         StatePolicy::Keep { .. } | StatePolicy::AssignDso => None,
     };
+    // `slots` and `held` are not cleared, only sized: phase 1 writes every slot before it is
+    // read, and a held block is read only where its slot says it was written in this call.
+    // (Refilling them was a 3 MB memset per linearisation at 800 points and six keyframes.)
     let mut slots = std::mem::take(&mut out.slots);
-    slots.clear();
+    slots.truncate(n * num_points);
     slots.resize(n * num_points, Slot::Absent);
     let mut task_sums = std::mem::take(&mut out.task_sums);
     task_sums.clear();
     task_sums.resize(num_tasks * n, PairSums::default());
     let mut held = std::mem::take(&mut out.held);
     if hold {
-        held.clear();
+        held.truncate(n * num_points);
         held.resize(n * num_points, PairSums::default());
     }
     {
