@@ -1121,7 +1121,7 @@ impl System {
         let ids = self.window_ids();
         let states = self.window_states();
         let frames = problem_frames(&self.window);
-        let mut reduced = Reduced::default();
+        let mut reduced = self.scratch.take_spare();
         reduced.share_buffer_from(&mut self.scratch);
         let first_estimates = (self.config.first_estimate_jacobians
             && self.prior.ids() == ids.as_slice())
@@ -1153,6 +1153,7 @@ impl System {
         if h.iter().all(|v| v.is_finite()) && g.iter().all(|v| v.is_finite()) {
             self.prior.add(&h, &g, &states);
         }
+        self.scratch.put_spare(reduced);
     }
 
     fn marginalize_keyframe(&mut self, id: KeyframeId) {

@@ -250,7 +250,7 @@ pub fn optimize(
         ..BaReport::default()
     };
     let mut lambda = params.lambda;
-    let mut trial = Reduced::default();
+    let mut trial = scratch.take_spare();
     for _ in 0..params.iterations {
         report.iterations += 1;
         let Some(mut dx) = solve_damped(&h, &g, lambda) else {
@@ -296,6 +296,7 @@ pub fn optimize(
         }
     }
     scratch.share_buffer_from(&mut trial);
+    scratch.put_spare(trial);
     report.energy_after = energy;
     report.num_inliers = points
         .iter()

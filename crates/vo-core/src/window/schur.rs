@@ -171,9 +171,27 @@ pub struct Reduced {
     /// The per-keyframe outlier thresholds the last [`StatePolicy::AssignDso`] linearisation
     /// derived (window order; empty after the other policies).
     pub thresholds: Vec<f64>,
+    /// A second system kept for [`Reduced::take_spare`]: the LM loop's trial system and the
+    /// marginalisation's, which would otherwise start empty at every keyframe and grow their
+    /// buffers again (fresh pages, reallocations).
+    spare: Option<Box<Reduced>>,
 }
 
 impl Reduced {
+    /// The spare system (empty the first time), for a second linearisation beside this one;
+    /// give it back with [`Reduced::put_spare`]. Every [`linearize_window`] overwrites all
+    /// of a system's results, so what it held before does not matter.
+    #[must_use]
+    pub fn take_spare(&mut self) -> Reduced {
+        self.spare.take().map(|b| *b).unwrap_or_default()
+    }
+
+    /// Keeps `spare` for the next [`Reduced::take_spare`].
+    pub fn put_spare(&mut self, mut spare: Reduced) {
+        spare.spare = None;
+        self.spare = Some(Box::new(spare));
+    }
+
     /// Moves `other`'s linearisation buffers here when they are the larger ones. They are
     /// dead between calls of [`linearize_window`] (only reused), so the LM loop's current and
     /// trial systems can share them instead of holding two sets (at 2500 points and eight
