@@ -4,6 +4,7 @@
 //! - [`linearize`]: one (point, target) residual and its blocks.
 //! - [`schur`]: the reduced camera system (points eliminated) and back-substitution.
 //! - [`marginalize`]: the dense prior left by marginalised points and keyframes.
+//! - `point_schur`: the points' Schur terms per host (the hot loop, with an AVX2 variant).
 //!
 //! The loop is Levenberg–Marquardt on the reduced system: a step is kept only when the total
 //! energy (data, point priors, affine priors, marginalisation prior) drops; otherwise the
@@ -16,6 +17,7 @@
 
 pub mod linearize;
 pub mod marginalize;
+mod point_schur;
 pub mod schur;
 
 use nalgebra::{DMatrix, DVector, Vector6};

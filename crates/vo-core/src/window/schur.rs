@@ -19,6 +19,7 @@ use super::linearize::{
     linearize_residual_into, residual_energy, JacobianPoint, PairJacobian, ResidualLinearization,
 };
 use super::marginalize::FRAME_DOF;
+use super::point_schur::{host_schur_terms, PointTermsView};
 use crate::frame::FrameState;
 use crate::photometric::{AffineBrightness, Matrix8, Vector8, WarpModel};
 use crate::points::{ActivePoint, ResidualState};
@@ -507,38 +508,21 @@ pub fn linearize_window(
     // gradient terms are its own, summed over its points in point order as a serial pass
     // would, so the result does not depend on the thread count.
     {
-        let (res_target, res_h_yd) = (&out.res_target, &out.res_h_yd);
-        let (hosts, ranges, h_dds, g_ds) = (&out.host, &out.res_range, &out.h_dd, &out.g_d);
+        let view = PointTermsView {
+            host: &out.host,
+            res_range: &out.res_range,
+            h_dd: &out.h_dd,
+            g_d: &out.g_d,
+            res_target: &out.res_target,
+            res_h_yd: &out.res_h_yd,
+        };
         out.triples
             .par_chunks_mut(n * n)
             .zip(out.touched.par_chunks_mut(n * n))
             .zip(out.pair_sg.par_chunks_mut(n))
             .enumerate()
             .for_each(|(h, ((triples, touched), pair_sg))| {
-                for p in 0..hosts.len() {
-                    let (begin, end) = ranges[p];
-                    if hosts[p] != h || !(h_dds[p] > 1e-12) || begin == end {
-                        continue;
-                    }
-                    let inv = 1.0 / h_dds[p];
-                    let (b, e) = (begin as usize, end as usize);
-                    for i in b..e {
-                        let ti = res_target[i] as usize;
-                        let hi = res_h_yd[i] * inv;
-                        pair_sg[ti] += hi * g_ds[p];
-                        // Only the blocks with t1 <= t2 (a point's residuals have distinct
-                        // targets): the block (t2, t1) is this one's transpose.
-                        for j in b..e {
-                            let tj = res_target[j] as usize;
-                            if tj < ti {
-                                continue;
-                            }
-                            let k = ti * n + tj;
-                            triples[k] += hi * res_h_yd[j].transpose();
-                            touched[k] = true;
-                        }
-                    }
-                }
+                host_schur_terms(h, n, &view, triples, touched, pair_sg);
             });
     }
     // Pairs → absolute blocks.
