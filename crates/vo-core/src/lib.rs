@@ -29,6 +29,7 @@ pub mod limits;
 pub mod odometry_config;
 pub mod photometric;
 pub mod points;
+pub mod prefetch;
 pub mod pyramid;
 pub mod rectify;
 pub mod resample;

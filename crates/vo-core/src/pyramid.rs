@@ -15,6 +15,7 @@
 use crate::camera::Pinhole;
 use crate::config::{MAX_PYRAMID_LEVELS, MIN_PIXELS_TO_HALVE, MIN_PYRAMID_LEVELS};
 use crate::error::{Result, VoError};
+use crate::prefetch::prefetch;
 
 /// Index of the intensity in a pixel.
 pub const INTENSITY: usize = 0;
@@ -230,6 +231,29 @@ impl PyramidLevel {
             w00 * p00[1] + w10 * p10[1] + w01 * p01[1] + w11 * p11[1],
             w00 * p00[2] + w10 * p10[2] + w01 * p01[2] + w11 * p11[2],
         ])
+    }
+
+    /// Asks the CPU to start loading the intensity rows a pattern sampled around `(x, y)`
+    /// will read (rows `y − 3 ..= y + 4`, columns `x − 3 ..= x + 4`: the residual pattern's
+    /// ±2 pixels plus the 4×4 gradient block of each tap). Only a hint: it changes no value.
+    ///
+    /// Why: the window's residuals read scattered spots of several keyframes' planes (more
+    /// than the core's cache together), and a sample's first load waited for memory in a
+    /// fifth of the residual's time; issued for the next residual, the rows arrive while the
+    /// current one is computed.
+    #[inline(always)]
+    pub fn prefetch_pattern_rows(&self, x: f32, y: f32) {
+        if !(x >= 0.0 && y >= 0.0 && x < self.limits.0 && y < self.limits.1) {
+            return;
+        }
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let (ix, iy) = (x as usize, y as usize);
+        let w = self.camera.width;
+        let (x0, x1) = (ix.saturating_sub(3), (ix + 4).min(w - 1));
+        for row in iy.saturating_sub(3)..=(iy + 4).min(self.camera.height - 1) {
+            prefetch(&self.plane, row * w + x0);
+            prefetch(&self.plane, row * w + x1);
+        }
     }
 
     /// Whether `(x, y)` lies at least `margin` (clamped at 0) inside the sampling bounds.

@@ -23,6 +23,7 @@ use super::point_schur::{host_schur_terms, PointTermsView};
 use crate::frame::FrameState;
 use crate::photometric::{AffineBrightness, Matrix8, Vector8, WarpModel};
 use crate::points::{ActivePoint, ResidualState};
+use crate::prefetch::prefetch;
 use crate::pyramid::PyramidLevel;
 
 /// One keyframe of the problem: its level-0 image and exposure (its state is separate).
@@ -380,6 +381,9 @@ pub fn linearize_window(
             for k in 0..task.slots.len() {
                 let point = &points[task.first + k];
                 let t = task.target;
+                if let Some(next) = points.get(task.first + k + PREFETCH_AHEAD) {
+                    prefetch_residual(ids, frames, &models, next, t);
+                }
                 let Some(h) = linearize_into_target(
                     ids,
                     frames,
@@ -688,6 +692,34 @@ fn sum_point<'s>(
     sums.g_d.push(g_d);
     sums.host.push(h);
     sums.res_range.push((begin, end));
+}
+
+/// How many points ahead of the one being linearised a phase-1 task prefetches.
+const PREFETCH_AHEAD: usize = 2;
+
+/// Starts loading the target rows that `point`'s residual into window keyframe `t` will
+/// sample (see [`PyramidLevel::prefetch_pattern_rows`]) and its residual list; a hint only.
+fn prefetch_residual(
+    ids: &[u64],
+    frames: &[ProblemFrame<'_>],
+    models: &PairModels,
+    point: &ActivePoint,
+    t: usize,
+) {
+    prefetch(&point.residuals, 0);
+    let Some(h) = window_index(ids, point.host) else {
+        return;
+    };
+    if h == t {
+        return;
+    }
+    #[allow(clippy::cast_possible_truncation)]
+    let (u, v, z) = models
+        .warp(h, t)
+        .warp(point.patch.u, point.patch.v, point.idepth as f32);
+    if z > 0.0 {
+        frames[t].level.prefetch_pattern_rows(u, v);
+    }
 }
 
 /// Phase 1 of [`linearize_window`] for one (point, target) pair: the linearisation of the
