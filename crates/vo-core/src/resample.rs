@@ -141,22 +141,34 @@ impl AreaDownsampler {
         crate::image::check_finite("image", src)?;
         // Rows first: each reduced row is a weighted sum of whole input rows (contiguous,
         // vectorised), so the horizontal pass then runs on `ho` rows instead of `hi`.
-        self.scratch.clear();
+        // Neither buffer is zeroed first (two memsets, 1.4 % of the fast preset's time): every
+        // element is written. A reduced row's first tap is stored as `0 + w·v`, the very sum
+        // the zeroed buffer gave (`+0` is not dropped: it turns a `−0` into `+0`).
         self.scratch.resize(ho * wi, 0.0);
         let rows = &self.rows;
         for (j, out) in self.scratch.chunks_exact_mut(wi).enumerate() {
             let w = &rows.weights[j * rows.taps..(j + 1) * rows.taps];
+            let mut written = false;
             for (k, &wk) in w.iter().enumerate() {
                 if wk == 0.0 {
                     continue;
                 }
                 let row = &src[(rows.start[j] + k) * wi..(rows.start[j] + k + 1) * wi];
-                for (o, v) in out.iter_mut().zip(row) {
-                    *o += wk * v;
+                if written {
+                    for (o, v) in out.iter_mut().zip(row) {
+                        *o += wk * v;
+                    }
+                } else {
+                    for (o, v) in out.iter_mut().zip(row) {
+                        *o = 0.0 + wk * v;
+                    }
+                    written = true;
                 }
             }
+            if !written {
+                out.fill(0.0);
+            }
         }
-        dst.clear();
         dst.resize(ho * wo, 0.0);
         let columns = &self.columns;
         match columns.taps {
@@ -184,6 +196,7 @@ fn reduce_rows<const K: usize>(src: &[f32], wi: usize, columns: &AxisTaps, dst: 
                 <&[f32; K]>::try_from(&row[s..s + K]),
                 <&[f32; K]>::try_from(w),
             ) else {
+                *o = 0.0;
                 continue;
             };
             let mut acc = 0.0;
@@ -324,6 +337,34 @@ mod tests {
         d.reduce_into(&src, &mut dst).unwrap();
         let mean = |v: &[f32]| v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len() as f64;
         assert!((mean(&src) - mean(&dst)).abs() < 1e-3);
+    }
+
+    /// Reused buffers (neither is zeroed between frames) give the bits of fresh ones, signed
+    /// zeros included.
+    #[test]
+    fn reused_buffers_give_the_bits_of_fresh_ones() {
+        let (wi, hi, wo, ho) = (640, 480, 424, 320);
+        let mut reused = AreaDownsampler::new(camera(wi, hi), wo, ho).unwrap();
+        let mut dst = vec![f32::NAN; 7];
+        let frames = [
+            pattern(wi, hi),
+            vec![-0.0; wi * hi],
+            pattern(wi, hi).iter().map(|v| 255.0 - v).collect(),
+        ];
+        for src in &frames {
+            reused.reduce_into(src, &mut dst).unwrap();
+            let mut fresh = Vec::new();
+            AreaDownsampler::new(camera(wi, hi), wo, ho)
+                .unwrap()
+                .reduce_into(src, &mut fresh)
+                .unwrap();
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&dst), bits(&fresh));
+        }
+        // A zero-filled buffer's sum `0 + w·(−0)` is `+0`.
+        assert!(dst.len() == wo * ho);
+        reused.reduce_into(&frames[1], &mut dst).unwrap();
+        assert!(dst.iter().all(|v| v.to_bits() == 0));
     }
 
     #[test]
