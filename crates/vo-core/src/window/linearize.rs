@@ -65,25 +65,33 @@ fn sample_pattern(
     [[f32; 2]; PATTERN_SIZE],
     (f32, f32, f32),
 )> {
+    // All eight warps first, then the checks and samples: the same values as warping and
+    // sampling pixel by pixel, but a loop without exits, which the compiler turns into vector
+    // arithmetic (the two divisions per pixel then go four or eight at a time).
+    let (mut tu, mut tv, mut tz) = (
+        [0.0f32; PATTERN_SIZE],
+        [0.0; PATTERN_SIZE],
+        [0.0; PATTERN_SIZE],
+    );
+    for k in 0..PATTERN_SIZE {
+        (tu[k], tv[k], tz[k]) =
+            model.warp(patch.u + PATTERN[k][0], patch.v + PATTERN[k][1], idepth);
+    }
+    if !tz.iter().all(|&z| z > 0.0) {
+        return None;
+    }
     let mut r = [0.0; PATTERN_SIZE];
     let mut g = [[0.0; 2]; PATTERN_SIZE];
-    let mut centre = (0.0, 0.0, 0.0);
     let (a, b) = (model.a_rel(), model.b());
     for k in 0..PATTERN_SIZE {
-        let (tu, tv, z) = model.warp(patch.u + PATTERN[k][0], patch.v + PATTERN[k][1], idepth);
-        if !(z > 0.0) {
-            return None;
-        }
-        let s = target.sample_compact(tu, tv, SAMPLE_MARGIN)?;
+        let s = target.sample_compact(tu[k], tv[k], SAMPLE_MARGIN)?;
         // `b` is b_th = b_t − a_th b_h, so this is I_t − a_th (c − b_h) − b_t.
         r[k] = s[0] - (a * patch.colors[k] + b);
         g[k] = [s[1], s[2]];
-        if k == PATTERN_CENTRE {
-            centre = (tu, tv, z);
-        }
     }
     let _ = b_host;
-    Some((r, g, centre))
+    let c = PATTERN_CENTRE;
+    Some((r, g, (tu[c], tv[c], tz[c])))
 }
 
 /// The robust energy of one residual, or `None` when it leaves the target.
