@@ -235,12 +235,8 @@ impl PyramidLevel {
 
     /// Asks the CPU to start loading the intensity rows a pattern sampled around `(x, y)`
     /// will read (rows `y − 3 ..= y + 4`, columns `x − 3 ..= x + 4`: the residual pattern's
-    /// ±2 pixels plus the 4×4 gradient block of each tap). Only a hint: it changes no value.
-    ///
-    /// Why: the window's residuals read scattered spots of several keyframes' planes (more
-    /// than the core's cache together), and a sample's first load waited for memory in a
-    /// fifth of the residual's time; issued for the next residual, the rows arrive while the
-    /// current one is computed.
+    /// ±2 pixels plus the 4×4 gradient block of each tap). Only a hint: it changes no value
+    /// (why: see [`crate::prefetch`]).
     #[inline(always)]
     pub fn prefetch_pattern_rows(&self, x: f32, y: f32) {
         if !(x >= 0.0 && y >= 0.0 && x < self.limits.0 && y < self.limits.1) {
