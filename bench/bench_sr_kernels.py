@@ -14,7 +14,8 @@ training reads. The super-resolution issue's quality targets are checked per tab
 lines: ``paper`` ≥ 1 dB and ``fast`` ≥ 2.5 dB over the switching median + bicubic.
 
 ``--model LABEL=FILE.onnx[,FILE.onnx]`` adds a candidate (each file serves the LR size its scale
-gives), e.g. a retrained model before it is shipped; ``--as paper`` / ``--as fast`` checks a
+gives; files of a model of any scale, like ``paper``, serve 320×240 and 192×144 in the
+order given), e.g. a retrained model before it is shipped; ``--as paper`` / ``--as fast`` checks a
 candidate against that model's target. Timing is not measured here (see ``bench_sr.py``); all
 learned models run through onnxruntime fp32. Results go to ``bench/results/NAME.md`` and
 ``.csv`` (written atomically).
@@ -107,8 +108,14 @@ def extra_candidate(item: str, role: str) -> Candidate:
     if not sep or not label:
         raise SystemExit(f"--model must be LABEL=FILE.onnx[,FILE.onnx], got {item!r}")
     files: dict[tuple[int, int], Path] = {}
-    for name in names.split(","):
+    listed = names.split(",")
+    for k, name in enumerate(listed):
         scale = OnnxModel(name).info.scale
+        if scale is None and len(listed) > 1:
+            # a model of any scale (``paper``): the k-th file serves the k-th LR size
+            if k < len(LR_SIZES):
+                files[LR_SIZES[k]] = Path(name)
+            continue
         for size in LR_SIZES:
             if scale is None or scale_of(size) == scale:
                 files[size] = Path(name)
@@ -180,7 +187,7 @@ def checks(rows: list[Row], candidates: list[Candidate]) -> list[str]:
             gain = r.psnr - base.psnr
             out.append(
                 f"- {content}, {kernel}, {_size_text(content, size)}: {cand.label} "
-                f"{gain:+.2f} dB over {BASELINE} (target ≥ +{target:.1f}): {_pf(gain >= target)}"
+                f"{gain:+.3f} dB over {BASELINE} (target ≥ +{target:.1f}): {_pf(gain >= target)}"
             )
     return out
 
