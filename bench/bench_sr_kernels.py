@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from srvo.experiments.aggregate import cpu_model
 from srvo.outputs import atomic_write_text
 from srvo.sr.augment import HELD_OUT_PHOTOS, KERNELS
 from srvo.sr.infer import WEIGHTS_DIR, OnnxModel, SuperResolver
@@ -231,16 +232,6 @@ def markdown(rows: list[Row]) -> str:
     return "\n".join(lines)
 
 
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.partition(":")[2].strip()
-    except OSError:
-        pass
-    return "unknown CPU"
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     parser.add_argument("data", type=Path, help="folder of sequences (every fifth is test)")
@@ -296,7 +287,7 @@ def main() -> int:
         f"`python bench/bench_sr_kernels.py {shlex.join(sys.argv[1:])}`, one run "
         f"({minutes:.1f} min).",
         "",
-        f"- CPU: {_cpu()}, {os.cpu_count()} logical CPUs; load average {load_before[0]:.1f} "
+        f"- CPU: {cpu_model()}, {os.cpu_count()} logical CPUs; load average {load_before[0]:.1f} "
         "at the start (quality only; no timings here).",
         f"- Held-out renders: {', '.join(p.name for p in split.test)} (the test split, "
         f"{args.frames_per_sequence} frames each, 704×528 ground truth). Held-out photographs "
