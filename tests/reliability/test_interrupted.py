@@ -30,7 +30,18 @@ def _start(*args: str) -> subprocess.Popen[str]:
         stderr=subprocess.PIPE,
         text=True,
         env=env,
+        preexec_fn=_default_sigint,
     )
+
+
+def _default_sigint() -> None:
+    """Gives the child the default Ctrl-C disposition, whatever the tests inherited.
+
+    A shell without job control starts background commands (``make test &`` in a script)
+    with SIGINT ignored, and Python then installs no KeyboardInterrupt handler: the child
+    would run to completion instead of being interrupted (seen as exit 0 instead of 130).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _staging(out: Path) -> list[Path]:
@@ -86,9 +97,7 @@ def test_killed_synth_leaves_nothing_and_reruns(tmp_path: Path) -> None:
 
 def test_ctrl_c_during_degrade_overwrite_keeps_the_old_output(tmp_path: Path) -> None:
     source, low = tmp_path / "seq", tmp_path / "low"
-    # 1200 frames: 400 took the child only ~0.4 s after the third PNG, and once (a fresh CI
-    # clone on an idle machine) it finished before the signal landed (exit 0, not 130)
-    synthesize(source, SynthConfig(frames=1200, width=48, height=36))
+    synthesize(source, SynthConfig(frames=400, width=48, height=36))
     degrade_sequence(source, low, DegradeConfig(24, 18, seed=1))
     before = _others(tmp_path)
     proc = _start("degrade", str(source), str(low), "--size", "24x18", "--seed", "2", "--overwrite")
