@@ -31,7 +31,7 @@ import numpy as np
 
 from srvo.outputs import atomic_write_text
 from srvo.sr.backends import available_backends, cpu_flags
-from srvo.sr.infer import WEIGHTS_DIR, OnnxModel, SuperResolver
+from srvo.sr.infer import WEIGHTS_DIR, OnnxModel, SuperResolver, files_for_sizes
 from srvo.sr.metrics import default_shave, psnr, ssim
 from srvo.sr.pairs import (
     HR_SIZE,
@@ -97,20 +97,15 @@ def paper_file(entries: list[Entry], size: tuple[int, int]) -> Path:
 
 
 def extra_entry(item: str) -> Entry:
-    """``LABEL=FILE.onnx[,FILE2.onnx]``: each file serves the LR size its scale gives."""
+    """``LABEL=FILE.onnx[,FILE2.onnx]``: which file serves which size as
+    :func:`srvo.sr.infer.files_for_sizes` says."""
     label, sep, files = item.partition("=")
     if not sep:
         raise ValueError(f"--model must be LABEL=FILE.onnx[,FILE.onnx], got {item!r}")
-    found: dict[tuple[int, int], Path] = {}
-    precision = "fp32"
-    for name in files.split(","):
-        info = OnnxModel(name).info
-        if info.extra.get("srvo.precision") == "int8-qdq":
-            precision = "int8"
-        for size in LR_SIZES:
-            if info.scale is None or scale_of(size) == info.scale:
-                found[size] = Path(name)
-    return Entry(label, precision, found)
+    names = files.split(",")
+    int8 = any(OnnxModel(n).info.extra.get("srvo.precision") == "int8-qdq" for n in names)
+    found = files_for_sizes(names, LR_SIZES, HR_SIZE)
+    return Entry(label, "int8" if int8 else "fp32", found)
 
 
 def _time(resolver: SuperResolver, frames: list[FramePair]) -> float:

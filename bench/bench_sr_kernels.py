@@ -40,9 +40,10 @@ import numpy as np
 from srvo.experiments.aggregate import cpu_model
 from srvo.outputs import atomic_write_text
 from srvo.sr.augment import HELD_OUT_PHOTOS, KERNELS
-from srvo.sr.infer import WEIGHTS_DIR, OnnxModel, SuperResolver
+from srvo.sr.infer import WEIGHTS_DIR, SuperResolver, files_for_sizes
 from srvo.sr.metrics import default_shave, psnr, ssim
 from srvo.sr.pairs import (
+    HR_SIZE,
     LR_SIZES,
     FramePair,
     find_sequences,
@@ -104,22 +105,15 @@ def shipped_candidates() -> list[Candidate]:
 
 
 def extra_candidate(item: str, role: str) -> Candidate:
-    """``LABEL=FILE.onnx[,FILE.onnx]``: each file serves the LR size its scale gives."""
+    """``LABEL=FILE.onnx[,FILE.onnx]``: which file serves which size as
+    :func:`srvo.sr.infer.files_for_sizes` says."""
     label, sep, names = item.partition("=")
     if not sep or not label:
         raise SystemExit(f"--model must be LABEL=FILE.onnx[,FILE.onnx], got {item!r}")
-    files: dict[tuple[int, int], Path] = {}
-    listed = names.split(",")
-    for k, name in enumerate(listed):
-        scale = OnnxModel(name).info.scale
-        if scale is None and len(listed) > 1:
-            # a model of any scale (``paper``): the k-th file serves the k-th LR size
-            if k < len(LR_SIZES):
-                files[LR_SIZES[k]] = Path(name)
-            continue
-        for size in LR_SIZES:
-            if scale is None or scale_of(size) == scale:
-                files[size] = Path(name)
+    try:
+        files = files_for_sizes(names.split(","), LR_SIZES, HR_SIZE)
+    except ValueError as error:
+        raise SystemExit(f"--model {item}: {error}") from error
     return Candidate(label, role, files)
 
 

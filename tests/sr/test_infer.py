@@ -13,6 +13,7 @@ from srvo.sr.infer import (
     ModelLoadError,
     OnnxModel,
     SuperResolver,
+    files_for_sizes,
     shipped_model,
 )
 from srvo.sr.pairs import iter_test_pairs
@@ -104,3 +105,19 @@ def test_shipped_weights() -> None:
         (192, 144): "paper_x11-3.onnx",  # fine-tuned for 11/3
         (352, 264): "paper.onnx",  # any other scale: the mixed-scale model
     }
+
+
+def test_files_for_sizes_assigns_each_size_one_file(exported: dict[str, Path]) -> None:
+    sizes, hr = ((320, 240), (192, 144)), (704, 528)
+    lr, paper = exported["lr"], exported["paper"]  # scale 11/5 and scale-free
+    assert files_for_sizes([lr, paper], sizes, hr) == {sizes[0]: lr, sizes[1]: paper}
+    assert files_for_sizes([paper, lr], sizes, hr) == {sizes[0]: lr, sizes[1]: paper}
+    assert files_for_sizes([paper], sizes, hr) == dict.fromkeys(sizes, paper)
+    # Two scale-free files: one per size, in the order given (the shipped paper pair).
+    tuned = WEIGHTS_DIR / "paper_x11-3.onnx"
+    both = files_for_sizes([WEIGHTS_DIR / "paper.onnx", tuned], sizes, hr)
+    assert both == {sizes[0]: WEIGHTS_DIR / "paper.onnx", sizes[1]: tuned}
+    with pytest.raises(ValueError, match=r"serves \[\(192, 144\)\]"):
+        files_for_sizes([lr], sizes, hr)
+    with pytest.raises(ValueError, match="scale 11/5 maps none of"):
+        files_for_sizes([lr, paper], [(192, 144)], hr)

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import logging
+from collections.abc import Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
@@ -270,6 +271,46 @@ def list_models() -> list[ModelEntry]:
         rows.append(ModelEntry(method, "learned", serves, tuple(files)))
     rows.append(ModelEntry("onnx", "learned", "what the --model file's srvo.scale says"))
     return rows
+
+
+def files_for_sizes(
+    paths: Sequence[str | Path],
+    lr_sizes: Sequence[tuple[int, int]],
+    hr_size: tuple[int, int],
+) -> dict[tuple[int, int], Path]:
+    """Which of several model files serves each low-resolution size (for benches' ``--model``).
+
+    A fixed-scale (``"lr"``) file serves the sizes its ``srvo.scale`` maps to ``hr_size``. A
+    scale-free file alone serves every size; several scale-free files are taken in the order
+    given, the k-th for ``lr_sizes[k]`` (``paper.onnx,paper_x11-3.onnx``: one per size, the
+    way the shipped ``paper`` is used). A fixed-scale file wins over a scale-free one.
+
+    Raises:
+        ValueError: No file serves one of ``lr_sizes``, or a file has a scale none of them
+            has (a likely mix-up of files).
+    """
+    infos = [(Path(p), OnnxModel(p).info.scale) for p in paths]
+    free = [p for p, s in infos if s is None]
+    out: dict[tuple[int, int], Path] = {}
+    if len(free) == 1:
+        out = dict.fromkeys(lr_sizes, free[0])
+    else:
+        out = dict(zip(lr_sizes, free, strict=False))
+    for path, scale in infos:
+        if scale is None:
+            continue
+        sizes = [
+            size
+            for size in lr_sizes
+            if Fraction(hr_size[0], size[0]) == scale == Fraction(hr_size[1], size[1])
+        ]
+        if not sizes:
+            raise ValueError(f"{path}: scale {scale} maps none of {list(lr_sizes)} to {hr_size}")
+        out.update(dict.fromkeys(sizes, path))
+    missing = [size for size in lr_sizes if size not in out]
+    if missing:
+        raise ValueError(f"no file among {[str(p) for p in paths]} serves {missing}")
+    return out
 
 
 class OnnxModel:
