@@ -28,6 +28,7 @@ from srvo.data.degrade import plan_resize
 from srvo.data.scene import build_scene
 from srvo.data.sequence import Sequence
 from srvo.data.synth import SynthConfig, make_camera, synthesize
+from srvo.machine import cpu_model
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -53,14 +54,7 @@ def render_secs(renderer: Renderer, scene: Scene, poses: list[np.ndarray], repea
 
 
 def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_model()
     return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
 
 

@@ -24,14 +24,9 @@ import sys
 import tempfile
 from pathlib import Path
 
+from srvo.machine import cpu_model
+
 RESULTS = Path(__file__).resolve().parent / "results"
-
-
-def cpu_model() -> str:
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return "unknown CPU"
 
 
 _CHILD = (

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from srvo.machine import cpu_model
 from srvo.outputs import atomic_write_text
 from srvo.sr.backends import available_backends, cpu_flags
 from srvo.sr.infer import WEIGHTS_DIR, OnnxModel, SuperResolver, files_for_sizes
@@ -284,16 +285,6 @@ def checks(rows: list[Row], threads: int, paired: list[Paired]) -> list[str]:
     return out
 
 
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.partition(":")[2].strip()
-    except OSError:
-        pass
-    return "unknown CPU"
-
-
 def _missing(flags: list[str]) -> str:
     """`` (no VNNI, no AMX here)`` for the accelerating extensions the CPU lacks."""
     groups = {
@@ -435,7 +426,7 @@ def main() -> int:
     note = (
         f"# SR benchmark ({dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M UTC')})\n\n"
         f"`python bench/bench_sr.py {shlex.join(sys.argv[1:])}`, one run ({minutes:.1f} min).\n\n"
-        f"- CPU: {_cpu()}, {os.cpu_count()} logical CPUs; flags: {', '.join(flags)}"
+        f"- CPU: {cpu_model()}, {os.cpu_count()} logical CPUs; flags: {', '.join(flags)}"
         f"{_missing(flags)}; shared with other work: load average "
         f"{load_before[0]:.1f} at the start, {load_after[0]:.1f} at the end, so read timings "
         "as ratios within this run.\n"

@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from srvo.experiments.aggregate import cpu_model
+from srvo.machine import cpu_model
 from srvo.outputs import atomic_write_text
 from srvo.sr.augment import HELD_OUT_PHOTOS, KERNELS
 from srvo.sr.infer import WEIGHTS_DIR, SuperResolver, files_for_sizes

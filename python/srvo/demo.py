@@ -25,6 +25,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from srvo.machine import cpu_model
+
 __all__ = ["DEMO_METHODS", "DemoRow", "demo_table", "run_demo"]
 
 HR_SIZE = (704, 528)
@@ -203,7 +205,7 @@ def _write_figures(root: Path, results: dict[str, Any], frames: int) -> None:
 def _report(rows: list[DemoRow], frames: int, seconds: float) -> str:
     from srvo import __version__
 
-    cpu = _cpu_model()
+    cpu = cpu_model()
     return f"""# srvo demo
 
 srvo {__version__}, {time.strftime("%Y-%m-%d")}, {cpu} ({platform.machine()}), {seconds:.0f} s.
@@ -232,13 +234,3 @@ but a single short sequence says little about which method is better in general.
 known to drift on sequences longer than about 50 frames (being fixed); the `srvo experiment
 table2` report runs the full grid with repeats.
 """
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"

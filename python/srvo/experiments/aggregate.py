@@ -9,7 +9,6 @@ from __future__ import annotations
 import csv
 import io
 import math
-import platform
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -18,7 +17,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["CSV_FIELDS", "Group", "cpu_model", "group_results", "machine_line", "write_cells_csv"]
+from srvo.machine import cpu_model
+
+__all__ = ["CSV_FIELDS", "Group", "group_results", "machine_line", "write_cells_csv"]
 
 CSV_FIELDS = (
     "sequence",
@@ -118,17 +119,6 @@ def write_cells_csv(results: Iterable[dict[str, Any]], path: Path) -> None:
                 ]
             )
         atomic_write_text(path, handle.getvalue())
-
-
-def cpu_model() -> str:
-    """The CPU's model name (``/proc/cpuinfo``), else what :mod:`platform` says."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def machine_line(workers: str) -> str:
