@@ -230,7 +230,9 @@ SR, odometry; SR and odometry on two threads) on this machine.
 whole frame against the ground truth.*
 
 Read this as one sequence, one run: the numbers are exact for this render and deterministic,
-but a single short sequence says little about which method is better in general. The odometry is
-known to drift on sequences longer than about 50 frames (being fixed); the `srvo experiment
-table2` report runs the full grid with repeats.
+but a single short sequence says little about which method is better in general: at these
+sub-millimetre errors, one run's differences between methods are of the size of the run-to-run
+spread under small setting changes (up to 2x, `bench/results/vo_sensitivity.md`). The `srvo
+experiment table2` report runs the full grid (9 sequences of 300 frames, both resolutions) with
+repeats.
 """
