@@ -29,7 +29,11 @@ error of the estimate from 0.031 (no gradient test, σ = 1) to 0.005.
 and declares convergence when two fits in a row agree everywhere on ``0 ≤ r ≤ 1``; from then on
 :meth:`OnlineVignette.correct` divides incoming frames by the estimate (the estimate is frozen:
 the frames it was fitted on were uncorrected). ``run_odometry(online_vignette=True)`` and
-``srvo vo --online-vignette [--vignette-out V.png]`` use it.
+``srvo vo --online-vignette [--vignette-out V.png]`` use it, and when it converges early (by
+default within 300 frames) they start the odometry again from the first frame with every frame
+corrected: the keyframes made before convergence keep their uncorrected intensities, and a
+window that mixes them with corrected frames is what kept the mid-run switch from helping
+(:data:`srvo.vo.DEFAULT_VIGNETTE_REPLAY_FRAMES`).
 """
 
 from __future__ import annotations

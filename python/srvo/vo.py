@@ -40,6 +40,18 @@ __all__ = [
 #: keyframe budget, and frames reduced by pixel area to about 424×320 inside the engine).
 PRESETS = ("default", "fast")
 
+DEFAULT_VIGNETTE_REPLAY_FRAMES = 300
+"""Replay the run from its first frame when the online vignette converges before this frame.
+
+The estimate is fitted on frames tracked uncorrected, and until it converges (frames 29–65 of
+the ``hard`` suite's 150) the map is built on them; corrected frames tracked against that map
+disagree with it where the fall-off is strongest. Starting again with every frame corrected
+costs the frames up to convergence once more and, on the ``hard`` suite's open-scene
+``vignette`` runs without calibration files, took the longest-segment ATE from 0.169 to
+0.119 % of the path (320×240, seed 1) and from 0.318 to 0.189 % (192×144)
+(``bench/results/vo_hard.md``). Later than this, a replay costs more than it can repair.
+"""
+
 
 @dataclass
 class VoRun:
@@ -116,6 +128,7 @@ def run_odometry(
     progress: bool = False,
     photometric: bool = True,
     online_vignette: bool = False,
+    vignette_replay_frames: int = DEFAULT_VIGNETTE_REPLAY_FRAMES,
     impulse_threshold: float | None = None,
     settings: Mapping[str, float | int | bool] | None = None,
 ) -> VoRun:
@@ -132,6 +145,10 @@ def run_odometry(
         online_vignette: When no ``vignette.png`` is applied, estimate the vignetting from
             the tracked points (:class:`srvo.vignetting.OnlineVignette`) and correct the
             frames once it has converged; ``summary["vignette"]`` reports it.
+        vignette_replay_frames: When the online estimate converges at frame ``k`` with
+            ``k < vignette_replay_frames``, the odometry starts again from the first frame
+            with every frame corrected (see :data:`DEFAULT_VIGNETTE_REPLAY_FRAMES`); the
+            ``k + 1`` frames run twice and the wall clock counts both passes. 0: never.
         impulse_threshold: The engine's impulse filter (0–255 units; a pixel beyond all
             eight neighbours by more is replaced by its 3×3 median; 0 turns it off; ``None``
             keeps the engine's default, 40).
@@ -157,6 +174,8 @@ def run_odometry(
         raise ValueError(f"unknown preset {preset!r}; expected one of {', '.join(PRESETS)}")
     if max_frames is not None and max_frames < 1:
         raise ValueError(f"--max-frames must be positive, got {max_frames}")
+    if vignette_replay_frames < 0:
+        raise ValueError(f"vignette_replay_frames must be >= 0, got {vignette_replay_frames}")
     seq = Sequence(sequence)
     try:
         n = len(seq) if max_frames is None else min(len(seq), max_frames)
@@ -179,13 +198,15 @@ def run_odometry(
         statuses: list[str] = []
         ms = np.zeros(n)
         keyframes = 0
+        replayed = 0
         start = time.perf_counter()
         # The next frame is read and rectified on a second thread while the engine (which
         # releases the GIL) tracks this one: reading a 640×480 PNG is a tenth of a frame's
         # time. One frame ahead at most; a read error surfaces at its own frame.
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix="srvo-read") as reader:
             pending = reader.submit(seq.rectified, 0, photometric=photometric)
-            for i in range(n):
+            i = 0
+            while i < n:
                 image = pending.result()
                 if i + 1 < n:
                     pending = reader.submit(seq.rectified, i + 1, photometric=photometric)
@@ -194,8 +215,15 @@ def run_odometry(
                     online.add(i, image)
                     image = online.correct(image)
                 result = odometry.track(image, float(stamps[i]), exposure)
-                if online is not None:
-                    online.update(odometry, i)
+                if online is not None and online.update(odometry, i) and i < vignette_replay_frames:
+                    # The map so far was built on uncorrected frames and disagrees with the
+                    # corrected ones to come: start again from the first frame, corrected.
+                    replayed = i + 1
+                    odometry = Odometry(camera, config)
+                    statuses, ms, keyframes = [], np.zeros(n), 0
+                    pending = reader.submit(seq.rectified, 0, photometric=photometric)
+                    i = 0
+                    continue
                 statuses.append(result.status)
                 ms[i] = result.milliseconds
                 keyframes += int(result.is_keyframe)
@@ -207,6 +235,7 @@ def run_odometry(
                         file=sys.stderr,
                         flush=True,
                     )
+                i += 1
         wall = time.perf_counter() - start
         if progress:
             print(file=sys.stderr)
@@ -246,7 +275,7 @@ def run_odometry(
             "fps": n / wall if wall > 0 else float("inf"),
             "ms_per_frame_mean": float(ms.mean()),
             "ms_per_frame_max": float(ms.max()),
-            "vignette": vignette_summary(calibrated_vignette, online),
+            "vignette": vignette_summary(calibrated_vignette, online, replayed),
         }
         gt = seq.groundtruth
         if gt is not None and len(run.trajectory) >= 3:
@@ -256,9 +285,11 @@ def run_odometry(
         seq.close()
 
 
-def vignette_summary(calibrated: bool, online: Any) -> dict[str, Any]:
+def vignette_summary(calibrated: bool, online: Any, replayed: int = 0) -> dict[str, Any]:
     """``summary["vignette"]`` of a run: where its vignetting correction came from (the
-    calibration file, an :class:`srvo.vignetting.OnlineVignette`, or none) and the estimate."""
+    calibration file, an :class:`srvo.vignetting.OnlineVignette`, or none), the estimate, and
+    how many first frames ran twice (``replayed_frames``: tracked uncorrected until the
+    estimate converged, then again corrected)."""
     if calibrated:
         return {"source": "vignette.png"}
     if online is None:
@@ -269,6 +300,7 @@ def vignette_summary(calibrated: bool, online: Any) -> dict[str, Any]:
         "converged": online.converged,
         "converged_at_frame": online.converged_at,
         "fits": online.fits,
+        "replayed_frames": replayed,
         "estimate": estimate,
     }
 
@@ -343,6 +375,8 @@ def add_vo_subcommand(sub: Any) -> None:
     """Adds ``srvo vo`` to the CLI's subparsers."""
     import argparse
 
+    from srvo.cliutil import int_range
+
     def positive(text: str) -> int:
         try:
             v = int(text)
@@ -387,6 +421,14 @@ def add_vo_subcommand(sub: Any) -> None:
         help="write the online estimate as a vignette.png-style 16-bit PNG",
     )
     p.add_argument(
+        "--vignette-replay-frames",
+        type=int_range(0),
+        default=DEFAULT_VIGNETTE_REPLAY_FRAMES,
+        metavar="N",
+        help="when the online vignette converges before frame N, start again from the first "
+        "frame with every frame corrected (default %(default)s; 0: never)",
+    )
+    p.add_argument(
         "--impulse-threshold",
         type=float,
         default=None,
@@ -425,6 +467,7 @@ def _run_vo(args: Any) -> int:
         progress=not args.json and sys.stderr.isatty(),
         photometric=not args.no_photometric,
         online_vignette=args.online_vignette or args.vignette_out is not None,
+        vignette_replay_frames=args.vignette_replay_frames,
         impulse_threshold=args.impulse_threshold,
         settings=dict(args.settings),
     )

@@ -66,6 +66,8 @@ def test_online_estimate_of_a_rendered_30_percent_fall_off(
     report = summary["vignette"]
     assert report["source"] == "online" and report["converged"], report
     assert report["converged_at_frame"] < 40
+    # converged early: the run started again from frame 0 with every frame corrected
+    assert report["replayed_frames"] == report["converged_at_frame"] + 1
     truth = Sequence(vignetted).photometric.vignette  # what the renderer applied
     assert truth is not None
     assert truth.min() == pytest.approx(1 - FALL_OFF, abs=0.01)
@@ -89,8 +91,42 @@ def test_the_pipeline_estimates_the_vignette_as_srvo_vo_does(vignetted: Path) ->
     report = streamed.summary["vignette"]
     assert report == reference.summary["vignette"]
     assert report["source"] == "online" and report["converged"], report
+    assert report["replayed_frames"] > 0  # both started again, corrected, at the same frame
+    assert len(streamed.rows) == 60 and [r.index for r in streamed.rows] == list(range(60))
     calibrated = run(vignetted, online_vignette=True, max_frames=12)
     assert calibrated.summary["vignette"] == {"source": "vignette.png"}
+
+
+def test_a_replayed_run_is_the_run_corrected_from_its_first_frame(vignetted: Path) -> None:
+    # The replay must leave nothing of the uncorrected first pass: the same poses as a fresh
+    # engine fed every frame divided by the final (frozen) estimate from the start.
+    from srvo._srvo import Odometry
+    from srvo.vo import run_odometry
+
+    replayed = run_odometry(vignetted, photometric=False, online_vignette=True)
+    report = replayed.summary["vignette"]
+    assert report["replayed_frames"] == report["converged_at_frame"] + 1 > 1
+    assert replayed.summary["frames"] == replayed.summary["tracked"] == 60
+    seq = Sequence(vignetted)
+    camera = seq.rectifier.output
+    correction = (1.0 / replayed.vignette.image(camera.width, camera.height)).astype(np.float32)
+    odometry = Odometry(camera, "default")
+    exposures = seq.exposures_ms
+    for i in range(len(seq)):
+        image = np.asarray(seq.rectified(i, photometric=False) * correction, dtype=np.float32)
+        exposure = None if exposures is None else float(exposures[i])
+        odometry.track(image, float(seq.timestamps_secs[i]), exposure)
+    _, _, poses = odometry.trajectory()
+    np.testing.assert_array_equal(replayed.trajectory.positions, poses[:, :3, 3])
+    # Without the replay the first frames were tracked uncorrected: other poses.
+    single = run_odometry(
+        vignetted, photometric=False, online_vignette=True, vignette_replay_frames=0
+    )
+    assert single.summary["vignette"]["replayed_frames"] == 0
+    assert single.summary["vignette"]["converged_at_frame"] == report["converged_at_frame"]
+    assert not np.array_equal(single.trajectory.positions, replayed.trajectory.positions)
+    with pytest.raises(ValueError, match="vignette_replay_frames"):
+        run_odometry(vignetted, online_vignette=True, vignette_replay_frames=-1)
 
 
 def test_srvo_run_takes_the_photometric_options(

@@ -16,7 +16,7 @@ def add_run_subcommand(sub: argparse._SubParsersAction[argparse.ArgumentParser])
     """Adds ``srvo run`` to the CLI's subparsers."""
     from srvo.data.camera_model import PRESETS as CAMERAS
     from srvo.sr.infer import METHODS
-    from srvo.vo import PRESETS
+    from srvo.vo import DEFAULT_VIGNETTE_REPLAY_FRAMES, PRESETS
 
     p = sub.add_parser(
         "run",
@@ -56,6 +56,14 @@ def add_run_subcommand(sub: argparse._SubParsersAction[argparse.ArgumentParser])
         action="store_true",
         help="without a vignette, estimate it from the tracked points and correct the frames "
         "once it has converged (as srvo vo --online-vignette)",
+    )
+    vo.add_argument(
+        "--vignette-replay-frames",
+        type=int_range(0),
+        default=DEFAULT_VIGNETTE_REPLAY_FRAMES,
+        metavar="N",
+        help="when the online vignette converges before frame N, start again from the first "
+        "frame with every frame corrected (default %(default)s; 0: never)",
     )
     out = p.add_argument_group("output")
     out.add_argument("--no-plot", action="store_true")
@@ -127,6 +135,7 @@ def _run(args: argparse.Namespace) -> int:
         sr_threads=args.sr_threads,
         photometric=not args.no_photometric,
         online_vignette=args.online_vignette,
+        vignette_replay_frames=args.vignette_replay_frames,
         overwrite=args.overwrite,
         plot=not args.no_plot,
         progress=True,

@@ -35,6 +35,7 @@ from srvo.data.degrade import DegradeConfig
 from srvo.pipeline.metrics import trajectory_metrics
 from srvo.pipeline.source import NO_SR, FrameSource
 from srvo.pipeline.stream import DEFAULT_QUEUE_SIZE, FrameRow, StreamTimes, stream_frames
+from srvo.vo import DEFAULT_VIGNETTE_REPLAY_FRAMES
 
 __all__ = ["FRAME_COLUMNS", "PipelineResult", "run", "write_frames_csv"]
 
@@ -99,6 +100,7 @@ def run(
     sr_threads: int = 1,
     photometric: bool = True,
     online_vignette: bool = False,
+    vignette_replay_frames: int = DEFAULT_VIGNETTE_REPLAY_FRAMES,
     overwrite: bool = False,
     plot: bool = True,
     progress: bool = False,
@@ -126,6 +128,10 @@ def run(
             (:class:`srvo.vignetting.OnlineVignette`, as ``srvo vo --online-vignette``) and
             correct the frames the odometry sees once it has converged; ``summary["vignette"]``
             reports it.
+        vignette_replay_frames: Start again from the first frame, corrected, when the
+            estimate converges before this frame (as :func:`srvo.vo.run_odometry`; the frames
+            up to it are read, super-resolved and tracked twice, and the timings count both
+            passes). 0: never.
         overwrite: Replace an existing run folder srvo wrote.
         plot: Write ``trajectory.png``.
         progress: Log progress every 50 frames (``logging.INFO``).
@@ -187,8 +193,21 @@ def run(
                     )
 
             rows, times = stream_frames(
-                source, odometry, queue_size=queue_size, on_row=report, online_vignette=online
+                source,
+                odometry,
+                queue_size=queue_size,
+                on_row=report,
+                online_vignette=online,
+                replay_before=vignette_replay_frames,
             )
+            replayed = 0
+            if times.stopped_at is not None:
+                replayed = times.stopped_at + 1
+                odometry = Odometry(source.camera, preset)
+                rows, again = stream_frames(
+                    source, odometry, queue_size=queue_size, on_row=report, online_vignette=online
+                )
+                times = times + again
             final, backfilled = final_statuses(odometry, [r.status for r in rows])
             frame_segments = list(odometry.segments())
             rows = [
@@ -201,7 +220,7 @@ def run(
             groundtruth = source.sequence.groundtruth
             summary = _summary(sequence, source, rows, times, preset, sr, size, queue_size)
             summary["backfilled"] = backfilled
-            summary["vignette"] = vignette_summary(calibrated_vignette, online)
+            summary["vignette"] = vignette_summary(calibrated_vignette, online, replayed)
             ids, counts = np.unique(segments, return_counts=True)
             summary["segments"] = len(ids)
             summary["longest_segment_frames"] = int(counts.max()) if len(counts) else 0

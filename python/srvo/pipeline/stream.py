@@ -71,12 +71,27 @@ class FrameRow:
 
 @dataclass(frozen=True)
 class StreamTimes:
-    """Wall-clock seconds of a stream: all of it, and the busy time of each stage."""
+    """Wall-clock seconds of a stream: all of it, and the busy time of each stage.
+
+    ``stopped_at``: the frame after which the stream stopped early for a replay (the online
+    vignette converged before ``replay_before``), else ``None``.
+    """
 
     wall_secs: float
     producer_secs: float
     sr_secs: float
     vo_secs: float
+    stopped_at: int | None = None
+
+    def __add__(self, other: StreamTimes) -> StreamTimes:
+        """Two passes over the same frames in one: times add, ``other`` says where it stopped."""
+        return StreamTimes(
+            self.wall_secs + other.wall_secs,
+            self.producer_secs + other.producer_secs,
+            self.sr_secs + other.sr_secs,
+            self.vo_secs + other.vo_secs,
+            other.stopped_at,
+        )
 
 
 class _Failure:
@@ -94,6 +109,7 @@ def stream_frames(
     queue_size: int = DEFAULT_QUEUE_SIZE,
     on_row: Callable[[FrameRow], None] | None = None,
     online_vignette: Any = None,
+    replay_before: int = 0,
 ) -> tuple[list[FrameRow], StreamTimes]:
     """Runs every frame of ``source`` through ``odometry`` (an :class:`srvo._srvo.Odometry`).
 
@@ -106,6 +122,9 @@ def stream_frames(
             it sees every frame, corrects it once converged, and refits from the odometry's
             map after each frame, as in :func:`srvo.vo.run_odometry` (its time counts as the
             odometry's).
+        replay_before: When ``online_vignette`` converges on a frame before this one, stop
+            there (``times.stopped_at``) so the caller can start again from the first frame,
+            corrected, as :func:`srvo.vo.run_odometry` does (0: never stop).
 
     Returns:
         One row per frame and the timings.
@@ -145,6 +164,7 @@ def stream_frames(
 
     rows: list[FrameRow] = []
     vo_secs = 0.0
+    stopped_at: int | None = None
     start = time.perf_counter()
     worker = threading.Thread(target=produce, name="srvo-sr", daemon=True)
     worker.start()
@@ -163,8 +183,7 @@ def stream_frames(
                 online_vignette.add(item.index, image)
                 image = online_vignette.correct(image)
             result = odometry.track(image, item.timestamp_secs, item.exposure_ms)
-            if online_vignette is not None:
-                online_vignette.update(odometry, item.index)
+            converged = online_vignette is not None and online_vignette.update(odometry, item.index)
             del image
             spent = time.perf_counter() - t0
             vo_secs += spent
@@ -183,6 +202,9 @@ def stream_frames(
                 depth,
             )
             rows.append(row)
+            if converged and item.index < replay_before:
+                stopped_at = item.index
+                break
             del item  # the frame goes now, not at the next get
             if on_row is not None:
                 on_row(row)
@@ -191,4 +213,4 @@ def stream_frames(
         worker.join()
     wall = time.perf_counter() - start
     sr_secs = sum(r.sr_ms for r in rows) / 1e3
-    return rows, StreamTimes(wall, producer_busy[0], sr_secs, vo_secs)
+    return rows, StreamTimes(wall, producer_busy[0], sr_secs, vo_secs, stopped_at)
