@@ -219,6 +219,7 @@ def run_odometry(
                     # The map so far was built on uncorrected frames and disagrees with the
                     # corrected ones to come: start again from the first frame, corrected.
                     replayed = i + 1
+                    del odometry  # its map goes before the new one is built (peak memory)
                     odometry = Odometry(camera, config)
                     statuses, ms, keyframes = [], np.zeros(n), 0
                     pending = reader.submit(seq.rectified, 0, photometric=photometric)

@@ -203,6 +203,7 @@ def run(
             replayed = 0
             if times.stopped_at is not None:
                 replayed = times.stopped_at + 1
+                del odometry  # its map goes before the new one is built (peak memory)
                 odometry = Odometry(source.camera, preset)
                 rows, again = stream_frames(
                     source, odometry, queue_size=queue_size, on_row=report, online_vignette=online
