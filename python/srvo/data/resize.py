@@ -16,11 +16,14 @@ Both directions use the pixel-edge convention: output pixel ``i`` samples input 
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-from scipy import sparse
+
+if TYPE_CHECKING:
+    from scipy import sparse
 
 __all__ = ["bicubic_resize"]
 
@@ -36,7 +39,14 @@ def _keys(x: NDArray[np.float64], a: float) -> NDArray[np.float64]:
 
 @lru_cache(maxsize=64)
 def _weights(in_size: int, out_size: int) -> sparse.csr_matrix:
-    """The ``(out, in)`` antialiased resampling matrix along one axis."""
+    """The ``(out, in)`` antialiased resampling matrix along one axis.
+
+    scipy is imported here, not with the module: ``srvo.data`` is on every command's path
+    (``srvo vo`` never resamples), and importing ``scipy.sparse`` costs about 21 MB of
+    resident memory (scipy 1.17), a tenth of a 640×480 run's peak.
+    """
+    from scipy import sparse
+
     scale = in_size / out_size
     stretch = max(scale, 1.0)
     support = 2.0 * stretch
