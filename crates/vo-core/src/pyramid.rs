@@ -88,6 +88,7 @@ impl PyramidLevel {
     /// The pixels `(I, gx, gy, |∇I|²)`, row-major.
     #[must_use]
     pub fn pixels(&self) -> &[[f32; 4]] {
+        debug_assert!(!self.data.is_empty(), "pixels of a compacted level read");
         &self.data
     }
 
@@ -145,6 +146,10 @@ impl PyramidLevel {
     #[must_use]
     #[inline(always)]
     pub fn interpolate(&self, index: usize, fx: f32, fy: f32) -> [f32; 4] {
+        debug_assert!(
+            !self.data.is_empty(),
+            "interleaved pixels of a compacted level read"
+        );
         let w = self.camera.width;
         // One range check covers all four taps.
         let Some(window) = self.data.get(index..index + w + 2) else {
@@ -201,7 +206,7 @@ impl PyramidLevel {
             return None;
         }
         if !(x >= 1.0 && y >= 1.0 && x < self.limits.0 - 1.0 && y < self.limits.1 - 1.0) {
-            return Some(self.sample_unchecked(x, y));
+            return Some(self.border_sample(x, y));
         }
         let (index, fx, fy) = self.tap(x, y);
         let w = self.camera.width;
@@ -231,6 +236,46 @@ impl PyramidLevel {
             w00 * p00[1] + w10 * p10[1] + w01 * p01[1] + w11 * p11[1],
             w00 * p00[2] + w10 * p10[2] + w01 * p01[2] + w11 * p11[2],
         ])
+    }
+
+    /// [`PyramidLevel::sample_unchecked`] near the border, from the intensity plane: each tap's
+    /// gradients as [`Pyramid`] stores them (central differences, one-sided and halved on the
+    /// border: the same float operations), so a compacted level reads the same values.
+    #[inline(never)]
+    fn border_sample(&self, x: f32, y: f32) -> [f32; 3] {
+        let (index, fx, fy) = self.tap(x, y);
+        let (w, h) = (self.camera.width, self.camera.height);
+        let (ix, iy) = (index % w, index / w);
+        let at = |x: usize, y: usize| -> [f32; 3] {
+            let (x, y) = (x.min(w - 1), y.min(h - 1));
+            let row = y * w;
+            let gx = 0.5
+                * (self.plane[row + (x + 1).min(w - 1)] - self.plane[row + x.saturating_sub(1)]);
+            let gy = 0.5
+                * (self.plane[(y + 1).min(h - 1) * w + x]
+                    - self.plane[y.saturating_sub(1) * w + x]);
+            [self.plane[row + x], gx, gy]
+        };
+        let (p00, p10, p01, p11) = (
+            at(ix, iy),
+            at(ix + 1, iy),
+            at(ix, iy + 1),
+            at(ix + 1, iy + 1),
+        );
+        let (w00, w10, w01, w11) = (
+            (1.0 - fx) * (1.0 - fy),
+            fx * (1.0 - fy),
+            (1.0 - fx) * fy,
+            fx * fy,
+        );
+        std::array::from_fn(|c| w00 * p00[c] + w10 * p10[c] + w01 * p01[c] + w11 * p11[c])
+    }
+
+    /// Whether the interleaved pixels were dropped ([`Pyramid::compact`]): then only
+    /// [`PyramidLevel::sample_intensity`] and [`PyramidLevel::sample_compact`] may be used.
+    #[must_use]
+    pub fn is_compact(&self) -> bool {
+        self.data.is_empty()
     }
 
     /// Asks the CPU to start loading the intensity rows a pattern sampled around `(x, y)`
@@ -374,6 +419,42 @@ impl Pyramid {
         self.levels
     }
 
+    /// Drops every level's interleaved `(I, gx, gy, |∇I|²)` pixels and keeps the intensity
+    /// planes, a fifth of the bytes (a 640×480 pyramid: 8.2 → 1.6 MB).
+    ///
+    /// Why: a window keyframe that is no longer the newest is read only by the bundle
+    /// adjustment, through [`PyramidLevel::sample_compact`] (which reads the planes), and the
+    /// epipolar search reads hosts' patches stored with the points; the interleaved pixels
+    /// serve the tracker, the pixel selector and new points, all on the newest keyframe. Six
+    /// compacted keyframes of a 640×480 window are 40 MB less resident memory.
+    /// [`Pyramid::expanded`] gives the full pyramid back (the re-tracking of a lost frame
+    /// against an older keyframe).
+    pub fn compact(&mut self) {
+        for level in &mut self.levels {
+            level.data = Vec::new();
+        }
+    }
+
+    /// Whether [`Pyramid::compact`] dropped the interleaved pixels.
+    #[must_use]
+    pub fn is_compact(&self) -> bool {
+        self.levels.iter().any(PyramidLevel::is_compact)
+    }
+
+    /// A full copy of this pyramid, its interleaved pixels recomputed from the planes where
+    /// they were dropped (the values [`Pyramid::from_f32`] gave, bit for bit).
+    #[must_use]
+    pub fn expanded(&self) -> Self {
+        let mut out = self.clone();
+        for level in &mut out.levels {
+            if level.data.is_empty() {
+                let (w, h) = (level.camera.width, level.camera.height);
+                gradients_into(&level.plane, w, h, &mut level.data);
+            }
+        }
+        out
+    }
+
     /// The full-resolution camera.
     #[must_use]
     pub fn camera(&self) -> &Pinhole {
@@ -460,6 +541,33 @@ fn gradients_into(img: &[f32], w: usize, h: usize, out: &mut Vec<[f32; 4]>) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_compacted_pyramid_samples_as_the_full_one_and_expands_to_it() {
+        let cam = camera(160, 120);
+        let img: Vec<f32> = (0..160 * 120)
+            .map(|i| ((i * 7919 % 251) as f32) * 0.9 + ((i / 160) as f32).sin() * 20.0)
+            .collect();
+        let full = Pyramid::from_f32(&cam, &img).unwrap();
+        let mut small = full.clone();
+        small.compact();
+        assert!(small.is_compact() && !full.is_compact());
+        for (a, b) in full.levels().iter().zip(small.levels()) {
+            let (w, h) = (a.width() as f32, a.height() as f32);
+            let mut checked = 0;
+            for yi in 0..(4.0 * h) as usize {
+                for xi in 0..(4.0 * w) as usize {
+                    let (x, y) = (xi as f32 * 0.25 + 0.013, yi as f32 * 0.25 + 0.007);
+                    let expected = a.sample(x, y, 0.0);
+                    assert_eq!(b.sample_compact(x, y, 0.0), expected, "({x}, {y})");
+                    assert_eq!(a.sample_compact(x, y, 0.0), expected, "({x}, {y})");
+                    checked += usize::from(expected.is_some());
+                }
+            }
+            assert!(checked > 0);
+        }
+        assert_eq!(small.expanded(), full);
+    }
 
     fn camera(w: usize, h: usize) -> Pinhole {
         Pinhole::new(

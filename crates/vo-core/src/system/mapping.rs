@@ -86,6 +86,12 @@ impl System {
         // New immature points on the new keyframe.
         self.make_immature_points(new_id);
         self.build_reference();
+        // Only the bundle adjustment reads the older keyframes now (see `Pyramid::compact`).
+        if let Some((_, older)) = self.window.split_last_mut() {
+            for kf in older {
+                kf.pyramid.compact();
+            }
+        }
         self.frames_since_keyframe = 0;
         self.last_frame_from_kf = Isometry3::identity();
         self.last_affine = AffineBrightness::default();

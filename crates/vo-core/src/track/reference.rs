@@ -66,6 +66,15 @@ impl TrackingReference {
                 value: if p[0].is_finite() { p[1] } else { p[0] },
             });
         }
+        // A compacted keyframe (no longer the newest; the backfill of initialisation frames
+        // against the first keyframe, the re-tracking after a loss): its gradients again.
+        let expanded;
+        let reference = if reference.is_compact() {
+            expanded = reference.expanded();
+            &expanded
+        } else {
+            reference
+        };
         let camera = *reference.camera();
         if let Some(index) = points
             .iter()
@@ -215,6 +224,33 @@ fn dilate(cells: &[(f64, u32)], w: usize, h: usize, l: usize) -> Vec<(f64, u32)>
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::camera::Pinhole;
+
+    #[test]
+    fn a_compacted_keyframe_gives_the_full_keyframes_reference() {
+        // The backfill of initialisation frames builds its reference on the first keyframe
+        // after the hand-over compacted it (`Pyramid::compact`): it must be the same reference.
+        let cam = Pinhole::new(300.0, 300.0, 159.5, 119.5, 320, 240).unwrap();
+        let img: Vec<f32> = (0..320 * 240)
+            .map(|i| ((i * 7919 % 251) as f32) * 0.8 + ((i % 320) as f32 * 0.05).sin() * 30.0)
+            .collect();
+        let full = Pyramid::from_f32(&cam, &img).unwrap();
+        let mut small = full.clone();
+        small.compact();
+        let points: Vec<[f64; 2]> = (0..400)
+            .map(|k| {
+                [
+                    5.0 + f64::from(k % 20) * 15.3,
+                    4.0 + f64::from(k / 20) * 11.1,
+                ]
+            })
+            .collect();
+        let depths: Vec<f64> = (0..400).map(|k| 0.2 + 0.001 * f64::from(k)).collect();
+        let a = TrackingReference::new(&full, &points, &depths).unwrap();
+        let b = TrackingReference::new(&small, &points, &depths).unwrap();
+        assert_eq!(a, b);
+        assert!(small.is_compact(), "the keyframe stays compact");
+    }
 
     #[test]
     fn dilation_fills_empty_cells_with_the_neighbour_mean() {
