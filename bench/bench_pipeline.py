@@ -53,6 +53,13 @@ def main() -> int:
     parser.add_argument("--long", type=int, default=3000)
     parser.add_argument("--speed-frames", type=int, default=60)
     parser.add_argument("--sr", nargs="+", default=["fast", "rt"], help="learned SR models to time")
+    parser.add_argument(
+        "--sr-threads",
+        type=int,
+        nargs="+",
+        default=[1],
+        help="SR inference threads to time (srvo run --sr-threads); the odometry keeps its own",
+    )
     args = parser.parse_args()
     from srvo.data.synth import SynthConfig, synthesize
 
@@ -62,7 +69,7 @@ def main() -> int:
         f"{dt.date.today().isoformat()}, {cpu_model()}, {os.cpu_count()} logical CPUs; "
         "`python bench/bench_pipeline.py "
         f"--short {args.short} --long {args.long} --speed-frames {args.speed_frames} "
-        f"--sr {' '.join(args.sr)}`. "
+        f"--sr {' '.join(args.sr)} --sr-threads {' '.join(map(str, args.sr_threads))}`. "
         f"Load average at the start: {os.getloadavg()[0]:.2f} (2 cores; above about 0.3 "
         "something else was running).",
         "",
@@ -102,15 +109,20 @@ def main() -> int:
         ]
         hr = root / "hr"
         synthesize(hr, SynthConfig(frames=args.speed_frames, width=704, height=528, scene="room"))
-        for method in args.sr:
-            summary, _ = peak_of([str(hr), "--out", str(root / method), *degrade, "--sr", method])
+        for method, threads in ((m, t) for m in args.sr for t in args.sr_threads):
+            out = str(root / f"{method}{threads}")
+            sr = ["--sr", method, "--sr-threads", str(threads)]
+            summary, _ = peak_of([str(hr), "--out", out, *degrade, *sr])
             fps = float(summary["fps_end_to_end"])  # type: ignore[arg-type]
+            model = Path(str(summary.get("sr_model"))).name
             lines += [
-                f"## Speed: 320×240 → 704×528 with the {method} model",
+                f"## Speed: 320×240 → 704×528 with the {method} model, {threads} SR thread"
+                + ("s" if threads > 1 else ""),
                 "",
                 f"{args.speed_frames} frames of a 704×528 render degraded on the fly to 320×240 "
-                f"(0.4 % salt-and-pepper), {method} SR (1 onnxruntime thread) and odometry on two "
-                "threads.",
+                f"(0.4 % salt-and-pepper), {method} SR (`{model}`, {threads} inference "
+                f"thread{'s' if threads > 1 else ''}) and odometry (its own threads, one per "
+                "core) overlapping on the same cores.",
                 "",
                 f"- end to end: {fps:.2f} frames/s "
                 f"(target ≥ 15: {'PASS' if fps >= 15 else 'FAIL'})",
