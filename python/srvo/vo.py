@@ -372,11 +372,23 @@ def parse_setting(text: str) -> tuple[str, float | int | bool]:
     return key, value
 
 
+def add_vignette_replay_argument(parser: Any) -> None:
+    """``--vignette-replay-frames N`` on ``parser`` (``srvo vo`` and ``srvo run`` share it)."""
+    from srvo.cliutil import int_range
+
+    parser.add_argument(
+        "--vignette-replay-frames",
+        type=int_range(0),
+        default=DEFAULT_VIGNETTE_REPLAY_FRAMES,
+        metavar="N",
+        help="when the online vignette converges before frame N, start again from the first "
+        "frame with every frame corrected (default %(default)s; 0: never)",
+    )
+
+
 def add_vo_subcommand(sub: Any) -> None:
     """Adds ``srvo vo`` to the CLI's subparsers."""
     import argparse
-
-    from srvo.cliutil import int_range
 
     def positive(text: str) -> int:
         try:
@@ -421,14 +433,7 @@ def add_vo_subcommand(sub: Any) -> None:
         default=None,
         help="write the online estimate as a vignette.png-style 16-bit PNG",
     )
-    p.add_argument(
-        "--vignette-replay-frames",
-        type=int_range(0),
-        default=DEFAULT_VIGNETTE_REPLAY_FRAMES,
-        metavar="N",
-        help="when the online vignette converges before frame N, start again from the first "
-        "frame with every frame corrected (default %(default)s; 0: never)",
-    )
+    add_vignette_replay_argument(p)
     p.add_argument(
         "--impulse-threshold",
         type=float,

@@ -155,14 +155,7 @@ impl PyramidLevel {
         let Some(window) = self.data.get(index..index + w + 2) else {
             return [f32::NAN; 4];
         };
-        let (p00, p10, p01, p11) = (window[0], window[1], window[w], window[w + 1]);
-        let (w00, w10, w01, w11) = (
-            (1.0 - fx) * (1.0 - fy),
-            fx * (1.0 - fy),
-            (1.0 - fx) * fy,
-            fx * fy,
-        );
-        std::array::from_fn(|c| w00 * p00[c] + w10 * p10[c] + w01 * p01[c] + w11 * p11[c])
+        blend([window[0], window[1], window[w], window[w + 1]], fx, fy)
     }
 
     /// Bilinear sample of `(I, gx, gy)`, or `None` unless `(x, y)` lies at least `margin`
@@ -256,19 +249,13 @@ impl PyramidLevel {
                     - self.plane[y.saturating_sub(1) * w + x]);
             [self.plane[row + x], gx, gy]
         };
-        let (p00, p10, p01, p11) = (
+        let taps = [
             at(ix, iy),
             at(ix + 1, iy),
             at(ix, iy + 1),
             at(ix + 1, iy + 1),
-        );
-        let (w00, w10, w01, w11) = (
-            (1.0 - fx) * (1.0 - fy),
-            fx * (1.0 - fy),
-            (1.0 - fx) * fy,
-            fx * fy,
-        );
-        std::array::from_fn(|c| w00 * p00[c] + w10 * p10[c] + w01 * p01[c] + w11 * p11[c])
+        ];
+        blend(taps, fx, fy)
     }
 
     /// Whether the interleaved pixels were dropped ([`Pyramid::compact`]): then only
@@ -303,6 +290,20 @@ impl PyramidLevel {
         let margin = margin.max(0.0);
         x >= margin && y >= margin && x < self.limits.0 - margin && y < self.limits.1 - margin
     }
+}
+
+/// Bilinear blend of the taps `[p00, p10, p01, p11]` (a pixel, its right, lower and
+/// lower-right neighbours) with fractions `fx`, `fy` in `[0, 1]`: the weighting of every
+/// interleaved and border sample, so both give the same floats.
+#[inline(always)]
+fn blend<const N: usize>([p00, p10, p01, p11]: [[f32; N]; 4], fx: f32, fy: f32) -> [f32; N] {
+    let (w00, w10, w01, w11) = (
+        (1.0 - fx) * (1.0 - fy),
+        fx * (1.0 - fy),
+        (1.0 - fx) * fy,
+        fx * fy,
+    );
+    std::array::from_fn(|c| w00 * p00[c] + w10 * p10[c] + w01 * p01[c] + w11 * p11[c])
 }
 
 /// An image pyramid with gradients (see the module docs for the layout and rules).

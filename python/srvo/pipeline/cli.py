@@ -16,7 +16,7 @@ def add_run_subcommand(sub: argparse._SubParsersAction[argparse.ArgumentParser])
     """Adds ``srvo run`` to the CLI's subparsers."""
     from srvo.data.camera_model import PRESETS as CAMERAS
     from srvo.sr.infer import METHODS
-    from srvo.vo import DEFAULT_VIGNETTE_REPLAY_FRAMES, PRESETS
+    from srvo.vo import PRESETS, add_vignette_replay_argument
 
     p = sub.add_parser(
         "run",
@@ -57,14 +57,7 @@ def add_run_subcommand(sub: argparse._SubParsersAction[argparse.ArgumentParser])
         help="without a vignette, estimate it from the tracked points and correct the frames "
         "once it has converged (as srvo vo --online-vignette)",
     )
-    vo.add_argument(
-        "--vignette-replay-frames",
-        type=int_range(0),
-        default=DEFAULT_VIGNETTE_REPLAY_FRAMES,
-        metavar="N",
-        help="when the online vignette converges before frame N, start again from the first "
-        "frame with every frame corrected (default %(default)s; 0: never)",
-    )
+    add_vignette_replay_argument(vo)
     out = p.add_argument_group("output")
     out.add_argument("--no-plot", action="store_true")
     out.add_argument("--json", action="store_true", help="print run.json and metrics as JSON")
