@@ -43,7 +43,7 @@ PRESETS = ("default", "fast")
 DEFAULT_VIGNETTE_REPLAY_FRAMES = 300
 """Replay the run from its first frame when the online vignette converges before this frame.
 
-The estimate is fitted on frames tracked uncorrected, and until it converges (frames 29–65 of
+The estimate is fitted on frames tracked uncorrected, and until it converges (frames 19–65 of
 the ``hard`` suite's 150) the map is built on them; corrected frames tracked against that map
 disagree with it where the fall-off is strongest. Starting again with every frame corrected
 costs the frames up to convergence once more and, on the ``hard`` suite's open-scene
