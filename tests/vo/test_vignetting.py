@@ -93,6 +93,8 @@ def test_the_pipeline_estimates_the_vignette_as_srvo_vo_does(vignetted: Path) ->
     assert report["source"] == "online" and report["converged"], report
     assert report["replayed_frames"] > 0  # both started again, corrected, at the same frame
     assert len(streamed.rows) == 60 and [r.index for r in streamed.rows] == list(range(60))
+    with pytest.raises(ValueError, match="vignette_replay_frames"):
+        run(vignetted, online_vignette=True, vignette_replay_frames=-1)
     calibrated = run(vignetted, online_vignette=True, max_frames=12)
     assert calibrated.summary["vignette"] == {"source": "vignette.png"}
 

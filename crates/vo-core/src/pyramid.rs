@@ -239,16 +239,7 @@ impl PyramidLevel {
         let (index, fx, fy) = self.tap(x, y);
         let (w, h) = (self.camera.width, self.camera.height);
         let (ix, iy) = (index % w, index / w);
-        let at = |x: usize, y: usize| -> [f32; 3] {
-            let (x, y) = (x.min(w - 1), y.min(h - 1));
-            let row = y * w;
-            let gx = 0.5
-                * (self.plane[row + (x + 1).min(w - 1)] - self.plane[row + x.saturating_sub(1)]);
-            let gy = 0.5
-                * (self.plane[(y + 1).min(h - 1) * w + x]
-                    - self.plane[y.saturating_sub(1) * w + x]);
-            [self.plane[row + x], gx, gy]
-        };
+        let at = |x: usize, y: usize| gradient_at(&self.plane, w, h, x.min(w - 1), y.min(h - 1));
         let taps = [
             at(ix, iy),
             at(ix + 1, iy),
@@ -503,6 +494,17 @@ fn with_gradients(img: &[f32], w: usize, h: usize) -> Vec<[f32; 4]> {
     out
 }
 
+/// `(I, ∂I/∂x, ∂I/∂y)` at pixel `(x, y)` of a `w × h` image: central differences, one-sided
+/// and halved on the border. The one definition of the pyramid's gradients, for the stored
+/// pixels and for the border samples of a compacted level.
+#[inline(always)]
+fn gradient_at(img: &[f32], w: usize, h: usize, x: usize, y: usize) -> [f32; 3] {
+    let row = y * w;
+    let gx = 0.5 * (img[row + (x + 1).min(w - 1)] - img[row + x.saturating_sub(1)]);
+    let gy = 0.5 * (img[(y + 1).min(h - 1) * w + x] - img[y.saturating_sub(1) * w + x]);
+    [img[row + x], gx, gy]
+}
+
 /// [`with_gradients`] into `out` (resized, every element written).
 fn gradients_into(img: &[f32], w: usize, h: usize, out: &mut Vec<[f32; 4]>) {
     out.resize(w * h, [0.0; 4]);
@@ -513,9 +515,8 @@ fn gradients_into(img: &[f32], w: usize, h: usize, out: &mut Vec<[f32; 4]>) {
         let down = &img[yd * w..(yd + 1) * w];
         let out_row = &mut out[y * w..(y + 1) * w];
         let pixel = |x: usize| {
-            let gx = 0.5 * (row[(x + 1).min(w - 1)] - row[x.saturating_sub(1)]);
-            let gy = 0.5 * (down[x] - up[x]);
-            [row[x], gx, gy, gx * gx + gy * gy]
+            let [i, gx, gy] = gradient_at(img, w, h, x, y);
+            [i, gx, gy, gx * gx + gy * gy]
         };
         if w < 3 {
             for (x, o) in out_row.iter_mut().enumerate() {

@@ -152,6 +152,8 @@ def run(
 
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; expected one of {', '.join(PRESETS)}")
+    if vignette_replay_frames < 0:
+        raise ValueError(f"vignette_replay_frames must be >= 0, got {vignette_replay_frames}")
     staging = None
     if out is not None:
         inputs = [Path(sequence)] + ([Path(model)] if model is not None else [])
