@@ -116,6 +116,13 @@ def main() -> int:
         action="store_true",
         help="no-calib runs estimate the vignetting online (srvo vo --online-vignette)",
     )
+    hard.add_argument(
+        "--supersample",
+        type=int,
+        default=1,
+        help="build the hard suite's renders supersampled N x N (srvo suite --supersample; "
+        "default 1, the suite's definition)",
+    )
     hard.add_argument("--pan-frames", type=int, default=150)
     hard.add_argument("--pan-size", action="append", default=None, help="pan input WxH")
     hard.add_argument(
@@ -221,6 +228,7 @@ def build_hard(args: argparse.Namespace) -> Path:
         "hard",
         root,
         frames=args.frames or HARD_FRAMES,
+        supersample=args.supersample,
         sequences=lambda q: (
             (not args.scene or q.scene in args.scene) and (not args.seed or q.seed in args.seed)
         ),
@@ -370,11 +378,15 @@ def hard_main(args: argparse.Namespace) -> int:
     out = args.out or Path("bench/results/vo_hard.md")
     todo: list[tuple[Path, dict[str, object]]] = []
     rows: list[dict[str, object]] = []
+    supersample = 1
     if args.report_only is not None:
         lines = args.report_only.read_text().splitlines()
         rows = [json.loads(line) for line in lines if line.startswith("{")]
     elif args.suite:
-        todo += hard_inputs(build_hard(args))
+        hard_root = build_hard(args)
+        manifest = json.loads((hard_root / "manifest.json").read_text())
+        supersample = int(manifest.get("supersample", 1))
+        todo += hard_inputs(hard_root)
     if args.pan and args.report_only is None:
         todo += build_pan(args)
     for folder, meta in todo:
@@ -406,6 +418,12 @@ def hard_main(args: argparse.Namespace) -> int:
         lines += [f"- code at commit `{commit}` (plus the working tree's changes, if any)"]
     if args.note:
         lines += [f"- {args.note}"]
+    if supersample != 1:
+        lines += [
+            f"- the hard suite's renders are supersampled {supersample}×{supersample} "
+            "(`srvo suite hard --supersample`): each pixel integrates over its area, so the "
+            "renderer's texture aliasing is gone; the suite's definition samples once"
+        ]
     lines += [
         "",
         "Each input runs twice: **calib** applies the folder's true `pcalib.txt` / "

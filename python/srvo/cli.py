@@ -158,6 +158,13 @@ def _add_suite(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         default=None,
         help="override every sequence's length",
     )
+    p.add_argument(
+        "--supersample",
+        type=int_range(1, 8),
+        default=1,
+        help="render at N x the size and average N x N blocks (default 1, the suites' "
+        "definition: one sample per pixel, so distant texture aliases)",
+    )
     p.add_argument("--overwrite", action="store_true")
     p.set_defaults(func=_run_suite)
 
@@ -165,7 +172,13 @@ def _add_suite(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
 def _run_suite(args: argparse.Namespace) -> int:
     from srvo.data.suites import build_suite
 
-    manifest = build_suite(args.name, args.out, frames=args.frames, overwrite=args.overwrite)
+    manifest = build_suite(
+        args.name,
+        args.out,
+        frames=args.frames,
+        supersample=args.supersample,
+        overwrite=args.overwrite,
+    )
     sequences = manifest["sequences"]
     assert isinstance(sequences, list)
     inputs = sum(len(s["inputs"]) for s in sequences)

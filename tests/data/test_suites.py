@@ -72,3 +72,20 @@ def test_a_subset_keeps_each_inputs_seed_and_bytes(tmp_path: Path) -> None:
         build_suite("tiny", tmp_path / "x", inputs=lambda i: True)
     with pytest.raises(ValueError, match="leaves none"):
         build_suite("tiny", tmp_path / "y", sequences=lambda s: False, subset="none")
+
+
+def test_a_supersampled_suite_renders_each_pixel_as_an_area(tmp_path: Path) -> None:
+    once = build_suite("tiny", tmp_path / "once", frames=2)
+    twice = build_suite("tiny", tmp_path / "twice", frames=2, supersample=2)
+    assert once["supersample"] == 1 and twice["supersample"] == 2
+    entry = twice["sequences"][0]  # type: ignore[index]
+    a = Sequence(tmp_path / "once" / entry["groundtruth"])
+    b = Sequence(tmp_path / "twice" / entry["groundtruth"])
+    assert a.frame(0).shape == b.frame(0).shape
+    assert (a.groundtruth.positions == b.groundtruth.positions).all()  # same path
+    # The same scene seen through area-integrated pixels: close to, not equal to, the point
+    # samples (which use mip-mapped textures and alias where those are too fine).
+    diff = abs(a.frame(0).astype(float) - b.frame(0).astype(float))
+    assert 0 < diff.mean() < 12
+    with pytest.raises(ValueError, match="supersample"):
+        build_suite("tiny", tmp_path / "bad", supersample=0)

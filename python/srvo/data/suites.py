@@ -170,6 +170,7 @@ def build_suite(
     out: str | Path,
     *,
     frames: int | None = None,
+    supersample: int = 1,
     overwrite: bool = False,
     sequences: Callable[[SuiteSequence], bool] | None = None,
     inputs: Callable[[SuiteInput], bool] | None = None,
@@ -182,6 +183,12 @@ def build_suite(
         name: Suite name.
         out: Output folder.
         frames: Overrides every sequence's frame count (recorded in the manifest).
+        supersample: Render every sequence at this many times its size and average the
+            blocks (:attr:`srvo.data.synth.SynthConfig.supersample`; recorded in the
+            manifest). 1, the suites' definition, samples each pixel once, so fine and
+            distant texture aliases; 2 integrates over the pixel as a sensor does, which
+            removes the renderer's aliasing from what the odometry is judged on (see
+            ``bench/results/vo_hard.md``).
         overwrite: Replace an existing suite folder (one srvo wrote).
         sequences: Build only the sequences this returns true for (default: all).
         inputs: Record only the inputs this returns true for (default: all). An input keeps
@@ -201,6 +208,8 @@ def build_suite(
     definition = suite(name)
     if frames is not None and frames < 1:
         raise ValueError(f"frames must be >= 1, got {frames}")
+    if not 1 <= supersample <= 8:
+        raise ValueError(f"supersample must be in [1, 8], got {supersample}")
     if (sequences is not None or inputs is not None) and not subset:
         raise ValueError("a filtered suite needs a `subset` description for its manifest")
     chosen = tuple(s for s in definition.sequences if sequences is None or sequences(s))
@@ -209,7 +218,7 @@ def build_suite(
     out = Path(out)
     with AtomicDir(out, kind="suite", overwrite=overwrite) as staging:
         manifest, seconds = _build_suite(
-            definition, chosen, staging.staging, frames, inputs, subset
+            definition, chosen, staging.staging, frames, supersample, inputs, subset
         )
     return {**manifest, "seconds": seconds}
 
@@ -219,6 +228,7 @@ def _build_suite(
     chosen: tuple[SuiteSequence, ...],
     out: Path,
     frames: int | None,
+    supersample: int,
     keep: Callable[[SuiteInput], bool] | None,
     subset: str | None,
 ) -> tuple[dict[str, object], float]:
@@ -239,6 +249,7 @@ def _build_suite(
                 seed=seq.seed,
                 speed_mps=seq.speed_mps,
                 rotation_scale=seq.rotation_scale,
+                supersample=supersample,
             ),
         )
         timings[f"{seq.name}/render"] = round(time.perf_counter() - t0, 3)
@@ -273,6 +284,7 @@ def _build_suite(
         "version": definition.version,
         "description": definition.description,
         "frames_override": frames,
+        "supersample": supersample,
         "sequences": entries,
     }
     if subset is not None:
