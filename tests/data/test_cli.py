@@ -57,3 +57,14 @@ def test_errors_are_one_line_and_exit_1(tmp_path: Path, capsys: pytest.CaptureFi
     assert "exists" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["synth", str(tmp_path / "x"), "--size", "big"])
+
+
+def test_suite_supersample_reaches_the_manifest(tmp_path: Path) -> None:
+    import json
+
+    out = tmp_path / "tiny"
+    assert main(["suite", "tiny", str(out), "--frames", "2", "--supersample", "2"]) == 0
+    assert json.loads((out / "manifest.json").read_text())["supersample"] == 2
+    with pytest.raises(SystemExit):
+        main(["suite", "tiny", str(tmp_path / "bad"), "--supersample", "0"])
+    assert not (tmp_path / "bad").exists()
