@@ -4,13 +4,16 @@ Run: ``python bench/bench_sr.py DATA`` where DATA is the folder of sequences the
 were trained on (``python/srvo/sr/weights/MODEL_CARD.md``); the test sequences (every fifth,
 :func:`srvo.sr.pairs.split_train_val_test`) are the held-out renders. For 320×240 → 704×528 and
 192×144 → 704×528, on the same frames in one run: the classical baselines, and each shipped
-learned model (fp32 and int8 files) on each installed backend (onnxruntime, OpenVINO). PSNR and
+learned model (fp32 and int8 files) on each installed backend (onnxruntime, OpenVINO), and on
+CPUs with native bf16 each fp32 file through OpenVINO's bf16 hint. PSNR and
 SSIM come from the run at the largest thread count; ms/frame is the median over
 ``--timing-frames`` frames at each thread count (one warm-up per size). The issue's targets are
 checked as PASS/FAIL lines, as ratios to ``paper`` in the same run: the speed ratios come from
 a paired timing at the largest thread count, ``paper`` and the candidate called alternately on
 the same frames (each through its fastest backend in the table), so both see the same load on a
-shared machine. Results go to ``bench/results/NAME.md`` and ``.csv`` (written atomically).
+shared machine. An int8 or bf16 row counts for ``paper``'s time target only where it loses less
+than ``INT8_GATE_DB`` against the fp32 row on the same backend (the export gate). Results go to
+``bench/results/NAME.md`` and ``.csv`` (written atomically).
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ import numpy as np
 
 from srvo.machine import cpu_model
 from srvo.outputs import atomic_write_text
-from srvo.sr.backends import available_backends, cpu_flags
+from srvo.sr.backends import available_backends, cpu_flags, native_bf16
 from srvo.sr.infer import WEIGHTS_DIR, OnnxModel, SuperResolver, files_for_sizes
 from srvo.sr.metrics import default_shave, psnr, ssim
 from srvo.sr.pairs import (
@@ -45,7 +48,8 @@ from srvo.sr.pairs import (
 )
 
 RESULTS = Path(__file__).resolve().parent / "results"
-INT8_GATE_DB = 0.05
+INT8_GATE_DB = 0.05  # an int8 or bf16 row counts only if it loses less PSNR than this
+REDUCED = ("int8", "bf16")  # precisions gated against fp32
 RT_SPEEDUP = {(320, 240): 60.0, (192, 144): 100.0}  # ≥ this many times less than paper
 PAPER_MS = 300.0  # the paper network through the best backend, per frame
 
@@ -176,7 +180,8 @@ def measure(
     ms: dict[int, float] = {}
     ps, ss = [], []
     for n in sorted(threads, reverse=True):
-        kwargs = {} if method != "onnx" else {"backend": backend, "precision": "fp32"}
+        compute = "bf16" if precision == "bf16" else "fp32"  # int8 is the file itself
+        kwargs = {} if method != "onnx" else {"backend": backend, "precision": compute}
         resolver = SuperResolver(method, size=HR_SIZE, model=model, threads=n, **kwargs)
         ms[n] = _time(resolver, pairs[:timing_frames])
         if not ps:
@@ -202,6 +207,38 @@ def _pf(ok: bool) -> str:
     return "PASS" if ok else "FAIL"
 
 
+def _fp32_twin(rows: list[Row], r: Row) -> Row | None:
+    """The fp32 row of the same model, size and backend as ``r``."""
+    return next(
+        (
+            q
+            for q in rows
+            if q.size == r.size
+            and q.label == r.label
+            and q.backend == r.backend
+            and q.precision == "fp32"
+        ),
+        None,
+    )
+
+
+def gated(rows: list[Row], r: Row) -> bool:
+    """Whether ``r`` may stand for its model: fp32, or an int8/bf16 row within the gate."""
+    if r.precision not in REDUCED:
+        return True
+    ref = _fp32_twin(rows, r)
+    return ref is not None and ref.psnr - r.psnr < INT8_GATE_DB
+
+
+def fastest_gated(rows: list[Row], size: tuple[int, int], label: str) -> Row | None:
+    """The fastest row of ``label`` at ``size`` over backends and gated precisions."""
+    found = [r for r in rows if r.size == size and r.label == label and gated(rows, r)]
+    if not found:
+        return None
+    n = max(found[0].ms)
+    return min(found, key=lambda r: r.ms[n])
+
+
 def checks(rows: list[Row], threads: int, paired: list[Paired]) -> list[str]:
     """The issue's targets as PASS/FAIL lines (ratios to ``paper`` in this run).
 
@@ -217,13 +254,14 @@ def checks(rows: list[Row], threads: int, paired: list[Paired]) -> list[str]:
         if paper is None or med is None:
             out.append(f"- {tag}: no paper/median row, no checks")
             continue
+        best = fastest_gated(rows, size, "paper") or paper
         out.append(
-            f"- {tag}: paper through its best backend ({paper.backend}) {paper.ms[threads]:.0f} ms "
-            f"per frame at {threads} threads (target ≤ {PAPER_MS:.0f} ms): "
-            f"{_pf(paper.ms[threads] <= PAPER_MS)}"
+            f"- {tag}: paper through its best backend ({best.backend} {best.precision}, "
+            f"{best.psnr:.2f} dB) {best.ms[threads]:.0f} ms per frame at {threads} threads "
+            f"(target ≤ {PAPER_MS:.0f} ms): {_pf(best.ms[threads] <= PAPER_MS)}"
         )
         for label in ("rt", "fast"):
-            for precision in ("fp32", "int8"):
+            for precision in ("fp32", *REDUCED):
                 r = _best(rows, size, label, precision)
                 if r is None:
                     continue
@@ -260,25 +298,15 @@ def checks(rows: list[Row], threads: int, paired: list[Paired]) -> list[str]:
                     f"- {tag}: {label} beats switching median + bicubic by {margin:+.2f} dB "
                     f"(target ≥ +{need:.1f}): {_pf(margin >= need)}"
                 )
-        for r in rows:  # int8 files and backends against the fp32 file on the same backend
-            if r.size != size or r.precision != "int8":
+        for r in rows:  # int8 files and bf16 runs against the fp32 file on the same backend
+            if r.size != size or r.precision not in REDUCED:
                 continue
-            ref = next(
-                (
-                    q
-                    for q in rows
-                    if q.size == size
-                    and q.label == r.label
-                    and q.backend == r.backend
-                    and q.precision == "fp32"
-                ),
-                None,
-            )
+            ref = _fp32_twin(rows, r)
             if ref is not None:
                 loss = ref.psnr - r.psnr
                 speed = ref.ms[threads] / r.ms[threads]
                 out.append(
-                    f"- {tag}: {r.label} int8 on {r.backend} loses {loss:+.3f} dB vs fp32 "
+                    f"- {tag}: {r.label} {r.precision} on {r.backend} loses {loss:+.3f} dB vs fp32 "
                     f"(gate < {INT8_GATE_DB}): {_pf(loss < INT8_GATE_DB)}; {speed:.2f}× the fp32 "
                     "speed"
                 )
@@ -362,14 +390,17 @@ def main() -> int:
             model = entry.files.get(size)
             if model is None:
                 continue
-            for backend in backends:
+            runs = [(backend, entry.precision) for backend in backends]
+            if entry.precision == "fp32" and "openvino" in backends and native_bf16():
+                runs.append(("openvino", "bf16"))
+            for backend, precision in runs:
                 rows.append(
                     measure(
                         entry.label,
                         "onnx",
                         model,
                         backend,
-                        entry.precision,
+                        precision,
                         size,
                         pairs,
                         threads,
@@ -384,32 +415,36 @@ def main() -> int:
             continue
         pairs = list(iter_test_pairs(split.test, size, frames_per_sequence=1))
         for entry in entries:
-            cand = _best(rows, size, entry.label, entry.precision)
-            if entry.label not in ("rt", "fast") or cand is None or entry.files.get(size) is None:
-                continue
-            first = SuperResolver(
-                "onnx",
-                size=HR_SIZE,
-                model=paper_file(entries, size),
-                threads=n,
-                backend=paper.backend,
-                precision="fp32",
-            )
-            second = SuperResolver(
-                "onnx",
-                size=HR_SIZE,
-                model=entry.files[size],
-                threads=n,
-                backend=cand.backend,
-                precision="fp32",
-            )
-            paper_ms, ms = paired_ms(first, second, pairs, args.paired_rounds)
-            paired.append(
-                Paired(
-                    size, entry.label, entry.precision, cand.backend, paper.backend, paper_ms, ms
+            precisions = [entry.precision] + (["bf16"] if entry.precision == "fp32" else [])
+            for precision in precisions:
+                cand = _best(rows, size, entry.label, precision)
+                if (
+                    entry.label not in ("rt", "fast")
+                    or cand is None
+                    or entry.files.get(size) is None
+                ):
+                    continue
+                first = SuperResolver(
+                    "onnx",
+                    size=HR_SIZE,
+                    model=paper_file(entries, size),
+                    threads=n,
+                    backend=paper.backend,
+                    precision="fp32",
                 )
-            )
-            print(f"paired {size} {entry.label} {entry.precision}: {paper_ms:.1f} / {ms:.1f} ms")
+                second = SuperResolver(
+                    "onnx",
+                    size=HR_SIZE,
+                    model=entry.files[size],
+                    threads=n,
+                    backend=cand.backend,
+                    precision="bf16" if precision == "bf16" else "fp32",
+                )
+                paper_ms, ms = paired_ms(first, second, pairs, args.paired_rounds)
+                paired.append(
+                    Paired(size, entry.label, precision, cand.backend, paper.backend, paper_ms, ms)
+                )
+                print(f"paired {size} {entry.label} {precision}: {paper_ms:.1f} / {ms:.1f} ms")
     minutes = (time.perf_counter() - t_start) / 60
     load_after = os.getloadavg()
     flags = sorted(
