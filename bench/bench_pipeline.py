@@ -6,9 +6,9 @@ Run: ``python bench/bench_pipeline.py [--long 3000 --short 300]`` (after ``make 
    fly to 320×240 with 0.4 % salt-and-pepper, odometry on the LR frames), each in a fresh
    process; peak RSS (``ru_maxrss`` of the child) of each. Target (issue 11): the long run's peak
    is at most the short run's plus 10 %.
-2. Speed: ``srvo run`` 320×240 → 704×528 with each ``--sr`` model (fast, rt), end-to-end fps
-   (wall clock), SR alone, odometry alone. Target ≥ 15 frames/s on a 2-core machine (the
-   paper: 18 on a GPU).
+2. Speed: ``srvo run`` 320×240 → 704×528 with each ``--sr`` model (fast, rt), each
+   ``--sr-threads`` and each ``--sr-workers`` count, end-to-end fps (wall clock), SR alone,
+   odometry alone. Target ≥ 15 frames/s on a 2-core machine (the paper: 18 on a GPU).
 
 Writes ``bench/results/pipeline.md`` with the CPU model and the date.
 """
@@ -60,6 +60,14 @@ def main() -> int:
         default=[1],
         help="SR inference threads to time (srvo run --sr-threads); the odometry keeps its own",
     )
+    parser.add_argument(
+        "--sr-workers",
+        type=int,
+        nargs="+",
+        default=[1],
+        help="SR workers to time (srvo run --sr-workers: frames super-resolved at once, each "
+        "on its own session with --sr-threads threads)",
+    )
     args = parser.parse_args()
     from srvo.data.synth import SynthConfig, synthesize
 
@@ -69,7 +77,8 @@ def main() -> int:
         f"{dt.date.today().isoformat()}, {cpu_model()}, {os.cpu_count()} logical CPUs; "
         "`python bench/bench_pipeline.py "
         f"--short {args.short} --long {args.long} --speed-frames {args.speed_frames} "
-        f"--sr {' '.join(args.sr)} --sr-threads {' '.join(map(str, args.sr_threads))}`. "
+        f"--sr {' '.join(args.sr)} --sr-threads {' '.join(map(str, args.sr_threads))} "
+        f"--sr-workers {' '.join(map(str, args.sr_workers))}`. "
         f"Load average at the start: {os.getloadavg()[0]:.2f} (2 cores; above about 0.3 "
         "something else was running).",
         "",
@@ -109,26 +118,32 @@ def main() -> int:
         ]
         hr = root / "hr"
         synthesize(hr, SynthConfig(frames=args.speed_frames, width=704, height=528, scene="room"))
-        for method, threads in ((m, t) for m in args.sr for t in args.sr_threads):
-            out = str(root / f"{method}{threads}")
-            sr = ["--sr", method, "--sr-threads", str(threads)]
+        cases = [(m, t, w) for m in args.sr for t in args.sr_threads for w in args.sr_workers]
+        for method, threads, workers in cases:
+            out = str(root / f"{method}{threads}x{workers}")
+            sr = ["--sr", method, "--sr-threads", str(threads), "--sr-workers", str(workers)]
             summary, _ = peak_of([str(hr), "--out", out, *degrade, *sr])
             fps = float(summary["fps_end_to_end"])  # type: ignore[arg-type]
             model = Path(str(summary.get("sr_model"))).name
+            each = f"{threads} inference thread{'s' if threads > 1 else ''}"
+            if workers > 1:
+                each = f"{workers} workers, each with its own session of {each}"
             lines += [
                 f"## Speed: 320×240 → 704×528 with the {method} model, {threads} SR thread"
-                + ("s" if threads > 1 else ""),
+                + ("s" if threads > 1 else "")
+                + (f", {workers} SR workers" if workers > 1 else ""),
                 "",
                 f"{args.speed_frames} frames of a 704×528 render degraded on the fly to 320×240 "
-                f"(0.4 % salt-and-pepper), {method} SR (`{model}`, {threads} inference "
-                f"thread{'s' if threads > 1 else ''}) and odometry (its own threads, one per "
-                "core) overlapping on the same cores.",
+                f"(0.4 % salt-and-pepper), {method} SR (`{model}` on {summary['sr_backend']}, "
+                f"{each}) and odometry (its own threads, one per core) overlapping on the same "
+                "cores.",
                 "",
                 f"- end to end: {fps:.2f} frames/s "
                 f"(target ≥ 15: {'PASS' if fps >= 15 else 'FAIL'})",
                 f"- tracked: {summary['tracked']}/{summary['frames']}",
                 f"- SR alone: {float(summary['fps_sr']):.2f} frames/s "  # type: ignore[arg-type]
-                f"({float(summary['sr_ms_mean']):.0f} ms/frame)",  # type: ignore[arg-type]
+                f"({float(summary['sr_ms_mean']):.0f} ms/frame)"  # type: ignore[arg-type]
+                + (f" per worker, {workers} workers at once" if workers > 1 else ""),
                 f"- odometry alone: {float(summary['fps_odometry']):.2f} frames/s "  # type: ignore[arg-type]
                 f"({float(summary['vo_ms_mean']):.0f} ms/frame)",  # type: ignore[arg-type]
                 "",

@@ -12,6 +12,7 @@ import json
 import logging
 import shutil
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -21,7 +22,14 @@ from srvo.data.degrade import plan_resize
 from srvo.data.sequence import Sequence
 from srvo.errors import OutputExistsError
 from srvo.eval import ate, read_segments, read_tum, segmented_ate
-from srvo.pipeline import FRAME_COLUMNS, FrameSource, run, trajectory_metrics
+from srvo.pipeline import (
+    FRAME_COLUMNS,
+    FrameSource,
+    PreparedFrame,
+    RawFrame,
+    run,
+    trajectory_metrics,
+)
 from srvo.pipeline.cli import format_summary
 from srvo.sr.infer import ModelLoadError
 from srvo.sr.sequence import super_resolve_sequence
@@ -253,3 +261,178 @@ def test_segments_must_match_the_estimate(render: Path) -> None:
     assert result.groundtruth is not None
     with pytest.raises(ValueError, match="segment ids for"):
         trajectory_metrics(result.groundtruth, result.trajectory, segments=[0, 0])
+
+
+# Frame-parallel SR (``sr_workers``): the fast model serves x11/5, so the render recorded at
+# 80x60 on the fly comes back to its 176x132.
+_FAST: dict[str, Any] = {
+    "sr": "fast",
+    "size": (176, 132),
+    "degrade": (80, 60),
+    "noise": 0.004,
+    "seed": 3,
+}
+
+
+def _sr_threads_alive() -> list[str]:
+    import threading
+
+    return [t.name for t in threading.enumerate() if t.name.startswith("srvo-sr")]
+
+
+def test_sr_workers_give_the_bytes_of_one_worker(render: Path) -> None:
+    one = run(render, **_FAST)
+    two = run(render, **_FAST, sr_workers=2, queue_size=3)
+    _same_poses(one.trajectory, two.trajectory)
+    assert [(r.index, r.status, r.points) for r in one.rows] == [
+        (r.index, r.status, r.points) for r in two.rows
+    ]
+    assert two.summary["sr_workers"] == 2 and one.summary["sr_workers"] == 1
+    assert two.summary["sr_backend"] == one.summary["sr_backend"] is not None
+    # ceil(3 / 2) = 2 frames per worker's queue
+    assert all(r.queue_depth <= 4 for r in two.rows)
+    assert not _sr_threads_alive()
+
+
+def test_each_sr_worker_has_its_own_session_and_its_own_frames(render: Path) -> None:
+    from srvo._srvo import Odometry
+    from srvo.data.degrade import DegradeConfig
+    from srvo.pipeline import stream_frames
+
+    source = FrameSource(
+        render, sr="fast", size=(176, 132), degrade=DegradeConfig(80, 60), sr_workers=2
+    )
+    try:
+        sessions = [r.model_for(source.input_size).session for r in source.resolvers]
+        assert len({id(s) for s in sessions}) == 2  # never one infer request for two threads
+        assert len({s.backend for s in sessions}) == 1
+        # The same SR bytes from either session.
+        for i in (0, 5):
+            raw = source.read(i)
+            a, b = (source.finish(raw, worker=k).image for k in (0, 1))
+            np.testing.assert_array_equal(a, b)
+        with pytest.raises(ValueError, match=r"worker must be in \[0, 2\), got 2"):
+            source.finish(source.read(0), worker=2)
+        calls: list[tuple[str, int, int]] = []
+        finish = source.finish
+
+        def spy(frame: RawFrame, *, worker: int = 0) -> PreparedFrame:
+            import threading
+
+            calls.append((threading.current_thread().name, worker, frame.index))
+            return finish(frame, worker=worker)
+
+        reads: list[int] = []
+        reading = [0]
+        read = source.read
+
+        def spy_read(i: int) -> RawFrame:
+            import time
+
+            reading[0] += 1
+            assert reading[0] == 1, "two reads at once"
+            time.sleep(0.002)  # long enough for another worker to try
+            reads.append(i)
+            reading[0] -= 1
+            return read(i)
+
+        source.finish = spy  # type: ignore[method-assign]
+        source.read = spy_read  # type: ignore[method-assign]
+        rows, times = stream_frames(source, Odometry(source.camera, "default"), queue_size=2)
+        assert [r.index for r in rows] == list(range(12))
+        assert reads == list(range(12))  # one at a time, in frame order
+        assert sorted(calls, key=lambda c: c[2]) == [
+            (f"srvo-sr-{i % 2}", i % 2, i) for i in range(12)
+        ]
+        assert times.producer_secs > 0
+        with pytest.raises(ValueError, match="between 1 and the source's 2 SR session"):
+            stream_frames(source, Odometry(source.camera, "default"), sr_workers=3)
+    finally:
+        source.close()
+    assert not _sr_threads_alive()
+
+
+def test_an_sr_worker_error_reaches_the_caller_after_the_frames_before_it(render: Path) -> None:
+    from srvo._srvo import Odometry
+    from srvo.pipeline import stream_frames
+
+    source = FrameSource(render, sr="bicubic", size=(176, 132), sr_workers=2)
+    try:
+        finish = source.finish
+
+        def failing(frame: RawFrame, *, worker: int = 0) -> PreparedFrame:
+            if frame.index == 5:
+                raise RuntimeError(f"SR failed on worker {worker}")
+            return finish(frame, worker=worker)
+
+        source.finish = failing  # type: ignore[method-assign]
+        tracked: list[int] = []
+        with pytest.raises(RuntimeError, match="SR failed on worker 1"):
+            stream_frames(
+                source,
+                Odometry(source.camera, "default"),
+                on_row=lambda row: tracked.append(row.index),
+            )
+        assert tracked == [0, 1, 2, 3, 4]  # in order, then the error, as with one producer
+    finally:
+        source.close()
+    assert not _sr_threads_alive()
+
+
+def test_an_early_stop_joins_every_sr_worker(render: Path) -> None:
+    from srvo._srvo import Odometry
+    from srvo.pipeline import stream_frames
+
+    class ConvergesAtFrame2:
+        """Stands in for an OnlineVignette that converges on frame 2."""
+
+        def add(self, index: int, image: object) -> None:
+            pass
+
+        def correct(self, image: object) -> object:
+            return image
+
+        def update(self, odometry: object, index: int) -> bool:
+            return index == 2
+
+    source = FrameSource(render, sr_workers=3)
+    try:
+        rows, times = stream_frames(
+            source,
+            Odometry(source.camera, "default"),
+            queue_size=1,
+            online_vignette=ConvergesAtFrame2(),
+            replay_before=6,
+        )
+    finally:
+        source.close()
+    assert times.stopped_at == 2 and [r.index for r in rows] == [0, 1, 2]
+    assert not _sr_threads_alive()
+
+
+@pytest.mark.parametrize("workers", [2, 3])
+def test_a_read_error_with_sr_workers_leaves_nothing(
+    render: Path, tmp_path: Path, workers: int
+) -> None:
+    seq = tmp_path / "broken"
+    shutil.copytree(render, seq)
+    (seq / "images" / "00007.png").write_bytes(b"garbage")
+    with pytest.raises(Exception, match="00007"):
+        run(seq, tmp_path / "out", sr="bicubic", size=(176, 132), sr_workers=workers)
+    assert not (tmp_path / "out").exists()
+    assert not _sr_threads_alive()
+
+
+def test_sr_workers_below_one_are_refused(
+    render: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(ValueError, match="sr_workers must be at least 1, got 0"):
+        run(render, tmp_path / "out", sr="bicubic", size=(176, 132), sr_workers=0)
+    assert not (tmp_path / "out").exists()
+    with pytest.raises(ValueError, match="sr_workers must be at least 1, got -1"):
+        FrameSource(render, sr_workers=-1)
+    with pytest.raises(SystemExit) as exit_info:
+        main(["run", str(render), "--out", str(tmp_path / "cli"), "--sr-workers", "0"])
+    assert exit_info.value.code == 2
+    assert "--sr-workers: 0 is out of range" in capsys.readouterr().err
+    assert not (tmp_path / "cli").exists()

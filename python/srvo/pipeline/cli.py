@@ -20,7 +20,7 @@ def add_run_subcommand(sub: argparse._SubParsersAction[argparse.ArgumentParser])
 
     p = sub.add_parser(
         "run",
-        help="super-resolve and track a sequence (SR and odometry streamed on two threads)",
+        help="super-resolve and track a sequence (SR and odometry streamed on separate threads)",
         description="Run SEQ through optional on-the-fly degradation, super-resolution and the "
         "odometry; write DIR/trajectory.txt (TUM), trajectory.segments.txt (its rows' "
         "trajectory segments), frames.csv, run.json, trajectory.png and, with ground truth, "
@@ -34,7 +34,16 @@ def add_run_subcommand(sub: argparse._SubParsersAction[argparse.ArgumentParser])
     )
     sr.add_argument("--size", type=parse_size, default=(704, 528), help="SR output WxH")
     sr.add_argument("--model", type=Path, default=None, help="an exported .onnx model")
-    sr.add_argument("--sr-threads", type=int_range(1, 1024), default=1)
+    sr.add_argument(
+        "--sr-threads", type=int_range(1, 1024), default=1, help="threads of each SR session"
+    )
+    sr.add_argument(
+        "--sr-workers",
+        type=int_range(1, 1024),
+        default=1,
+        help="frames super-resolved at once, each on its own thread and SR session (one more "
+        "model in memory per worker; same output as 1)",
+    )
     deg = p.add_argument_group("on-the-fly degradation (any of these turns it on)")
     deg.add_argument(
         "--degrade", type=parse_size, default=None, metavar="WxH", help="sensor size (320x240)"
@@ -126,6 +135,7 @@ def _run(args: argparse.Namespace) -> int:
         max_frames=args.max_frames,
         queue_size=args.queue,
         sr_threads=args.sr_threads,
+        sr_workers=args.sr_workers,
         photometric=not args.no_photometric,
         online_vignette=args.online_vignette,
         vignette_replay_frames=args.vignette_replay_frames,

@@ -98,6 +98,7 @@ def run(
     max_frames: int | None = None,
     queue_size: int = DEFAULT_QUEUE_SIZE,
     sr_threads: int = 1,
+    sr_workers: int = 1,
     photometric: bool = True,
     online_vignette: bool = False,
     vignette_replay_frames: int = DEFAULT_VIGNETTE_REPLAY_FRAMES,
@@ -121,7 +122,10 @@ def run(
         seed: Seed of the on-the-fly degradation.
         max_frames: Only the first ``max_frames`` frames.
         queue_size: Frames buffered between SR and odometry.
-        sr_threads: onnxruntime intra-op threads.
+        sr_threads: Intra-op threads of each SR session.
+        sr_workers: Frames super-resolved at once, each worker thread on its own SR session
+            (:mod:`srvo.pipeline.stream`; the same bytes as one worker, for the memory of one
+            more session and CPU taken from the odometry).
         photometric: Apply the photometric calibration (the folder's files, or the on-the-fly
             camera model's); ``False`` runs as a camera without calibration files.
         online_vignette: When no vignette is applied, estimate it from the tracked points
@@ -144,7 +148,7 @@ def run(
         FileNotFoundError / SequenceFormatError: A missing or malformed sequence.
         ModelLoadError: A corrupt model file (before any frame is processed).
         ValueError: Bad settings (unknown preset or method, a size the model cannot serve,
-            fewer than 2 frames).
+            ``sr_workers`` < 1, fewer than 2 frames).
     """
     from srvo._srvo import Odometry
     from srvo.outputs import AtomicDir
@@ -166,6 +170,7 @@ def run(
             model=model,
             degrade=_degrade_config(degrade, noise, camera, seed),
             sr_threads=sr_threads,
+            sr_workers=sr_workers,
             max_frames=max_frames,
             photometric=photometric,
         )
@@ -271,12 +276,15 @@ def _summary(
         "sequence": str(sequence),
         "sr": sr,
         "sr_model": None if source.model_path is None else str(source.model_path),
+        "sr_backend": source.sr_backend,
         "input_size": list(source.input_size),
         "sr_size": list(size) if sr != NO_SR else None,
         "odometry_size": [camera.width, camera.height],
         "degrade": None if degrade is None else asdict(degrade),
         "preset": preset,
         "queue_size": queue_size,
+        "sr_threads": source.sr_threads if sr != NO_SR else None,
+        "sr_workers": source.sr_workers,
         "frames": n,
         "tracked": statuses.count("tracking"),
         "initializing": statuses.count("initializing"),

@@ -11,6 +11,15 @@ One :class:`FrameSource` per run. For frame ``i`` it does, in this order:
    crop-resize plan as the intrinsics, the inverse response is pointwise and carries over;
 5. rectify to the pinhole output the odometry tracks.
 
+Steps 1–2 are :meth:`FrameSource.read`, steps 3–5 :meth:`FrameSource.finish`. With
+``sr_workers`` > 1 the source holds that many SR sessions, one per worker thread of
+:func:`srvo.pipeline.stream_frames` (an OpenVINO infer request must not be shared between
+threads): ``finish`` may run on several threads at once, each passing its own ``worker`` (the
+correction and the rectifier keep no state). ``read`` must not (the archives and the degrader's
+lazy caches are not guarded); the stream calls it one frame at a time in frame order, as with
+one worker. Every session runs the same file on the same backend with the same settings, so a
+frame's SR bytes do not depend on which worker made them.
+
 The intrinsics of SR frames follow the data layer's resize rule (``cx' = (cx + 0.5)·s − 0.5``,
 :func:`srvo.data.degrade.plan_resize` with ``"stretch"``, as ``srvo sr`` writes them), so a
 pipeline run equals ``srvo sr`` followed by ``srvo vo`` on the written folder.
@@ -32,10 +41,27 @@ from srvo.data.degrade import DegradeConfig, FrameDegrader, plan_resize
 from srvo.data.photometric import PhotometricCalibration
 from srvo.data.sequence import Sequence
 
-__all__ = ["NO_SR", "FrameSource", "PreparedFrame", "resized_calibration"]
+__all__ = ["NO_SR", "FrameSource", "PreparedFrame", "RawFrame", "resized_calibration"]
 
 NO_SR = "none"
 """The ``sr`` value that feeds the frames to the odometry as they are."""
+
+
+@dataclass(frozen=True)
+class RawFrame:
+    """One frame as read (and degraded), before SR: what :meth:`FrameSource.read` returns.
+
+    Attributes:
+        index: Frame index in the sequence.
+        image: ``(h, w)`` uint8 raw frame.
+        exposure_ms: Its exposure, when the frames report one.
+        read_ms: Reading (and degrading) time.
+    """
+
+    index: int
+    image: NDArray[np.uint8]
+    exposure_ms: float | None
+    read_ms: float
 
 
 @dataclass(frozen=True)
@@ -100,14 +126,16 @@ class FrameSource:
         size: SR output ``(width, height)``.
         model: An ONNX file (for ``sr="onnx"`` or to replace a shipped model).
         degrade: Degrade on the fly first (``None``: use the frames as they are).
-        sr_threads: onnxruntime intra-op threads.
+        sr_threads: Intra-op threads of each SR session.
+        sr_workers: SR sessions to hold, one per worker thread that may call :meth:`finish`
+            at once (each a copy of the model in memory).
         max_frames: Use only the first ``max_frames`` frames.
         photometric: Apply the photometric calibration (the folder's ``pcalib.txt`` /
             ``vignette.png``, or the on-the-fly camera model's); ``False`` runs as a camera
             without calibration files.
 
-    The SR model is loaded here, so a missing or corrupt model file fails before any frame is
-    read.
+    The SR model is loaded here (``resolvers``: one :class:`srvo.sr.SuperResolver` per worker,
+    none without SR), so a missing or corrupt model file fails before any frame is read.
 
     Raises:
         FileNotFoundError / SequenceFormatError: A missing or malformed sequence.
@@ -124,6 +152,7 @@ class FrameSource:
         model: str | Path | None = None,
         degrade: DegradeConfig | None = None,
         sr_threads: int = 1,
+        sr_workers: int = 1,
         max_frames: int | None = None,
         photometric: bool = True,
     ) -> None:
@@ -131,6 +160,10 @@ class FrameSource:
 
         if max_frames is not None and max_frames < 1:
             raise ValueError(f"max_frames must be positive, got {max_frames}")
+        if sr_workers < 1:
+            raise ValueError(f"sr_workers must be at least 1, got {sr_workers}")
+        self.sr_threads = sr_threads
+        self.sr_workers = sr_workers
         self.sequence = Sequence(sequence)
         try:
             seq = self.sequence
@@ -142,11 +175,23 @@ class FrameSource:
             if not photometric:
                 calibration_files = PhotometricCalibration(None, None)
             self.input_size = (calibration.camera.width, calibration.camera.height)
-            self.resolver: Any = None
+            self.resolvers: list[Any] = []
+            self.sr_backend: str | None = None  # what "auto" chose, for run.json
             if sr != NO_SR:
-                self.resolver = SuperResolver(sr, size=size, model=model, threads=sr_threads)
-                model_file = self.resolver.model_for(self.input_size)  # fails early on a bad size
+                first = SuperResolver(sr, size=size, model=model, threads=sr_threads)
+                model_file = first.model_for(self.input_size)  # fails early on a bad size
                 self.model_path = None if model_file is None else model_file.path
+                # The other workers' sessions: the backend the first one chose (so the same
+                # bytes), each loaded now rather than on its first frame.
+                backend = "auto" if model_file is None else model_file.backend
+                self.sr_backend = None if model_file is None else model_file.backend
+                self.resolvers = [first]
+                for _ in range(sr_workers - 1):
+                    resolver = SuperResolver(
+                        sr, size=size, model=model, threads=sr_threads, backend=backend
+                    )
+                    resolver.model_for(self.input_size)
+                    self.resolvers.append(resolver)
                 calibration, calibration_files = resized_calibration(
                     calibration, calibration_files, *size
                 )
@@ -171,8 +216,8 @@ class FrameSource:
         """The pinhole camera of the frames the odometry tracks."""
         return self.rectifier.output
 
-    def prepare(self, i: int) -> PreparedFrame:
-        """Frame ``i``, read, degraded, super-resolved, corrected and rectified."""
+    def read(self, i: int) -> RawFrame:
+        """Frame ``i`` read and degraded (steps 1–2); one call at a time (module docstring)."""
         seq = self.sequence
         t0 = time.perf_counter()
         exposure: float | None = None
@@ -182,21 +227,38 @@ class FrameSource:
             raw = seq.frame(i)
             if seq.exposures_ms is not None:
                 exposure = float(seq.exposures_ms[i])
+        read_ms = 1e3 * (time.perf_counter() - t0)
+        return RawFrame(i, raw, exposure if self._reports_exposure else None, read_ms)
+
+    def finish(self, frame: RawFrame, *, worker: int = 0) -> PreparedFrame:
+        """``frame`` super-resolved, corrected and rectified (steps 3–5) on the SR session of
+        ``worker``; threads calling at once must pass different workers.
+
+        Raises:
+            ValueError: ``worker`` is not in ``[0, sr_workers)``.
+        """
+        if not 0 <= worker < self.sr_workers:
+            raise ValueError(f"worker must be in [0, {self.sr_workers}), got {worker}")
+        raw = frame.image
         t1 = time.perf_counter()
-        if self.resolver is not None:
-            raw = self.resolver(raw)
+        if self.resolvers:
+            raw = self.resolvers[worker](raw)
         t2 = time.perf_counter()
         image: NDArray[np.float32] = self.rectifier.rectify(self.photometric.correct(raw))
         t3 = time.perf_counter()
         return PreparedFrame(
-            i,
-            float(seq.timestamps_secs[i]),
-            exposure if self._reports_exposure else None,
+            frame.index,
+            float(self.sequence.timestamps_secs[frame.index]),
+            frame.exposure_ms,
             image,
-            1e3 * (t1 - t0),
+            frame.read_ms,
             1e3 * (t2 - t1),
             1e3 * (t3 - t2),
         )
+
+    def prepare(self, i: int, *, worker: int = 0) -> PreparedFrame:
+        """Frame ``i``, read, degraded, super-resolved, corrected and rectified."""
+        return self.finish(self.read(i), worker=worker)
 
     def close(self) -> None:
         """Releases the sequence's open archives."""

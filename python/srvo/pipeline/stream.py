@@ -1,18 +1,32 @@
-"""SR and odometry on two threads joined by a small bounded queue.
+"""SR and odometry on separate threads joined by small bounded queues.
 
 The producer thread reads, degrades, super-resolves and rectifies frames
 (:meth:`FrameSource.prepare`); the calling thread feeds them to the odometry in order. Both
-heavy calls release the GIL (onnxruntime, and the engine through ``run_detached``), so the
-stages overlap and the slower one sets the pace. The queue holds at most ``queue_size``
-frames, so memory does not grow with the sequence: a frame is dropped as soon as it is
-tracked, and what is kept per frame is one small :class:`FrameRow`.
+heavy calls release the GIL (onnxruntime and OpenVINO, and the engine through
+``run_detached``), so the stages overlap and the slower one sets the pace. The queue holds at
+most ``queue_size`` frames, so memory does not grow with the sequence: a frame is dropped as
+soon as it is tracked, and what is kept per frame is one small :class:`FrameRow`.
 
-An error on either side stops both: the producer's exception is re-raised in the caller, and
-the caller's (or Ctrl-C) tells the producer to stop at its next frame.
+SR is the slow stage, and one session scales poorly with intra-op threads (the ``fast`` model
+at 320×240: 78 ms a frame on one thread, 57 on two, ``bench/results/pipeline.md``), so
+``sr_workers`` > 1 runs that many producers, frame-parallel: worker ``k`` takes frames ``k``,
+``k + n``, ``k + 2n``, … and owns the source's SR session ``k`` (an OpenVINO infer request is
+not thread-safe). Reading and degrading stay sequential: a worker reads frame ``i`` only after
+frame ``i - 1`` was read, under one lock, so the source is read in the same order as with one
+producer. Each worker has its own queue of ``ceil(queue_size / n)`` frames and the consumer
+takes frame ``i`` from worker ``i mod n``, so the odometry sees the frames in order, exactly
+the bytes one producer would give, and at most ``queue_size + 2n`` frames are alive at once
+(queued, in SR, tracked). With one worker this is the single producer above.
+
+An error on any side stops all: a producer's exception is re-raised in the caller when the
+consumer reaches that frame (after the frames before it were tracked, as with one producer), and
+the caller's (or Ctrl-C, or the stop for a replay) tells every producer to stop at its next
+frame; all are joined before :func:`stream_frames` returns.
 """
 
 from __future__ import annotations
 
+import math
 import queue
 import threading
 import time
@@ -20,7 +34,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from srvo.pipeline.source import FrameSource, PreparedFrame
+from srvo.pipeline.source import FrameSource, PreparedFrame, RawFrame
 
 __all__ = ["DEFAULT_QUEUE_SIZE", "FrameRow", "StreamTimes", "stream_frames"]
 
@@ -52,7 +66,8 @@ class FrameRow:
         sr_ms: Super-resolution time.
         prep_ms: Photometric correction and rectification time.
         vo_ms: Odometry time (wall clock around ``Odometry.track``).
-        queue_depth: Frames waiting in the queue when this one was taken.
+        queue_depth: Frames waiting in the queues (of every SR worker) when this one was
+            taken.
     """
 
     index: int
@@ -73,8 +88,10 @@ class FrameRow:
 class StreamTimes:
     """Wall-clock seconds of a stream: all of it, and the busy time of each stage.
 
-    ``stopped_at``: the frame after which the stream stopped early for a replay (the online
-    vignette converged before ``replay_before``), else ``None``.
+    ``producer_secs`` adds up the busy time of every SR worker (reading, SR and preparation),
+    so with several workers it can exceed ``wall_secs``. ``stopped_at``: the frame after which
+    the stream stopped early for a replay (the online vignette converged before
+    ``replay_before``), else ``None``.
     """
 
     wall_secs: float
@@ -107,6 +124,7 @@ def stream_frames(
     odometry: Any,
     *,
     queue_size: int = DEFAULT_QUEUE_SIZE,
+    sr_workers: int | None = None,
     on_row: Callable[[FrameRow], None] | None = None,
     online_vignette: Any = None,
     replay_before: int = 0,
@@ -116,7 +134,10 @@ def stream_frames(
     Args:
         source: The frames.
         odometry: The engine, built for ``source.camera``.
-        queue_size: Frames buffered between the threads (at least 1).
+        queue_size: Frames buffered between SR and odometry (at least 1; rounded up to a
+            multiple of ``sr_workers``).
+        sr_workers: Producer threads, each on its own SR session of ``source`` (module
+            docstring); ``None``: one per session, ``source.sr_workers``.
         on_row: Called with each frame's row as soon as it is tracked (progress).
         online_vignette: An :class:`srvo.vignetting.OnlineVignette` for ``source.camera``:
             it sees every frame, corrects it once converged, and refits from the odometry's
@@ -130,53 +151,90 @@ def stream_frames(
         One row per frame and the timings.
 
     Raises:
-        ValueError: ``queue_size`` < 1.
-        Exception: Whatever the producer or the odometry raised.
+        ValueError: ``queue_size`` < 1, or ``sr_workers`` not in ``[1, source.sr_workers]``.
+        Exception: Whatever a producer or the odometry raised.
     """
+    workers = source.sr_workers if sr_workers is None else sr_workers
     if queue_size < 1:
         raise ValueError(f"queue_size must be at least 1, got {queue_size}")
-    frames: queue.Queue[object] = queue.Queue(maxsize=queue_size)
+    if not 1 <= workers <= source.sr_workers:
+        raise ValueError(
+            f"sr_workers must be between 1 and the source's {source.sr_workers} SR "
+            f"session(s), got {workers}"
+        )
+    boxes: list[queue.Queue[object]] = [
+        queue.Queue(maxsize=math.ceil(queue_size / workers)) for _ in range(workers)
+    ]
     stop = threading.Event()
-    producer_busy = [0.0]
+    producer_busy = [0.0] * workers
+    turnstile = threading.Condition()
+    next_read = [0]  # the frame the turnstile lets read next
 
-    def put(item: object) -> bool:
+    def put(box: queue.Queue[object], item: object) -> bool:
         while not stop.is_set():
             try:
-                frames.put(item, timeout=_POLL_SECS)
+                box.put(item, timeout=_POLL_SECS)
                 return True
             except queue.Full:
                 continue
         return False
 
-    def produce() -> None:
+    def read(i: int) -> RawFrame | None:
+        """Frame ``i`` once frame ``i - 1`` was read (``None``: stopped while waiting)."""
+        with turnstile:
+            while next_read[0] != i:
+                if stop.is_set():
+                    return None
+                turnstile.wait(_POLL_SECS)
+            try:
+                return source.read(i)
+            finally:
+                next_read[0] += 1
+                turnstile.notify_all()
+
+    def produce(worker: int) -> None:
+        box = boxes[worker]
         try:
-            for i in range(source.frames):
+            for i in range(worker, source.frames, workers):
                 if stop.is_set():
                     return
-                t0 = time.perf_counter()
-                prepared = source.prepare(i)
-                producer_busy[0] += time.perf_counter() - t0
-                if not put(prepared):
+                raw = read(i)
+                if raw is None:
                     return
-            put(_DONE)
+                t0 = time.perf_counter()
+                prepared = source.finish(raw, worker=worker)
+                producer_busy[worker] += raw.read_ms / 1e3 + time.perf_counter() - t0
+                del raw
+                if not put(box, prepared):
+                    return
+            put(box, _DONE)
         except BaseException as error:  # handed to the consumer, which re-raises it
-            put(_Failure(error))
+            put(box, _Failure(error))
 
     rows: list[FrameRow] = []
     vo_secs = 0.0
     stopped_at: int | None = None
     start = time.perf_counter()
-    worker = threading.Thread(target=produce, name="srvo-sr", daemon=True)
-    worker.start()
+    threads = [
+        threading.Thread(
+            target=produce,
+            args=(k,),
+            name="srvo-sr" if workers == 1 else f"srvo-sr-{k}",
+            daemon=True,
+        )
+        for k in range(workers)
+    ]
     try:
+        for thread in threads:
+            thread.start()
         while True:
-            item = frames.get()
+            item = boxes[len(rows) % workers].get()
             if item is _DONE:
                 break
             if isinstance(item, _Failure):
                 raise item.error
-            assert isinstance(item, PreparedFrame)
-            depth = frames.qsize()
+            assert isinstance(item, PreparedFrame) and item.index == len(rows)
+            depth = sum(box.qsize() for box in boxes)
             t0 = time.perf_counter()
             image = item.image
             if online_vignette is not None:
@@ -210,7 +268,9 @@ def stream_frames(
                 on_row(row)
     finally:
         stop.set()
-        worker.join()
+        for thread in threads:
+            if thread.ident is not None:  # started
+                thread.join()
     wall = time.perf_counter() - start
     sr_secs = sum(r.sr_ms for r in rows) / 1e3
-    return rows, StreamTimes(wall, producer_busy[0], sr_secs, vo_secs, stopped_at)
+    return rows, StreamTimes(wall, sum(producer_busy), sr_secs, vo_secs, stopped_at)
