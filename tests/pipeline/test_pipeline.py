@@ -436,3 +436,29 @@ def test_sr_workers_below_one_are_refused(
     assert exit_info.value.code == 2
     assert "--sr-workers: 0 is out of range" in capsys.readouterr().err
     assert not (tmp_path / "cli").exists()
+
+
+def test_a_named_sr_backend_and_precision_are_what_runs(render: Path) -> None:
+    from srvo.sr.backends import available_backends
+
+    short = {**_FAST, "max_frames": 6}
+    ort = run(render, **short, sr_backend="onnxruntime")
+    assert ort.summary["sr_backend"] == "onnxruntime"
+    assert ort.summary["sr_precision"] == "int8"  # "auto": the shipped int8 file
+    fp32 = run(render, **short, sr_backend="onnxruntime", sr_precision="fp32")
+    assert fp32.summary["sr_precision"] == "fp32"
+    if "openvino" in available_backends():
+        ov = run(render, **short, sr_backend="openvino", sr_precision="fp32")
+        assert (ov.summary["sr_backend"], ov.summary["sr_precision"]) == ("openvino", "fp32")
+    none = run(render, max_frames=6)
+    assert none.summary["sr_backend"] is None and none.summary["sr_precision"] is None
+
+
+def test_srvo_run_refuses_an_unknown_sr_backend(render: Path, tmp_path: Path) -> None:
+    from srvo.cli import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["run", str(render), "--out", str(tmp_path / "x"), "--sr", "fast",
+              "--sr-backend", "tensorrt"])  # fmt: skip
+    assert exit_info.value.code == 2
+    assert not (tmp_path / "x").exists()

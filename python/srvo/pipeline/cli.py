@@ -15,7 +15,8 @@ __all__ = ["add_run_subcommand", "format_summary"]
 def add_run_subcommand(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Adds ``srvo run`` to the CLI's subparsers."""
     from srvo.data.camera_model import PRESETS as CAMERAS
-    from srvo.sr.infer import METHODS
+    from srvo.sr.backends import BACKENDS
+    from srvo.sr.infer import METHODS, SR_PRECISIONS
     from srvo.vo import PRESETS, add_vignette_replay_argument
 
     p = sub.add_parser(
@@ -43,6 +44,19 @@ def add_run_subcommand(sub: argparse._SubParsersAction[argparse.ArgumentParser])
         default=1,
         help="frames super-resolved at once, each on its own thread and SR session (one more "
         "model in memory per worker; same output as 1)",
+    )
+    sr.add_argument(
+        "--sr-backend",
+        choices=("auto", *BACKENDS),
+        default="auto",
+        help="SR backend (auto: the fastest at load time, which can differ between runs "
+        "when two are close; name one to repeat a run exactly)",
+    )
+    sr.add_argument(
+        "--sr-precision",
+        choices=SR_PRECISIONS,
+        default="auto",
+        help="SR precision (bf16: OpenVINO on CPUs with native bf16)",
     )
     deg = p.add_argument_group("on-the-fly degradation (any of these turns it on)")
     deg.add_argument(
@@ -136,6 +150,8 @@ def _run(args: argparse.Namespace) -> int:
         queue_size=args.queue,
         sr_threads=args.sr_threads,
         sr_workers=args.sr_workers,
+        sr_backend=args.sr_backend,
+        sr_precision=args.sr_precision,
         photometric=not args.no_photometric,
         online_vignette=args.online_vignette,
         vignette_replay_frames=args.vignette_replay_frames,

@@ -99,6 +99,8 @@ def run(
     queue_size: int = DEFAULT_QUEUE_SIZE,
     sr_threads: int = 1,
     sr_workers: int = 1,
+    sr_backend: str = "auto",
+    sr_precision: str = "auto",
     photometric: bool = True,
     online_vignette: bool = False,
     vignette_replay_frames: int = DEFAULT_VIGNETTE_REPLAY_FRAMES,
@@ -126,6 +128,9 @@ def run(
         sr_workers: Frames super-resolved at once, each worker thread on its own SR session
             (:mod:`srvo.pipeline.stream`; the same bytes as one worker, for the memory of one
             more session and CPU taken from the odometry).
+        sr_backend: SR backend (``"auto"`` measures at load time; name one to repeat a run
+            exactly in another process, see :class:`FrameSource`).
+        sr_precision: SR precision (:data:`srvo.sr.SR_PRECISIONS`).
         photometric: Apply the photometric calibration (the folder's files, or the on-the-fly
             camera model's); ``False`` runs as a camera without calibration files.
         online_vignette: When no vignette is applied, estimate it from the tracked points
@@ -171,6 +176,8 @@ def run(
             degrade=_degrade_config(degrade, noise, camera, seed),
             sr_threads=sr_threads,
             sr_workers=sr_workers,
+            sr_backend=sr_backend,
+            sr_precision=sr_precision,
             max_frames=max_frames,
             photometric=photometric,
         )
@@ -277,6 +284,7 @@ def _summary(
         "sr": sr,
         "sr_model": None if source.model_path is None else str(source.model_path),
         "sr_backend": source.sr_backend,
+        "sr_precision": source.sr_precision,
         "input_size": list(source.input_size),
         "sr_size": list(size) if sr != NO_SR else None,
         "odometry_size": [camera.width, camera.height],

@@ -127,6 +127,13 @@ class FrameSource:
         model: An ONNX file (for ``sr="onnx"`` or to replace a shipped model).
         degrade: Degrade on the fly first (``None``: use the frames as they are).
         sr_threads: Intra-op threads of each SR session.
+        sr_backend: SR backend (``"auto"``, ``"onnxruntime"``, ``"openvino"``; see
+            :mod:`srvo.sr.backends`). ``"auto"`` times the installed backends when the model
+            loads, so two processes can choose differently when they are close; naming one
+            makes a run repeatable across processes.
+        sr_precision: SR precision (:data:`srvo.sr.SR_PRECISIONS`: ``"bf16"`` runs OpenVINO's
+            bf16 hint, within 0.05 dB of fp32 for every shipped model in
+            ``bench/results/sr_table1.md``).
         sr_workers: SR sessions to hold, one per worker thread that may call :meth:`finish`
             at once (each a copy of the model in memory).
         max_frames: Use only the first ``max_frames`` frames.
@@ -153,6 +160,8 @@ class FrameSource:
         degrade: DegradeConfig | None = None,
         sr_threads: int = 1,
         sr_workers: int = 1,
+        sr_backend: str = "auto",
+        sr_precision: str = "auto",
         max_frames: int | None = None,
         photometric: bool = True,
     ) -> None:
@@ -177,18 +186,32 @@ class FrameSource:
             self.input_size = (calibration.camera.width, calibration.camera.height)
             self.resolvers: list[Any] = []
             self.sr_backend: str | None = None  # what "auto" chose, for run.json
+            self.sr_precision: str | None = None  # what ran: fp32, int8 (the file) or bf16
             if sr != NO_SR:
-                first = SuperResolver(sr, size=size, model=model, threads=sr_threads)
+                first = SuperResolver(
+                    sr,
+                    size=size,
+                    model=model,
+                    threads=sr_threads,
+                    backend=sr_backend,
+                    precision=sr_precision,
+                )
                 model_file = first.model_for(self.input_size)  # fails early on a bad size
                 self.model_path = None if model_file is None else model_file.path
                 # The other workers' sessions: the backend the first one chose (so the same
                 # bytes), each loaded now rather than on its first frame.
                 backend = "auto" if model_file is None else model_file.backend
                 self.sr_backend = None if model_file is None else model_file.backend
+                self.sr_precision = None if model_file is None else model_file.precision
                 self.resolvers = [first]
                 for _ in range(sr_workers - 1):
                     resolver = SuperResolver(
-                        sr, size=size, model=model, threads=sr_threads, backend=backend
+                        sr,
+                        size=size,
+                        model=model,
+                        threads=sr_threads,
+                        backend=backend,
+                        precision=sr_precision,
                     )
                     resolver.model_for(self.input_size)
                     self.resolvers.append(resolver)
