@@ -189,3 +189,26 @@ def test_bad_inputs(tiny_suite: Path, tmp_path: Path, capsys: pytest.CaptureFixt
     with pytest.raises(SystemExit):  # argparse: exit code 2
         main(["experiment", "resolution", str(tiny_suite), str(tmp_path / "y"), "--widths", "15"])
     assert "multiples of 4" in capsys.readouterr().err
+
+
+def test_a_row_can_name_its_sr_precision(
+    tiny_suite: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    paper = next(m for m in DEFAULT_METHODS if m.label == "paper")
+    named = paper.at("fp32")
+    assert (named.label, named.precision) == ("paper@fp32", "fp32")
+    cells = table2_cells(read_sequences(tiny_suite), (paper, named), sizes=((88, 66),))
+    auto_cells = [c for c in cells if c.method == "paper"]
+    assert auto_cells and all(c.extra == {} for c in auto_cells)  # "auto" keys are unchanged
+    assert {c.extra.get("sr_precision") for c in cells if c.method == "paper@fp32"} == {"fp32"}
+    assert len({c.key for c in cells}) == len(cells)
+    results, _ = run_cells(cells, open_experiment_folder(tmp_path / "p", "table2"), serial=True)
+    by_method = {r["cell"]["method"]: r for r in results}
+    # No int8 paper file is shipped, so "auto" runs the fp32 file: the same bytes.
+    assert by_method["paper"]["status"] == by_method["paper@fp32"]["status"] != "error"
+    assert by_method["paper"]["ate_rmse_m"] == by_method["paper@fp32"]["ate_rmse_m"]
+    with pytest.raises(ValueError, match="no SR model"):
+        next(m for m in DEFAULT_METHODS if m.label == "LR").at("bf16")
+    t2 = ["experiment", "table2", str(tiny_suite), str(tmp_path / "x"), "--serial"]
+    assert main([*t2, "--methods", "paper@fp16"]) == 1
+    assert "unknown SR precision" in capsys.readouterr().err

@@ -160,6 +160,7 @@ def execute_cell(cell: Cell, cache: str | Path) -> dict[str, Any]:
             camera=cell.camera,
             seed=cell.seed,
             max_frames=cell.max_frames,
+            sr_precision=cell.extra.get("sr_precision", "auto"),
             plot=False,
         )
     except Exception as error:  # recorded, never dropped: the cell is part of the table

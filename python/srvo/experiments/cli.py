@@ -64,7 +64,7 @@ def add_experiment_subcommand(sub: argparse._SubParsersAction[argparse.ArgumentP
         "--methods",
         default=None,
         help="comma-separated rows among LR, bicubic, median+bicubic, paper, fast, rt "
-        "(default: all)",
+        "(default: all); a learned row may name its SR precision, e.g. paper@bf16",
     )
     t.add_argument(
         "--model",
@@ -127,10 +127,13 @@ def _run_table2(args: argparse.Namespace) -> int:
     if args.methods is not None:
         wanted = [m.strip() for m in args.methods.split(",") if m.strip()]
         known = {m.label: m for m in DEFAULT_METHODS}
-        unknown = [m for m in wanted if m not in known]
+        unknown = [m for m in wanted if m.partition("@")[0] not in known]
         if unknown:
             raise ValueError(f"unknown --methods {unknown}; expected some of {', '.join(known)}")
-        methods = [known[m] for m in wanted]
+        methods = []
+        for m in wanted:
+            label, at, precision = m.partition("@")
+            methods.append(known[label].at(precision) if at else known[label])
     for item in args.model:
         label, sep, file = item.partition("=")
         if not sep or not label:

@@ -31,11 +31,23 @@ __all__ = ["DEFAULT_METHODS", "PAPER_TABLE2", "MethodSpec", "table2_cells", "wri
 
 @dataclass(frozen=True)
 class MethodSpec:
-    """One Table 2 row: label, SR method (``"none"`` for LR) and an optional model file."""
+    """One Table 2 row: label, SR method (``"none"`` for LR), an optional model file and the
+    SR precision (:data:`srvo.sr.SR_PRECISIONS`; ``"auto"``: int8 where shipped, else fp32)."""
 
     label: str
     sr: str
     model: Path | None = None
+    precision: str = "auto"
+
+    def at(self, precision: str) -> MethodSpec:
+        """This row at another SR precision, labelled ``"paper@bf16"`` (its own cells)."""
+        from srvo.sr.infer import SR_PRECISIONS
+
+        if self.sr in ("none", "bicubic", "median_bicubic"):
+            raise ValueError(f"{self.label!r} has no SR model, so no precision")
+        if precision not in SR_PRECISIONS:
+            raise ValueError(f"unknown SR precision {precision!r}; expected one of {SR_PRECISIONS}")
+        return MethodSpec(f"{self.label}@{precision}", self.sr, self.model, precision)
 
 
 DEFAULT_METHODS = (
@@ -63,8 +75,9 @@ def _model_digest(spec: MethodSpec, lr: tuple[int, int], hr: tuple[int, int]) ->
         return file_digest(spec.model)
     if spec.sr not in LEARNED_METHODS:
         return None
+    file_precision = spec.precision if spec.precision in ("auto", "int8") else "fp32"
     try:
-        return file_digest(shipped_model(spec.sr, lr, hr, precision="auto"))
+        return file_digest(shipped_model(spec.sr, lr, hr, precision=file_precision))
     except (ValueError, FileNotFoundError):
         return None  # the cell records the error
 
@@ -112,6 +125,8 @@ def table2_cells(
                             preset,
                             max_frames,
                             engine,
+                            # Only a named precision enters the key: "auto" cells keep theirs.
+                            extra={} if m.precision == "auto" else {"sr_precision": m.precision},
                         )
                     )
     return cells
