@@ -207,6 +207,8 @@ def test_a_row_can_name_its_sr_precision(
     # No int8 paper file is shipped, so "auto" runs the fp32 file: the same bytes.
     assert by_method["paper"]["status"] == by_method["paper@fp32"]["status"] != "error"
     assert by_method["paper"]["ate_rmse_m"] == by_method["paper@fp32"]["ate_rmse_m"]
+    assert by_method["paper@fp32"]["sr_precision"] == "fp32"
+    assert by_method["paper"]["sr_backend"] == by_method["paper@fp32"]["sr_backend"] is not None
     with pytest.raises(ValueError, match="no SR model"):
         next(m for m in DEFAULT_METHODS if m.label == "LR").at("bf16")
     t2 = ["experiment", "table2", str(tiny_suite), str(tmp_path / "x"), "--serial"]

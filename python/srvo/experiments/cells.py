@@ -196,6 +196,10 @@ def execute_cell(cell: Cell, cache: str | Path) -> dict[str, Any]:
                 "sr_ms": s["sr_ms_mean"],
                 "vo_ms": s["vo_ms_mean"],
                 "wall_secs": s["wall_secs"],
+                # What ran (not in the key: "auto" picks the backend at load time, so cells of
+                # one grid may differ in it; the report can say so).
+                "sr_backend": s.get("sr_backend"),
+                "sr_precision": s.get("sr_precision"),
             }
         )
     result["seconds"] = time.time() - started
