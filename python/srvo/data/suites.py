@@ -188,7 +188,7 @@ def build_suite(
             manifest). 1, the suites' definition, samples each pixel once, so fine and
             distant texture aliases; 2 integrates over the pixel as a sensor does, which
             removes the renderer's aliasing from what the odometry is judged on (see
-            ``bench/results/vo_hard.md``).
+            ``bench/results/vo_hard_supersampled.md``).
         overwrite: Replace an existing suite folder (one srvo wrote).
         sequences: Build only the sequences this returns true for (default: all).
         inputs: Record only the inputs this returns true for (default: all). An input keeps

@@ -41,9 +41,10 @@ class MethodSpec:
 
     def at(self, precision: str) -> MethodSpec:
         """This row at another SR precision, labelled ``"paper@bf16"`` (its own cells)."""
+        from srvo.sr.baselines import CLASSICAL_METHODS
         from srvo.sr.infer import SR_PRECISIONS
 
-        if self.sr in ("none", "bicubic", "median_bicubic"):
+        if self.sr == "none" or self.sr in CLASSICAL_METHODS:
             raise ValueError(f"{self.label!r} has no SR model, so no precision")
         if precision not in SR_PRECISIONS:
             raise ValueError(f"unknown SR precision {precision!r}; expected one of {SR_PRECISIONS}")
@@ -69,15 +70,14 @@ PAPER_TABLE2 = {
 
 
 def _model_digest(spec: MethodSpec, lr: tuple[int, int], hr: tuple[int, int]) -> str | None:
-    from srvo.sr.infer import LEARNED_METHODS, shipped_model
+    from srvo.sr.infer import LEARNED_METHODS, file_precision, shipped_model
 
     if spec.model is not None:
         return file_digest(spec.model)
     if spec.sr not in LEARNED_METHODS:
         return None
-    file_precision = spec.precision if spec.precision in ("auto", "int8") else "fp32"
     try:
-        return file_digest(shipped_model(spec.sr, lr, hr, precision=file_precision))
+        return file_digest(shipped_model(spec.sr, lr, hr, precision=file_precision(spec.precision)))
     except (ValueError, FileNotFoundError):
         return None  # the cell records the error
 

@@ -111,6 +111,12 @@ class ModelInfo:
         return f"scale {s} only: input sides multiples of {s.denominator}, output = input × {s}"
 
 
+def file_precision(precision: str) -> str:
+    """The shipped file a precision runs: ``"auto"`` / ``"int8"`` choose among the files,
+    ``"fp32"`` and ``"bf16"`` (a compute hint) run the fp32 file."""
+    return precision if precision in ("auto", "int8") else "fp32"
+
+
 def _int8_name(name: str) -> str:
     return name.removesuffix(".onnx") + ".int8.onnx"
 
@@ -529,7 +535,7 @@ class SuperResolver:
 
     @property
     def _file_precision(self) -> str:
-        return self.precision if self.precision in ("auto", "int8") else "fp32"
+        return file_precision(self.precision)
 
     def _load(self, path: Path) -> OnnxModel:
         if path not in self._models:
