@@ -30,6 +30,16 @@ def test_definitions_cover_what_the_experiments_need() -> None:
         suite("huge")
 
 
+def test_resolution_suite_is_a_reduction_at_every_width_of_the_study() -> None:
+    from srvo.experiments.resolution import DEFAULT_WIDTHS
+
+    seqs = suite("resolution").sequences
+    assert all(s.width >= max(DEFAULT_WIDTHS) and 4 * s.height == 3 * s.width for s in seqs)
+    assert all(not s.inputs for s in seqs)  # the experiment reduces the clean render itself
+    ideal = {(s.scene, s.seed, s.frames) for s in suite("ideal").sequences}
+    assert {(s.scene, s.seed, s.frames) for s in seqs} == ideal  # the same paths
+
+
 def test_tiny_suite_builds_deterministically(tmp_path: Path) -> None:
     manifest = build_suite("tiny", tmp_path / "a")
     build_suite("tiny", tmp_path / "b")

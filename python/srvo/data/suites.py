@@ -12,6 +12,9 @@ deterministic too).
 - ``paper``: 704×528 ground truth with 320×240 and 192×144 inputs under the paper's degradation.
 - ``hard``: faster motion (~1 m/s) and twice the rotation, under the ``vignette`` and ``mild``
   presets at 704×528, 320×240 and 192×144.
+- ``resolution``: the ``ideal`` suite's scenes, seeds and paths rendered once at 1280×960, the
+  source of ``srvo experiment resolution`` (Figs. 2, 3): every width of the study, 160 to 1280,
+  is then a reduction of a real render, none an upsampling.
 """
 
 from __future__ import annotations
@@ -148,6 +151,11 @@ SUITES: dict[str, Suite] = {
             speed=1.0,
             rotation=2.0,
         ),
+    ),
+    "resolution": Suite(
+        "resolution",
+        "clean 1280x960 renders of the ideal suite's paths (the resolution study's source)",
+        _grid(("room", "corridor", "open"), (1, 2, 3), 300, ((1280, 960),)),
     ),
 }
 """The built-in suites."""
