@@ -122,10 +122,15 @@ def write_cells_csv(results: Iterable[dict[str, Any]], path: Path) -> None:
 
 
 def machine_line(workers: str) -> str:
-    """Date, CPU and how the cells ran (timings depend on all three)."""
+    """Date, CPU, how the cells ran and the odometry's threads (timings depend on all four).
+
+    The engine's thread pool takes every core unless ``RAYON_NUM_THREADS`` says otherwise, so
+    two cells at a time on two cores each oversubscribe the machine.
+    """
     import os
 
+    threads = os.environ.get("RAYON_NUM_THREADS") or f"{os.cpu_count()} (all cores)"
     return (
         f"{time.strftime('%Y-%m-%d')}, {cpu_model()}, {os.cpu_count()} logical CPUs; "
-        f"cells ran {workers}"
+        f"cells ran {workers}; odometry threads per cell: {threads}"
     )
