@@ -9,8 +9,10 @@ like Fig. 3).
 The knee: the smallest width at which no cell failed and whose mean ATE over sequences is within
 :data:`KNEE_TOLERANCE` of the lowest mean ATE of any such width (the paper chose 704×528 where
 "RMSE ... makes no big difference" beyond). Sizes above a source's own are upsampled and add no
-information; the odometry needs 3 pyramid levels (more than 20000 pixels), so the smallest sizes
-are recorded as errors.
+information; a size too small for the odometry's pyramid is recorded as an error, not dropped
+(all the default widths run: 160×120 has four levels). ``srvo suite resolution`` renders the
+``ideal`` suite's paths at 1280×960, so every default width is a reduction
+(``bench/results/resolution.md``).
 
 The odometry is deterministic: repeats of a cell give the same trajectory, and measure only the
 spread of the timing.
