@@ -137,6 +137,13 @@ pub struct OdometryConfig {
     /// is scaled with the frame). 0 keeps the input resolution (default); the fast preset
     /// uses DSO's 424·320 (640×480 → 424×320, as DSO's `preset=2/3`).
     pub max_working_pixels: usize,
+    /// Keep the world position of every marginalised point for [`crate::System::points`]
+    /// (the map; default). That is 12 bytes a point, about 1500 points a keyframe, so memory
+    /// grows with the sequence's length (+13 MB of peak RSS over 3000 frames of a 160×120
+    /// room, measured); a streaming run that never asks for the map turns it off and stays
+    /// flat. Off, `points` returns the window's active points only. Trajectories do not depend
+    /// on it.
+    pub keep_map_points: bool,
 }
 
 impl Default for OdometryConfig {
@@ -193,6 +200,7 @@ impl OdometryConfig {
             recovery_keyframes: 2,
             impulse_threshold: 40.0,
             max_working_pixels: 0,
+            keep_map_points: true,
         }
     }
 

@@ -186,8 +186,14 @@ def run(
                 raise ValueError(
                     f"{sequence}: {source.frames} frame(s); monocular odometry needs at least 2"
                 )
-            odometry = Odometry(source.camera, preset)
             calibrated_vignette = source.photometric.vignette is not None
+            # The map's marginalised points are 12 bytes each and grow with the sequence; the
+            # pipeline outputs no map, so it keeps them only for the online vignette's fits.
+            config: dict[str, float | int | bool | str] = {
+                "preset": preset,
+                "keep_map_points": online_vignette and not calibrated_vignette,
+            }
+            odometry = Odometry(source.camera, config)
             online = None
             if online_vignette and not calibrated_vignette:
                 from srvo.vignetting import OnlineVignette
@@ -218,7 +224,7 @@ def run(
             if times.stopped_at is not None:
                 replayed = times.stopped_at + 1
                 del odometry  # its map goes before the new one is built (peak memory)
-                odometry = Odometry(source.camera, preset)
+                odometry = Odometry(source.camera, config)
                 rows, again = stream_frames(
                     source, odometry, queue_size=queue_size, on_row=report, online_vignette=online
                 )

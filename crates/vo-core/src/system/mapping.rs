@@ -180,9 +180,11 @@ impl System {
             .into_iter()
             .partition(|p| p.inliers() >= 2 && p.idepth_hessian > min_h);
         let mut good = good;
-        for p in &good {
-            if let Some(w) = self.world_point(p) {
-                self.marginalized_points.push(w);
+        if self.config.keep_map_points {
+            for p in &good {
+                if let Some(w) = self.world_point(p) {
+                    self.marginalized_points.push(w);
+                }
             }
         }
         if good.is_empty() {

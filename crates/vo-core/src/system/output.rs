@@ -58,7 +58,8 @@ impl System {
         &self.keyframe_poses
     }
 
-    /// World coordinates of every point: marginalised ones and the active ones.
+    /// World coordinates of every point: marginalised ones (when
+    /// [`crate::OdometryConfig::keep_map_points`]) and the active ones.
     #[must_use]
     pub fn points(&self) -> Vec<[f32; 3]> {
         let mut out = self.marginalized_points.clone();
