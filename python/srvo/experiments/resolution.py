@@ -10,7 +10,7 @@ The knee: the smallest width at which no cell failed and whose mean ATE over seq
 :data:`KNEE_TOLERANCE` of the lowest mean ATE of any such width (the paper chose 704×528 where
 "RMSE ... makes no big difference" beyond). Sizes above a source's own are upsampled and add no
 information; a size too small for the odometry's pyramid is recorded as an error, not dropped
-(all the default widths run: 160×120 has four levels). ``srvo suite resolution`` renders the
+(all the default widths run: 160×120 has three levels). ``srvo suite resolution`` renders the
 ``ideal`` suite's paths at 1280×960, so every default width is a reduction
 (``bench/results/resolution.md``).
 
