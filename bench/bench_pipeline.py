@@ -19,32 +19,18 @@ import argparse
 import datetime as dt
 import json
 import os
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
-from srvo.machine import cpu_model
+from srvo.machine import cli_peak_rss, cpu_model
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
 
-_CHILD = (
-    "import json, resource, sys; from srvo.cli import main; rc = main(sys.argv[1:]); "
-    "print('MAXRSS', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss); raise SystemExit(rc)"
-)
-
-
 def peak_of(argv: list[str]) -> tuple[dict[str, object], float]:
     """Runs ``srvo run ARGV --json`` in a fresh process; its summary and peak RSS (MiB)."""
-    done = subprocess.run(
-        [sys.executable, "-c", _CHILD, "run", *argv, "--json", "--no-plot"],
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    text, _, tail = done.stdout.rpartition("MAXRSS")
-    return json.loads(text)["run"], int(tail.strip()) / 1024.0  # Linux: KiB
+    text, mib = cli_peak_rss(["run", *argv, "--json", "--no-plot"])
+    return json.loads(text)["run"], mib
 
 
 def main() -> int:

@@ -9,8 +9,6 @@ every marginalised point kept, as before ``keep_map_points``, 102.8 (+15 %).
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -19,23 +17,13 @@ import pytest
 from srvo import Odometry
 from srvo.data.sequence import Sequence
 from srvo.data.synth import SynthConfig, synthesize
-
-_CHILD = (
-    "import resource, sys; from srvo.cli import main; rc = main(sys.argv[1:]); "
-    "print('MAXRSS', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss); raise SystemExit(rc)"
-)
+from srvo.machine import cli_peak_rss
 
 
 def _peak_mib(sequence: Path, out: Path, frames: int) -> tuple[dict[str, object], float]:
     flags = ["--max-frames", str(frames), "--size", "160x120", "--json", "--no-plot"]
-    done = subprocess.run(
-        [sys.executable, "-c", _CHILD, "run", str(sequence), "--out", str(out), *flags],
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    text, _, tail = done.stdout.rpartition("MAXRSS")
-    return json.loads(text)["run"], int(tail.strip()) / 1024.0  # Linux: KiB
+    text, mib = cli_peak_rss(["run", str(sequence), "--out", str(out), *flags])
+    return json.loads(text)["run"], mib
 
 
 @pytest.fixture(scope="module")
