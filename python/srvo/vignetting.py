@@ -9,8 +9,11 @@ frame ``i`` at squared radius ``r²`` (over the half-diagonal, from the image ce
     log I_ij = log e_i + log L_j + a1 r² + a2 r⁴ + a3 r⁶        V(r) = exp(a1 r² + a2 r⁴ + a3 r⁶)
 
 This is Bergmann's radial polynomial moved into the log domain (``V(0) = 1``; ``1 − 0.3 r²``
-is matched to 6e-5 on ``r ≤ 1``). The difference from the paper is that the response is taken
-as known (linear or ``pcalib.txt``) rather than estimated. Written like this, the fit is linear:
+is matched to 6e-5 on ``r ≤ 1``). The difference from the paper is that the response is not
+fitted jointly: the fit takes the frames as they come (linear, or linearised by ``pcalib.txt``),
+and without ``pcalib.txt`` its exposures ``e_i`` give a gamma response afterwards, against the
+exposures of ``times.txt`` (:mod:`srvo.response`; on a gamma camera the fit finds
+``V^(1/γ)``, see :meth:`VignetteEstimate.raised`). Written like this, the fit is linear:
 the point radiances are eliminated by centring every point's observations on their mean, the
 coefficients ``a`` come from a 3-column least-squares problem, and the exposures ``e_i`` from
 means over frames, alternated a few times inside an iteratively reweighted (Huber) loop that
@@ -33,11 +36,14 @@ the frames it was fitted on were uncorrected). ``run_odometry(online_vignette=Tr
 default within 300 frames) they start the odometry again from the first frame with every frame
 corrected: the keyframes made before convergence keep their uncorrected intensities, and a
 window that mixes them with corrected frames is what kept the mid-run switch from helping
-(:data:`srvo.vo.DEFAULT_VIGNETTE_REPLAY_FRAMES`).
+(:data:`srvo.vo.DEFAULT_VIGNETTE_REPLAY_FRAMES`). At convergence it also fits the response
+(:attr:`OnlineVignette.response`); the replay then linearises the frames with it
+(:meth:`OnlineVignette.linearize`) and divides them by the vignette raised to ``γ̂``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -46,6 +52,8 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from srvo.response import ResponseEstimate, fit_gamma_response
 
 __all__ = [
     "OnlineVignette",
@@ -90,6 +98,9 @@ class VignetteEstimate:
         points: Map points sampled.
         frames: Frames sampled.
         residual_scale: Robust standard deviation of the log-intensity residuals.
+        exposure_frames: The sampled frames' ids (as in the observations), ascending.
+        log_exposures: The fitted ``log e_i`` of those frames (mean 0), the nuisance that
+            :mod:`srvo.response` turns into a response estimate.
     """
 
     log_coefficients: tuple[float, float, float]
@@ -97,12 +108,23 @@ class VignetteEstimate:
     points: int
     frames: int
     residual_scale: float
+    exposure_frames: tuple[int, ...] = ()
+    log_exposures: tuple[float, ...] = ()
 
     def factor(self, r2: Any) -> Any:
         """``V`` at squared radii ``r2`` (over the half-diagonal)."""
         a1, a2, a3 = self.log_coefficients
         r2 = np.asarray(r2, dtype=np.float64)
         return np.exp(r2 * (a1 + r2 * (a2 + r2 * a3)))
+
+    def raised(self, power: float) -> VignetteEstimate:
+        """``V^power``: the same fall-off seen through a response ``I ∝ E^power``.
+
+        A fit on frames recorded through ``255·(E/255)^(1/γ)`` finds ``V^(1/γ)``; once the
+        frames are linearised the vignette they carry is that estimate raised to ``γ``.
+        """
+        a1, a2, a3 = self.log_coefficients
+        return dataclasses.replace(self, log_coefficients=(power * a1, power * a2, power * a3))
 
     def image(self, width: int, height: int) -> NDArray[np.float32]:
         """The vignette at every pixel of a ``width``×``height`` frame, ``(height, width)``.
@@ -257,7 +279,7 @@ def fit_vignette(
         raise ValueError(f"{n} observations; the vignette fit needs at least 100")
     # Compact the ids: only points and frames that were observed.
     _, point = np.unique(observations.point, return_inverse=True)
-    _, frame = np.unique(observations.frame, return_inverse=True)
+    frame_ids, frame = np.unique(observations.frame, return_inverse=True)
     n_points, n_frames = int(point.max()) + 1, int(frame.max()) + 1
     r2 = observations.r2
     log_i = observations.log_intensity
@@ -300,6 +322,8 @@ def fit_vignette(
         points=n_points,
         frames=n_frames,
         residual_scale=scale,
+        exposure_frames=tuple(int(f) for f in frame_ids),
+        log_exposures=tuple(float(e) for e in log_e),
     )
 
 
@@ -349,25 +373,36 @@ class OnlineVignette:
         """Frame index at which the estimate converged (then it is frozen)."""
         self.fits = 0
         """How many fits were made."""
+        self.response: ResponseEstimate | None = None
+        """The gamma response fitted at convergence from the fits' exposures
+        (:mod:`srvo.response`; ``None`` before)."""
+        self.response_applied = False
+        """Whether :meth:`linearize` was called: :meth:`correct` then expects linearised frames."""
+        self._exposures_ms: dict[int, float | None] = {}
+        # Per fit: the frames' indices and fitted log exposures (each fit has its own offset).
+        self._exposure_fits: list[tuple[NDArray[np.intp], NDArray[np.float64]]] = []
 
     @property
     def converged(self) -> bool:
         """Whether the estimate has converged (and frames are corrected)."""
         return self.converged_at is not None
 
-    def add(self, index: int, image: NDArray[np.float32]) -> None:
-        """Keeps frame ``index`` (raw, as recorded) for later fits.
+    def add(self, index: int, image: NDArray[np.float32], exposure_ms: float | None = None) -> None:
+        """Keeps frame ``index`` (raw, as recorded) and its reported exposure for later fits.
 
         Raises:
-            ValueError: An image that is not ``(height, width)``.
+            ValueError: An image that is not ``(height, width)``, or a non-positive exposure.
         """
         if image.shape != (self.height, self.width):
             raise ValueError(
                 f"expected a ({self.height}, {self.width}) frame, got {tuple(image.shape)}"
             )
+        if exposure_ms is not None and not (math.isfinite(exposure_ms) and exposure_ms > 0):
+            raise ValueError(f"frame {index}: expected a positive exposure, got {exposure_ms}")
         if self.converged:
             return
         self._frames[index] = _blurred(image, DEFAULT_BLUR_SIGMA)
+        self._exposures_ms[index] = exposure_ms
         while len(self._frames) > self.max_frames:
             self._frames.popitem(last=False)
 
@@ -383,7 +418,8 @@ class OnlineVignette:
         segments = np.asarray(odometry.trajectory_segments())
         current = segments == odometry.segment
         pose_of = {int(i): p for i, p, c in zip(rows, poses, current, strict=True) if c}
-        frames = [(img, pose_of[i]) for i, img in self._frames.items() if i in pose_of]
+        indices = [i for i in self._frames if i in pose_of]
+        frames = [(self._frames[i], pose_of[i]) for i in indices]
         if len(frames) < 2:
             return False
         obs = vignette_observations(
@@ -393,14 +429,61 @@ class OnlineVignette:
             return False
         previous, self.estimate = self.estimate, fit_vignette(obs)
         self.fits += 1
+        fitted = np.asarray(indices, dtype=np.intp)[list(self.estimate.exposure_frames)]
+        self._exposure_fits.append((fitted, np.asarray(self.estimate.log_exposures)))
         if previous is not None and self.estimate.max_difference(previous) < self.tolerance:
             self.converged_at = index
-            self._correction = (1.0 / self.estimate.image(self.width, self.height)).astype(
-                np.float32
-            )
+            self._correction = self._inverse_image(self.estimate)
+            self.response = self._fit_response()
             self._frames.clear()
             return True
         return False
+
+    def _inverse_image(self, estimate: VignetteEstimate) -> NDArray[np.float32]:
+        return (1.0 / estimate.image(self.width, self.height)).astype(np.float32)
+
+    def _fit_response(self) -> ResponseEstimate:
+        """The response from every fit's exposures, each frame taken from the last fit that
+        saw it (so no frame counts twice), against the reported exposures."""
+        latest: dict[int, tuple[int, float]] = {}
+        for group, (indices, log_e) in enumerate(self._exposure_fits):
+            for i, e in zip(indices.tolist(), log_e.tolist(), strict=True):
+                latest[i] = (group, e)
+        reported = {i: self._exposures_ms.get(i) for i in latest}
+        if any(t is None for t in reported.values()):
+            return fit_gamma_response(np.zeros(0), None)
+        order = sorted(latest)
+        return fit_gamma_response(
+            np.array([latest[i][1] for i in order]),
+            np.array([reported[i] for i in order], dtype=np.float64),
+            np.array([latest[i][0] for i in order]),
+        )
+
+    @property
+    def vignette(self) -> VignetteEstimate | None:
+        """The vignette in the domain of the frames :meth:`correct` is given: the fit itself
+        (``V^(1/γ)`` on a gamma camera), or ``V`` once :meth:`linearize` was called."""
+        if self.estimate is None or not self.response_applied or self.response is None:
+            return self.estimate
+        assert self.response.gamma is not None  # response_applied implies it
+        return self.estimate.raised(self.response.gamma)
+
+    def linearize(self) -> NDArray[np.float32] | None:
+        """Switches :meth:`correct` to linearised frames, when the response was estimated.
+
+        The caller must from now on feed frames linearised with the returned inverse
+        response (``G⁻¹``, 256 values: :class:`srvo.data.photometric.PhotometricCalibration`
+        applies it); :meth:`correct` divides them by the vignette raised to ``γ̂``. Returns
+        ``None`` (and changes nothing) before convergence or when the response is
+        unobservable.
+        """
+        if not self.converged or self.response is None or not self.response.observable:
+            return None
+        self.response_applied = True
+        vignette = self.vignette
+        assert vignette is not None  # converged
+        self._correction = self._inverse_image(vignette)
+        return self.response.inverse_response()
 
     def correct(self, image: NDArray[np.float32]) -> NDArray[np.float32]:
         """``image`` divided by the estimate once converged (unchanged before)."""

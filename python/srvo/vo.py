@@ -67,7 +67,10 @@ class VoRun:
         milliseconds: Per input frame, wall-clock time in the engine.
         segments: ``(N,)`` int64, the trajectory segment of every row of ``trajectory``.
         summary: Counts, timings and (with ground truth) the Sim(3) ATE.
-        vignette: The online vignette estimate (:mod:`srvo.vignetting`), when one was made.
+        vignette: The online vignette estimate (:mod:`srvo.vignetting`), when one was made, in
+            the domain of the frames it corrected (``V`` once the frames were linearised).
+        response: The online response estimate (:mod:`srvo.response`), when one was made
+            (possibly unobservable: its ``reason`` says why).
     """
 
     trajectory: Any
@@ -78,6 +81,7 @@ class VoRun:
     segments: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     summary: dict[str, Any] = field(default_factory=dict)
     vignette: Any = None
+    response: Any = None
 
 
 def trajectory_from_matrices(timestamps: NDArray[np.float64], poses: NDArray[np.float64]) -> Any:
@@ -129,6 +133,7 @@ def run_odometry(
     photometric: bool = True,
     online_vignette: bool = False,
     vignette_replay_frames: int = DEFAULT_VIGNETTE_REPLAY_FRAMES,
+    online_response: bool = True,
     impulse_threshold: float | None = None,
     settings: Mapping[str, float | int | bool] | None = None,
 ) -> VoRun:
@@ -149,6 +154,12 @@ def run_odometry(
             ``k < vignette_replay_frames``, the odometry starts again from the first frame
             with every frame corrected (see :data:`DEFAULT_VIGNETTE_REPLAY_FRAMES`); the
             ``k + 1`` frames run twice and the wall clock counts both passes. 0: never.
+        online_response: With the online vignette and no ``pcalib.txt`` applied, also fit a
+            gamma response from its exposures against ``times.txt``'s (:mod:`srvo.response`)
+            and, when the run starts again from the first frame, linearise every frame with
+            it (and divide by the vignette raised to ``γ̂``, the vignette of linear frames);
+            ``summary["response"]`` reports it. A late convergence (no replay) only reports
+            the estimate: linearising mid-run would break the map's brightness model.
         impulse_threshold: The engine's impulse filter (0–255 units; a pixel beyond all
             eight neighbours by more is replaced by its 3×3 median; 0 turns it off; ``None``
             keeps the engine's default, 40).
@@ -168,6 +179,7 @@ def run_odometry(
             initialise (fewer than 2 frames).
     """
     from srvo._srvo import Odometry
+    from srvo.data.photometric import PhotometricCalibration
     from srvo.data.sequence import Sequence
 
     if preset not in PRESETS:
@@ -190,6 +202,17 @@ def run_odometry(
         stamps = seq.timestamps_secs
         exposures = seq.exposures_ms
         calibrated_vignette = photometric and seq.photometric.vignette is not None
+        calibrated_response = photometric and seq.photometric.inverse_response is not None
+        estimate_response = online_response and not calibrated_response
+        # Set on replay when the response was estimated: the data layer's pcalib path.
+        linearized: PhotometricCalibration | None = None
+
+        def read(index: int, linear: PhotometricCalibration | None) -> NDArray[np.float32]:
+            if linear is None:
+                return seq.rectified(index, photometric=photometric)
+            rectified: NDArray[np.float32] = seq.rectifier.rectify(linear.correct(seq.frame(index)))
+            return rectified
+
         online = None
         if online_vignette and not calibrated_vignette:
             from srvo.vignetting import OnlineVignette
@@ -204,25 +227,28 @@ def run_odometry(
         # releases the GIL) tracks this one: reading a 640×480 PNG is a tenth of a frame's
         # time. One frame ahead at most; a read error surfaces at its own frame.
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix="srvo-read") as reader:
-            pending = reader.submit(seq.rectified, 0, photometric=photometric)
+            pending = reader.submit(read, 0, linearized)
             i = 0
             while i < n:
                 image = pending.result()
                 if i + 1 < n:
-                    pending = reader.submit(seq.rectified, i + 1, photometric=photometric)
+                    pending = reader.submit(read, i + 1, linearized)
                 exposure = None if exposures is None else float(exposures[i])
                 if online is not None:
-                    online.add(i, image)
+                    online.add(i, image, exposure)
                     image = online.correct(image)
                 result = odometry.track(image, float(stamps[i]), exposure)
                 if online is not None and online.update(odometry, i) and i < vignette_replay_frames:
                     # The map so far was built on uncorrected frames and disagrees with the
                     # corrected ones to come: start again from the first frame, corrected.
                     replayed = i + 1
+                    lut = online.linearize() if estimate_response else None
+                    if lut is not None:
+                        linearized = PhotometricCalibration(lut, None)
                     del odometry  # its map goes before the new one is built (peak memory)
                     odometry = Odometry(camera, config)
                     statuses, ms, keyframes = [], np.zeros(n), 0
-                    pending = reader.submit(seq.rectified, 0, photometric=photometric)
+                    pending = reader.submit(read, 0, linearized)
                     i = 0
                     continue
                 statuses.append(result.status)
@@ -251,7 +277,8 @@ def run_odometry(
             statuses=statuses,
             milliseconds=ms,
             segments=segments,
-            vignette=None if online is None else online.estimate,
+            vignette=None if online is None else online.vignette,
+            response=None if online is None or not estimate_response else online.response,
         )
         ids, counts = np.unique(segments, return_counts=True)
         run.summary = {
@@ -277,6 +304,9 @@ def run_odometry(
             "ms_per_frame_mean": float(ms.mean()),
             "ms_per_frame_max": float(ms.max()),
             "vignette": vignette_summary(calibrated_vignette, online, replayed),
+            "response": response_summary(
+                calibrated_response, online if estimate_response else None
+            ),
         }
         gt = seq.groundtruth
         if gt is not None and len(run.trajectory) >= 3:
@@ -295,15 +325,51 @@ def vignette_summary(calibrated: bool, online: Any, replayed: int = 0) -> dict[s
         return {"source": "vignette.png"}
     if online is None:
         return {"source": "none"}
-    estimate = None if online.estimate is None else online.estimate.to_dict()
+    vignette = online.vignette
     return {
         "source": "online",
         "converged": online.converged,
         "converged_at_frame": online.converged_at,
         "fits": online.fits,
         "replayed_frames": replayed,
-        "estimate": estimate,
+        # The vignette of the frames it divided: linearised ones once the response is applied.
+        "domain": "linearized" if online.response_applied else "recorded",
+        "estimate": None if vignette is None else vignette.to_dict(),
     }
+
+
+def response_summary(calibrated: bool, online: Any) -> dict[str, Any]:
+    """``summary["response"]`` of a run: where the response the frames were linearised with
+    came from (``pcalib.txt``, ``online``: estimated by :mod:`srvo.response` and applied, or
+    ``none``: taken as linear), ``gamma`` (``γ̂`` whenever one was estimated, applied or not)
+    and, when no estimate was applied, ``reason``.
+
+    Args:
+        calibrated: The folder's ``pcalib.txt`` was applied.
+        online: The run's :class:`srvo.vignetting.OnlineVignette` when it estimated the
+            response, else ``None``.
+    """
+    if calibrated:
+        return {"source": "pcalib.txt"}
+    if online is None:
+        return {"source": "none", "gamma": None, "reason": "no online estimate was made"}
+    estimate = online.response
+    if estimate is None:
+        reason = "the online vignette did not converge, so no response was fitted"
+        return {"source": "none", "gamma": None, "reason": reason}
+    report: dict[str, Any] = {
+        "source": "online" if online.response_applied else "none",
+        "gamma": estimate.gamma,
+        "estimate": estimate.to_dict(),
+    }
+    if not online.response_applied:
+        report["reason"] = (
+            estimate.reason
+            if not estimate.observable
+            else f"estimated at frame {online.converged_at}, too late to start again "
+            "linearised (--vignette-replay-frames)"
+        )
+    return report
 
 
 def _path_length(positions: NDArray[np.float64]) -> float:
@@ -431,7 +497,15 @@ def add_vo_subcommand(sub: Any) -> None:
         "--vignette-out",
         type=Path,
         default=None,
-        help="write the online estimate as a vignette.png-style 16-bit PNG",
+        help="write the online estimate as a vignette.png-style 16-bit PNG (the vignette of "
+        "linearised frames when the response was estimated too)",
+    )
+    p.add_argument(
+        "--response-out",
+        type=Path,
+        default=None,
+        help="write the online gamma response estimate as a pcalib.txt-style inverse response "
+        "(implies --online-vignette; an error when the response is unobservable)",
     )
     add_vignette_replay_argument(p)
     p.add_argument(
@@ -463,7 +537,8 @@ def _run_vo(args: Any) -> int:
     from srvo.outputs import check_output_file
 
     outputs = [args.out, segments_path(args.out)]
-    outputs += [p for p in (args.keyframes_out, args.points_out, args.vignette_out) if p]
+    extra = (args.keyframes_out, args.points_out, args.vignette_out, args.response_out)
+    outputs += [p for p in extra if p]
     for path in outputs:  # before the run: a missing folder must not cost the whole run
         check_output_file(path, inputs=[args.sequence])
     run = run_odometry(
@@ -472,7 +547,9 @@ def _run_vo(args: Any) -> int:
         max_frames=args.max_frames,
         progress=not args.json and sys.stderr.isatty(),
         photometric=not args.no_photometric,
-        online_vignette=args.online_vignette or args.vignette_out is not None,
+        online_vignette=args.online_vignette
+        or args.vignette_out is not None
+        or args.response_out is not None,
         vignette_replay_frames=args.vignette_replay_frames,
         impulse_threshold=args.impulse_threshold,
         settings=dict(args.settings),
@@ -482,6 +559,9 @@ def _run_vo(args: Any) -> int:
             "no vignette estimate to write (the folder's vignette.png was applied, or too few "
             "frames were tracked to fit one)"
         )
+    if args.response_out is not None and (run.response is None or not run.response.observable):
+        reason = run.summary["response"].get("reason") or "the folder's pcalib.txt was applied"
+        raise ValueError(f"no response estimate to write: {reason}")  # before any output
     write_tum(args.out, run.trajectory)
     sidecar = segments_path(args.out)
     write_segments(sidecar, run.trajectory.timestamps_secs, run.segments)
@@ -494,6 +574,10 @@ def _run_vo(args: Any) -> int:
 
         width, height = run.summary["frame_size"]
         write_vignette_estimate(args.vignette_out, run.vignette, width, height)
+    if args.response_out is not None:
+        from srvo.response import write_response_estimate
+
+        write_response_estimate(args.response_out, run.response)
     s = run.summary
     if args.json:
         print(json.dumps(s, indent=2, sort_keys=True))

@@ -386,7 +386,7 @@ def test_an_early_stop_joins_every_sr_worker(render: Path) -> None:
     class ConvergesAtFrame2:
         """Stands in for an OnlineVignette that converges on frame 2."""
 
-        def add(self, index: int, image: object) -> None:
+        def add(self, index: int, image: object, exposure_ms: float | None = None) -> None:
             pass
 
         def correct(self, image: object) -> object:

@@ -19,6 +19,7 @@ from srvo.errors import SequenceFormatError, read_text_lines
 
 __all__ = [
     "PhotometricCalibration",
+    "pcalib_text",
     "read_pcalib",
     "read_vignette",
     "write_pcalib",
@@ -56,12 +57,21 @@ def read_pcalib(path: str | Path) -> NDArray[np.float32]:
     return rescaled
 
 
-def write_pcalib(path: str | Path, inverse_response: NDArray[np.floating]) -> None:
-    """Writes 256 inverse-response values on one line."""
+def pcalib_text(inverse_response: NDArray[np.floating]) -> str:
+    """The text of a ``pcalib.txt``: 256 inverse-response values on one line.
+
+    Raises:
+        ValueError: Not ``(256,)`` values.
+    """
     values = np.asarray(inverse_response, dtype=np.float64)
     if values.shape != (_RESPONSE_SIZE,):
         raise ValueError(f"expected ({_RESPONSE_SIZE},) inverse response, got {values.shape}")
-    Path(path).write_text(" ".join(repr(float(v)) for v in values) + "\n")
+    return " ".join(repr(float(v)) for v in values) + "\n"
+
+
+def write_pcalib(path: str | Path, inverse_response: NDArray[np.floating]) -> None:
+    """Writes 256 inverse-response values on one line."""
+    Path(path).write_text(pcalib_text(inverse_response))
 
 
 def read_vignette(path: str | Path) -> NDArray[np.float32]:

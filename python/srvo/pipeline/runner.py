@@ -104,6 +104,7 @@ def run(
     photometric: bool = True,
     online_vignette: bool = False,
     vignette_replay_frames: int = DEFAULT_VIGNETTE_REPLAY_FRAMES,
+    online_response: bool = True,
     overwrite: bool = False,
     plot: bool = True,
     progress: bool = False,
@@ -141,6 +142,9 @@ def run(
             estimate converges before this frame (as :func:`srvo.vo.run_odometry`; the frames
             up to it are read, super-resolved and tracked twice, and the timings count both
             passes). 0: never.
+        online_response: With the online vignette and no inverse response applied, also
+            estimate a gamma response and linearise the frames (after SR) when the run starts
+            again, as :func:`srvo.vo.run_odometry`; ``summary["response"]`` reports it.
         overwrite: Replace an existing run folder srvo wrote.
         plot: Write ``trajectory.png``.
         progress: Log progress every 50 frames (``logging.INFO``).
@@ -156,8 +160,15 @@ def run(
             ``sr_workers`` < 1, fewer than 2 frames).
     """
     from srvo._srvo import Odometry
+    from srvo.data.photometric import PhotometricCalibration
     from srvo.outputs import AtomicDir
-    from srvo.vo import PRESETS, final_statuses, trajectory_from_matrices, vignette_summary
+    from srvo.vo import (
+        PRESETS,
+        final_statuses,
+        response_summary,
+        trajectory_from_matrices,
+        vignette_summary,
+    )
 
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; expected one of {', '.join(PRESETS)}")
@@ -187,6 +198,8 @@ def run(
                     f"{sequence}: {source.frames} frame(s); monocular odometry needs at least 2"
                 )
             calibrated_vignette = source.photometric.vignette is not None
+            calibrated_response = source.photometric.inverse_response is not None
+            estimate_response = online_response and not calibrated_response
             # The map's marginalised points are 12 bytes each and grow with the sequence; the
             # pipeline outputs no map, so it keeps them only for the online vignette's fits.
             config: dict[str, float | int | bool | str] = {
@@ -223,6 +236,9 @@ def run(
             replayed = 0
             if times.stopped_at is not None:
                 replayed = times.stopped_at + 1
+                lut = online.linearize() if online is not None and estimate_response else None
+                if lut is not None:  # the data layer's pcalib path, after SR
+                    source.photometric = PhotometricCalibration(lut, source.photometric.vignette)
                 del odometry  # its map goes before the new one is built (peak memory)
                 odometry = Odometry(source.camera, config)
                 rows, again = stream_frames(
@@ -242,6 +258,9 @@ def run(
             summary = _summary(sequence, source, rows, times, preset, sr, size, queue_size)
             summary["backfilled"] = backfilled
             summary["vignette"] = vignette_summary(calibrated_vignette, online, replayed)
+            summary["response"] = response_summary(
+                calibrated_response, online if estimate_response else None
+            )
             ids, counts = np.unique(segments, return_counts=True)
             summary["segments"] = len(ids)
             summary["longest_segment_frames"] = int(counts.max()) if len(counts) else 0

@@ -238,7 +238,7 @@ def stream_frames(
             t0 = time.perf_counter()
             image = item.image
             if online_vignette is not None:
-                online_vignette.add(item.index, image)
+                online_vignette.add(item.index, image, item.exposure_ms)
                 image = online_vignette.correct(image)
             result = odometry.track(image, item.timestamp_secs, item.exposure_ms)
             converged = online_vignette is not None and online_vignette.update(odometry, item.index)

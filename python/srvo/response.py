@@ -1,0 +1,265 @@
+"""Online estimate of a gamma camera response from the online vignette's exposures.
+
+:class:`srvo.vignetting.OnlineVignette` fits ``log I_ij = log e_i + log L_j + a(r)`` to the map's
+points and gets, as a nuisance, every frame's exposure ``log e_i`` up to one constant per fit.
+On a camera whose response is ``I = 255·(E/255)^(1/γ)`` (``E = t_i·V·L``) the same model holds
+exactly with ``log e_i = (1/γ)·log t_i + c``, ``a(r) = (1/γ)·log V(r)`` and the radiances
+raised likewise, so regressing the fitted ``log e_i`` on the true ``log t_i`` from ``times.txt``
+estimates ``1/γ`` (:func:`fit_gamma_response`). Frames are then linearised with
+``G⁻¹[k] = 255·(k/255)^γ̂`` (:meth:`ResponseEstimate.inverse_response`, what ``pcalib.txt``
+holds; the data layer applies it, :class:`srvo.data.photometric.PhotometricCalibration`), and
+the vignette fitted on the recorded frames, ``V^(1/γ)``, becomes ``V`` when raised to ``γ̂``
+(:meth:`srvo.vignetting.VignetteEstimate.raised`).
+
+Why it matters: without ``pcalib.txt`` the engine ties its affine brightness to the exposure
+ratio from ``times.txt``, ``t_i / t_j``, while the recorded frames change by
+``(t_i / t_j)^(1/γ)``; linearising makes that prior right.
+
+Unobservable. Without exposures the response cannot be estimated this way: with ``E`` unknown,
+``E^(1/γ)`` for any γ is matched by other exposures and radiances (the exponential ambiguity of
+radiometric self-calibration, Grossberg and Nayar 2003). Nor when the exposures vary too little:
+the slope's standard error is ``σ_e / (s_t·√n)`` for a per-frame exposure noise ``σ_e``, an
+exposure spread ``s_t`` (standard deviation of ``log t`` within a fit) over ``n`` frames.
+:data:`MAX_SLOPE_STDERR` bounds it, and :data:`MIN_LOG_EXPOSURE_SPREAD` refuses, whatever the
+fit says, a spread under 1 %: with the largest per-frame noise measured on the ``hard`` suite
+(``σ_e`` = 0.18 %) and the 20 frames of an early convergence, that is where the standard error
+reaches the bound, and the floor keeps it when a fit's residual scale comes out too small
+(exposures constant but for rounding, an exact-looking fit). The ``mild`` camera's 1 % gain
+jitter alone sits at the floor; its drift takes the hard suite's runs to 1.1-3.1 %.
+
+Why a gamma and not a free curve: see :data:`PARAMETRIC_MODEL`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "MAX_SLOPE_STDERR",
+    "MIN_FRAMES",
+    "MIN_LOG_EXPOSURE_SPREAD",
+    "PARAMETRIC_MODEL",
+    "ResponseEstimate",
+    "fit_gamma_response",
+    "write_response_estimate",
+]
+
+PARAMETRIC_MODEL = "I = 255 (E/255)^(1/gamma)"
+"""The response model fitted: one parameter.
+
+Why not a free curve (Bergmann et al.'s EMoR basis): the exposures of a run span what auto
+exposure does, ±0.25 stops on the ``mild`` camera, and over that range the exposure estimates
+constrain ``d log I / d log E`` averaged over the sampled intensities, one number; the
+curvature a second basis function would carry is far below their noise. And it suffices: our
+camera model's response is a gamma (:func:`srvo.data.camera_model.sensor.quantize`), and
+on the ``hard`` suite's ``mild`` inputs (12 runs, ``bench/results/vo_response.md``) the
+per-frame residuals of the line fit are 0.04-0.18 % (robust σ of ``log e``), the exposure
+estimates' own noise level, with nothing systematic left for a second parameter to explain.
+What limits ``γ̂`` is a bias of the data, not the model: the frames the exposures come from
+were tracked before the response was known, as if linear, under the engine's exposure prior
+``t_i / t_j``, which pulls the geometry and so ``γ̂`` toward 1. Measured on the same 40
+frames of a rendered room (γ = 1.8 applied): 1.70 tracked as recorded, 1.82 tracked with the
+true linearisation; the ``hard`` suite gives 1.60-1.94 (median 1.71).
+"""
+
+MIN_FRAMES = 10
+"""Frames with an exposure estimate needed for a fit."""
+
+MIN_LOG_EXPOSURE_SPREAD = 0.01
+"""Exposures whose ``log t`` varies less than this (1 %, standard deviation within the fits)
+are refused as constant, whatever the fit says."""
+
+MAX_SLOPE_STDERR = 0.05
+"""The fitted ``1/γ`` must have a standard error below this (about ±9 % on γ = 1.8)."""
+
+_SLOPE_RANGE = (0.25, 2.0)  # 1/γ: γ from 0.5 to 4, what cameras have
+_HUBER_K = 1.345
+_MAD_TO_SIGMA = 1.4826
+_LEVELS = np.arange(256, dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class ResponseEstimate:
+    """A fitted gamma response, or why none could be fitted.
+
+    Attributes:
+        gamma: ``γ̂`` of ``I = 255·(E/255)^(1/γ)``, or ``None`` when unobservable.
+        reason: Why the response is unobservable (``None`` when ``gamma`` is set).
+        slope: The fitted ``1/γ`` (NaN when no fit was made).
+        slope_stderr: Its robust standard error (NaN when no fit was made).
+        frames: Frames with both an exposure estimate and a reported exposure.
+        log_exposure_spread: Standard deviation of ``log t`` within the fits.
+        residual_scale: Robust standard deviation of the per-frame residuals (log units).
+    """
+
+    gamma: float | None
+    reason: str | None = None
+    slope: float = math.nan
+    slope_stderr: float = math.nan
+    frames: int = 0
+    log_exposure_spread: float = math.nan
+    residual_scale: float = math.nan
+
+    @property
+    def observable(self) -> bool:
+        """Whether a response was estimated."""
+        return self.gamma is not None
+
+    def inverse_response(self) -> NDArray[np.float32]:
+        """``G⁻¹[k] = 255·(k/255)^γ̂``, ``(256,)`` float32, what ``pcalib.txt`` holds.
+
+        Raises:
+            ValueError: The response is unobservable.
+        """
+        if self.gamma is None:
+            raise ValueError(f"no response estimate: {self.reason}")
+        return (255.0 * (_LEVELS / 255.0) ** self.gamma).astype(np.float32)
+
+    def to_dict(self) -> dict[str, object]:
+        """A JSON-ready summary."""
+
+        def finite(x: float) -> float | None:
+            return x if math.isfinite(x) else None
+
+        return {
+            "model": PARAMETRIC_MODEL,
+            "gamma": self.gamma,
+            "reason": self.reason,
+            "slope": finite(self.slope),
+            "slope_stderr": finite(self.slope_stderr),
+            "frames": self.frames,
+            "log_exposure_spread": finite(self.log_exposure_spread),
+            "residual_scale": finite(self.residual_scale),
+        }
+
+
+def _group_centred(x: NDArray[np.float64], w: NDArray[np.float64], g: NDArray[np.intp]) -> Any:
+    n = int(g.max()) + 1
+    mean = np.bincount(g, w * x, n) / np.maximum(np.bincount(g, w, n), 1e-12)
+    return x - mean[g]
+
+
+def fit_gamma_response(
+    log_exposure_estimates: NDArray[np.floating],
+    exposures_ms: NDArray[np.floating] | None,
+    groups: NDArray[np.integer] | None = None,
+    *,
+    iterations: int = 10,
+) -> ResponseEstimate:
+    """Robust line fit of the fitted ``log e_i`` against ``log t_i``: its slope is ``1/γ``.
+
+    Every group (one vignette fit) has its own intercept, since each fit fixes its exposures
+    only up to a constant. Huber-weighted least squares, the threshold scaled by the median
+    absolute residual, so a frame whose exposure the fit got wrong (a brief occlusion, a
+    badly tracked frame) is down-weighted.
+
+    Args:
+        log_exposure_estimates: ``(n,)`` fitted ``log e_i``.
+        exposures_ms: ``(n,)`` the same frames' exposures from ``times.txt``, or ``None`` when
+            it reports none.
+        groups: ``(n,)`` the fit each estimate comes from (``None``: one fit).
+        iterations: Reweighting passes.
+
+    Returns:
+        The estimate; ``gamma`` is ``None`` with the ``reason`` when the response is
+        unobservable (no exposures, too few frames, exposures that vary too little, a slope
+        too uncertain or outside what cameras have).
+
+    Raises:
+        ValueError: Arrays of different lengths, non-finite estimates or non-positive
+            exposures, or ``iterations`` below 1.
+    """
+    if iterations < 1:
+        raise ValueError(f"iterations must be >= 1, got {iterations}")
+    if exposures_ms is None:
+        return ResponseEstimate(
+            None,
+            "times.txt reports no exposures: a gamma response is unobservable without them "
+            "(any gamma fits as well with other exposures and radiances)",
+        )
+    y = np.asarray(log_exposure_estimates, dtype=np.float64).reshape(-1)
+    t = np.asarray(exposures_ms, dtype=np.float64).reshape(-1)
+    g = (
+        np.zeros(len(y), dtype=np.intp)
+        if groups is None
+        else np.unique(np.asarray(groups).reshape(-1), return_inverse=True)[1].astype(np.intp)
+    )
+    if not len(y) == len(t) == len(g):
+        raise ValueError(
+            f"expected as many estimates, exposures and groups, got {len(y)}, {len(t)}, {len(g)}"
+        )
+    if not np.all(np.isfinite(y)):
+        raise ValueError("the exposure estimates must be finite")
+    if not np.all(np.isfinite(t) & (t > 0)):
+        raise ValueError("the exposures must be finite and positive")
+    n = len(y)
+    if n < MIN_FRAMES:
+        return ResponseEstimate(
+            None, f"{n} frames with an exposure estimate; the fit needs {MIN_FRAMES}", frames=n
+        )
+    weights = np.ones(n)
+    x = _group_centred(np.log(t), weights, g)
+    spread = float(np.sqrt(np.mean(x**2)))
+    if spread < MIN_LOG_EXPOSURE_SPREAD:
+        return ResponseEstimate(
+            None,
+            f"the exposures vary too little (log-exposure spread {spread:.4f}, "
+            f"need {MIN_LOG_EXPOSURE_SPREAD})",
+            frames=n,
+            log_exposure_spread=spread,
+        )
+    slope = math.nan
+    scale = math.nan
+    stderr = math.nan
+    for _ in range(iterations):
+        xc = _group_centred(np.log(t), weights, g)
+        yc = _group_centred(y, weights, g)
+        sxx = float(np.sum(weights * xc**2))
+        slope = float(np.sum(weights * xc * yc)) / sxx
+        residual = yc - slope * xc
+        scale = _MAD_TO_SIGMA * float(np.median(np.abs(residual)))
+        threshold = max(_HUBER_K * scale, 1e-12)
+        weights = np.minimum(1.0, threshold / np.maximum(np.abs(residual), 1e-15))
+        # The robust scale, not the weighted residuals: down-weighted frames would inflate it.
+        stderr = scale / math.sqrt(sxx)
+    common = {
+        "slope": slope,
+        "slope_stderr": stderr,
+        "frames": n,
+        "log_exposure_spread": spread,
+        "residual_scale": scale,
+    }
+    if not stderr < MAX_SLOPE_STDERR:
+        return ResponseEstimate(
+            None,
+            f"the exposures vary too little for this fit: 1/gamma = {slope:.3f} +- "
+            f"{stderr:.3f}, need a standard error below {MAX_SLOPE_STDERR}",
+            **common,  # type: ignore[arg-type]
+        )
+    low, high = _SLOPE_RANGE
+    if not low <= slope <= high:
+        return ResponseEstimate(
+            None,
+            f"1/gamma = {slope:.3f} is outside [{low}, {high}]: not a camera response "
+            "(are the exposures in times.txt those of the frames?)",
+            **common,  # type: ignore[arg-type]
+        )
+    return ResponseEstimate(1.0 / slope, **common)  # type: ignore[arg-type]
+
+
+def write_response_estimate(path: str | Path, estimate: ResponseEstimate) -> None:
+    """Writes ``estimate`` as ``pcalib.txt`` does (256 inverse-response values, atomically).
+
+    Raises:
+        ValueError: The response is unobservable.
+    """
+    from srvo.data.photometric import pcalib_text
+    from srvo.outputs import atomic_write_text
+
+    atomic_write_text(path, pcalib_text(estimate.inverse_response()))
