@@ -27,6 +27,21 @@ reaches the bound, and the floor keeps it when a fit's residual scale comes out 
 (exposures constant but for rounding, an exact-looking fit). The ``mild`` camera's 1 % gain
 jitter alone sits at the floor; its drift takes the hard suite's runs to 1.1-3.1 %.
 
+Refinement. The first fit is biased low (toward 1): its frames were tracked, before the
+response was known, under the engine's exposure prior ``t_i / t_j`` for frames that change by
+``(t_i / t_j)^(1/γ)``, and the geometry that prior bends moves the points onto intensities that
+agree with it. Measured on the ``hard`` suite's 12 ``mild`` runs (``bench/results/
+vo_response.md``): with the same fit on the same recorded frames, tracking them without
+exposures (no prior) takes the median γ̂ from 1.71 to 1.85, tracking them truly linearised
+to 1.83; so it is the tracked geometry, not the fit. The fix is a second fit on the replay,
+whose frames are linearised with the first ``γ̂₁``: they read
+``255·(I/255)^γ̂₁ = 255·(E/255)^(γ̂₁/γ)``, so the fit's slope is ``γ̂₁/γ`` (and its vignette
+``V^(γ̂₁/γ)``), and ``γ̂₂ = γ̂₁ / slope`` (``linearized_with`` of
+:func:`fit_gamma_response`). Tracked with a nearly right prior, that fit's pull is a few
+percent of a gap that is now a few percent. When ``γ̂₂`` differs from ``γ̂₁`` by more than
+:data:`RESTART_TOLERANCE` the run starts once more, linearised with ``γ̂₂``
+(:class:`srvo.vignetting.OnlineVignette`).
+
 Why a gamma and not a free curve: see :data:`PARAMETRIC_MODEL`.
 """
 
@@ -45,6 +60,7 @@ __all__ = [
     "MIN_FRAMES",
     "MIN_LOG_EXPOSURE_SPREAD",
     "PARAMETRIC_MODEL",
+    "RESTART_TOLERANCE",
     "ResponseEstimate",
     "fit_gamma_response",
     "write_response_estimate",
@@ -61,11 +77,8 @@ camera model's response is a gamma (:func:`srvo.data.camera_model.sensor.quantiz
 on the ``hard`` suite's ``mild`` inputs (12 runs, ``bench/results/vo_response.md``) the
 per-frame residuals of the line fit are 0.04-0.18 % (robust σ of ``log e``), the exposure
 estimates' own noise level, with nothing systematic left for a second parameter to explain.
-What limits ``γ̂`` is a bias of the data, not the model: the frames the exposures come from
-were tracked before the response was known, as if linear, under the engine's exposure prior
-``t_i / t_j``, which pulls the geometry and so ``γ̂`` toward 1. Measured on the same 40
-frames of a rendered room (γ = 1.8 applied): 1.70 tracked as recorded, 1.82 tracked with the
-true linearisation; the ``hard`` suite gives 1.60-1.94 (median 1.71).
+What limited the first ``γ̂`` is a bias of the data, not the model (the tracked geometry, see
+the module docstring), removed by the refit on the linearised replay.
 """
 
 MIN_FRAMES = 10
@@ -77,6 +90,11 @@ are refused as constant, whatever the fit says."""
 
 MAX_SLOPE_STDERR = 0.05
 """The fitted ``1/γ`` must have a standard error below this (about ±9 % on γ = 1.8)."""
+
+RESTART_TOLERANCE = 0.05
+"""Start the run once more, linearised with the refined ``γ̂₂``, when it differs from the
+first ``γ̂₁`` by more than this (about the first fit's median standard error on the ``hard``
+suite, see ``bench/results/vo_response.md``)."""
 
 _SLOPE_RANGE = (0.25, 2.0)  # 1/γ: γ from 0.5 to 4, what cameras have
 _HUBER_K = 1.345
@@ -91,7 +109,8 @@ class ResponseEstimate:
     Attributes:
         gamma: ``γ̂`` of ``I = 255·(E/255)^(1/γ)``, or ``None`` when unobservable.
         reason: Why the response is unobservable (``None`` when ``gamma`` is set).
-        slope: The fitted ``1/γ`` (NaN when no fit was made).
+        slope: The fitted slope of ``log e`` on ``log t`` (NaN when no fit was made):
+            ``linearized_with / γ``.
         slope_stderr: Its robust standard error (NaN when no fit was made).
         frames: Frames with both an exposure estimate and a reported exposure.
         log_exposure_spread: Standard deviation of ``log t`` within the fits.
@@ -105,11 +124,19 @@ class ResponseEstimate:
     frames: int = 0
     log_exposure_spread: float = math.nan
     residual_scale: float = math.nan
+    linearized_with: float = 1.0
+    """The gamma the fitted frames had been linearised with (1: as recorded)."""
 
     @property
     def observable(self) -> bool:
         """Whether a response was estimated."""
         return self.gamma is not None
+
+    @property
+    def gamma_stderr(self) -> float:
+        """The standard error of ``γ̂`` (``linearized_with · se(slope) / slope²``; NaN
+        without a fit)."""
+        return self.linearized_with * self.slope_stderr / self.slope**2
 
     def inverse_response(self) -> NDArray[np.float32]:
         """``G⁻¹[k] = 255·(k/255)^γ̂``, ``(256,)`` float32, what ``pcalib.txt`` holds.
@@ -133,6 +160,8 @@ class ResponseEstimate:
             "reason": self.reason,
             "slope": finite(self.slope),
             "slope_stderr": finite(self.slope_stderr),
+            "gamma_stderr": finite(self.gamma_stderr),
+            "linearized_with": self.linearized_with,
             "frames": self.frames,
             "log_exposure_spread": finite(self.log_exposure_spread),
             "residual_scale": finite(self.residual_scale),
@@ -150,9 +179,11 @@ def fit_gamma_response(
     exposures_ms: NDArray[np.floating] | None,
     groups: NDArray[np.integer] | None = None,
     *,
+    linearized_with: float = 1.0,
     iterations: int = 10,
 ) -> ResponseEstimate:
-    """Robust line fit of the fitted ``log e_i`` against ``log t_i``: its slope is ``1/γ``.
+    """Robust line fit of the fitted ``log e_i`` against ``log t_i``: its slope is
+    ``linearized_with / γ``.
 
     Every group (one vignette fit) has its own intercept, since each fit fixes its exposures
     only up to a constant. Huber-weighted least squares, the threshold scaled by the median
@@ -164,6 +195,8 @@ def fit_gamma_response(
         exposures_ms: ``(n,)`` the same frames' exposures from ``times.txt``, or ``None`` when
             it reports none.
         groups: ``(n,)`` the fit each estimate comes from (``None``: one fit).
+        linearized_with: The gamma the frames behind the estimates had been linearised with
+            (``255·(I/255)^linearized_with``; 1: as recorded); ``γ̂`` is the composition.
         iterations: Reweighting passes.
 
     Returns:
@@ -173,10 +206,12 @@ def fit_gamma_response(
 
     Raises:
         ValueError: Arrays of different lengths, non-finite estimates or non-positive
-            exposures, or ``iterations`` below 1.
+            exposures, ``iterations`` below 1 or a non-positive ``linearized_with``.
     """
     if iterations < 1:
         raise ValueError(f"iterations must be >= 1, got {iterations}")
+    if not (math.isfinite(linearized_with) and linearized_with > 0):
+        raise ValueError(f"linearized_with must be positive, got {linearized_with}")
     if exposures_ms is None:
         return ResponseEstimate(
             None,
@@ -234,6 +269,7 @@ def fit_gamma_response(
         "frames": n,
         "log_exposure_spread": spread,
         "residual_scale": scale,
+        "linearized_with": linearized_with,
     }
     if not stderr < MAX_SLOPE_STDERR:
         return ResponseEstimate(
@@ -243,14 +279,15 @@ def fit_gamma_response(
             **common,  # type: ignore[arg-type]
         )
     low, high = _SLOPE_RANGE
-    if not low <= slope <= high:
+    if not low <= slope / linearized_with <= high:
         return ResponseEstimate(
             None,
-            f"1/gamma = {slope:.3f} is outside [{low}, {high}]: not a camera response "
+            f"1/gamma = {slope / linearized_with:.3f} is outside [{low}, {high}]: not a camera "
+            "response "
             "(are the exposures in times.txt those of the frames?)",
             **common,  # type: ignore[arg-type]
         )
-    return ResponseEstimate(1.0 / slope, **common)  # type: ignore[arg-type]
+    return ResponseEstimate(linearized_with / slope, **common)  # type: ignore[arg-type]
 
 
 def write_response_estimate(path: str | Path, estimate: ResponseEstimate) -> None:

@@ -38,7 +38,10 @@ corrected: the keyframes made before convergence keep their uncorrected intensit
 window that mixes them with corrected frames is what kept the mid-run switch from helping
 (:data:`srvo.vo.DEFAULT_VIGNETTE_REPLAY_FRAMES`). At convergence it also fits the response
 (:attr:`OnlineVignette.response`); the replay then linearises the frames with it
-(:meth:`OnlineVignette.linearize`) and divides them by the vignette raised to ``γ̂``.
+(:meth:`OnlineVignette.linearize`) and divides them by the vignette raised to ``γ̂``. On that
+replay it fits again, on the linearised frames, to refine ``γ̂`` (the first is biased low,
+see :mod:`srvo.response`), and asks for one more replay, linearised with the refined ``γ̂``,
+when it moved by more than :data:`srvo.response.RESTART_TOLERANCE`.
 """
 
 from __future__ import annotations
@@ -53,7 +56,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from srvo.response import ResponseEstimate, fit_gamma_response
+from srvo.response import RESTART_TOLERANCE, ResponseEstimate, fit_gamma_response
 
 __all__ = [
     "OnlineVignette",
@@ -333,6 +336,12 @@ class OnlineVignette:
     Call :meth:`add` with every raw frame (before it is tracked) and :meth:`update` after;
     once :attr:`converged`, feed :meth:`correct`'s output to the odometry instead.
 
+    :meth:`update` returns ``True`` when the caller should start the odometry again from the
+    first frame (it may, early in a run): at convergence, and on the replay linearised with
+    the first ``γ̂`` (:meth:`linearize`) when the refit on those frames moved ``γ̂`` by more
+    than ``restart_tolerance``. Either way :meth:`linearize` then gives the frames' inverse
+    response. After that second linearisation nothing is refitted.
+
     Args:
         width, height: Frame size.
         k_matrix: The frames' pinhole ``K``.
@@ -340,6 +349,8 @@ class OnlineVignette:
         refit_every: Frames between fits.
         tolerance: Convergence: two fits in a row within this of each other on ``r ≤ 1``.
         min_observations: A fit needs at least this many samples.
+        restart_tolerance: Ask for a replay linearised with the refined ``γ̂`` when it differs
+            from the one applied by more than this (``math.inf``: never).
     """
 
     def __init__(
@@ -352,11 +363,19 @@ class OnlineVignette:
         refit_every: int = 10,
         tolerance: float = 0.01,
         min_observations: int = 5000,
+        restart_tolerance: float = RESTART_TOLERANCE,
     ) -> None:
-        if max_frames < 2 or refit_every < 1 or not tolerance > 0 or min_observations < 100:
+        if (
+            max_frames < 2
+            or refit_every < 1
+            or not tolerance > 0
+            or min_observations < 100
+            or not restart_tolerance >= 0
+        ):
             raise ValueError(
-                "max_frames >= 2, refit_every >= 1, tolerance > 0 and min_observations >= 100 "
-                f"needed, got {max_frames}, {refit_every}, {tolerance}, {min_observations}"
+                "max_frames >= 2, refit_every >= 1, tolerance > 0, min_observations >= 100 and "
+                f"restart_tolerance >= 0 needed, got {max_frames}, {refit_every}, {tolerance}, "
+                f"{min_observations}, {restart_tolerance}"
             )
         self.width, self.height = width, height
         self.k_matrix = np.asarray(k_matrix, dtype=np.float64)
@@ -364,20 +383,30 @@ class OnlineVignette:
         self.refit_every = refit_every
         self.tolerance = tolerance
         self.min_observations = min_observations
+        self.restart_tolerance = restart_tolerance
         self._frames: OrderedDict[int, NDArray[np.float32]] = OrderedDict()
         self._since_fit = 0
         self._correction: NDArray[np.float32] | None = None
         self.estimate: VignetteEstimate | None = None
-        """The latest fit (``None`` before the first)."""
+        """The latest fit on the recorded frames (``None`` before the first)."""
+        self._last_fit: VignetteEstimate | None = None  # what convergence compares with
         self.converged_at: int | None = None
         """Frame index at which the estimate converged (then it is frozen)."""
         self.fits = 0
         """How many fits were made."""
         self.response: ResponseEstimate | None = None
-        """The gamma response fitted at convergence from the fits' exposures
-        (:mod:`srvo.response`; ``None`` before)."""
-        self.response_applied = False
-        """Whether :meth:`linearize` was called: :meth:`correct` then expects linearised frames."""
+        """The best gamma response (:mod:`srvo.response`): fitted at convergence from the fits'
+        exposures, then the refined one once the refit converged (``None`` before)."""
+        self.first_response: ResponseEstimate | None = None
+        """The response fitted at convergence, on the recorded frames."""
+        self.applied_gamma: float | None = None
+        """The ``γ̂`` of the last :meth:`linearize`: the frames are expected linearised with it
+        (``None``: as recorded)."""
+        self.refining = False
+        """Whether the refit on linearised frames is under way (from the first
+        :meth:`linearize` until it converges)."""
+        self.refined_at: int | None = None
+        """Frame index at which the refit converged."""
         self._exposures_ms: dict[int, float | None] = {}
         # Per fit: the frames' indices and fitted log exposures (each fit has its own offset).
         self._exposure_fits: list[tuple[NDArray[np.intp], NDArray[np.float64]]] = []
@@ -386,6 +415,11 @@ class OnlineVignette:
     def converged(self) -> bool:
         """Whether the estimate has converged (and frames are corrected)."""
         return self.converged_at is not None
+
+    @property
+    def response_applied(self) -> bool:
+        """Whether :meth:`linearize` was called: :meth:`correct` then expects linearised frames."""
+        return self.applied_gamma is not None
 
     def add(self, index: int, image: NDArray[np.float32], exposure_ms: float | None = None) -> None:
         """Keeps frame ``index`` (raw, as recorded) and its reported exposure for later fits.
@@ -399,7 +433,7 @@ class OnlineVignette:
             )
         if exposure_ms is not None and not (math.isfinite(exposure_ms) and exposure_ms > 0):
             raise ValueError(f"frame {index}: expected a positive exposure, got {exposure_ms}")
-        if self.converged:
+        if self.converged and not self.refining:
             return
         self._frames[index] = _blurred(image, DEFAULT_BLUR_SIGMA)
         self._exposures_ms[index] = exposure_ms
@@ -407,8 +441,9 @@ class OnlineVignette:
             self._frames.popitem(last=False)
 
     def update(self, odometry: Any, index: int) -> bool:
-        """After frame ``index`` was tracked: refit when due; returns whether it converged now."""
-        if self.converged:
+        """After frame ``index`` was tracked: refit when due; returns whether the odometry
+        should start again (see the class docstring)."""
+        if self.converged and not self.refining:
             return False
         self._since_fit += 1
         if self._since_fit < self.refit_every or not odometry.is_initialized:
@@ -427,24 +462,41 @@ class OnlineVignette:
         )
         if len(obs) < self.min_observations:
             return False
-        previous, self.estimate = self.estimate, fit_vignette(obs)
+        previous, fit = self._last_fit, fit_vignette(obs)
+        self._last_fit = fit
         self.fits += 1
-        fitted = np.asarray(indices, dtype=np.intp)[list(self.estimate.exposure_frames)]
-        self._exposure_fits.append((fitted, np.asarray(self.estimate.log_exposures)))
-        if previous is not None and self.estimate.max_difference(previous) < self.tolerance:
-            self.converged_at = index
-            self._correction = self._inverse_image(self.estimate)
-            self.response = self._fit_response()
-            self._frames.clear()
-            return True
-        return False
+        fitted = np.asarray(indices, dtype=np.intp)[list(fit.exposure_frames)]
+        self._exposure_fits.append((fitted, np.asarray(fit.log_exposures)))
+        if not self.refining:
+            self.estimate = fit
+        if previous is None or fit.max_difference(previous) >= self.tolerance:
+            return False
+        self._frames.clear()
+        if self.refining:
+            return self._refined(index)
+        self.converged_at = index
+        self._correction = self._inverse_image(fit)
+        self.response = self.first_response = self._fit_response(1.0)
+        return True
+
+    def _refined(self, index: int) -> bool:
+        """The refit converged: the response from the linearised frames, composed with the
+        one they were linearised with; whether it moved enough to start again."""
+        assert self.applied_gamma is not None  # refining starts at linearize
+        self.refining = False
+        self.refined_at = index
+        refined = self._fit_response(self.applied_gamma)
+        if refined.gamma is None:
+            return False  # keep the first estimate; the refit's reason is lost
+        self.response = refined
+        return abs(refined.gamma - self.applied_gamma) > self.restart_tolerance
 
     def _inverse_image(self, estimate: VignetteEstimate) -> NDArray[np.float32]:
         return (1.0 / estimate.image(self.width, self.height)).astype(np.float32)
 
-    def _fit_response(self) -> ResponseEstimate:
-        """The response from every fit's exposures, each frame taken from the last fit that
-        saw it (so no frame counts twice), against the reported exposures."""
+    def _fit_response(self, linearized_with: float) -> ResponseEstimate:
+        """The response from every fit's exposures (of this phase), each frame taken from the
+        last fit that saw it (so no frame counts twice), against the reported exposures."""
         latest: dict[int, tuple[int, float]] = {}
         for group, (indices, log_e) in enumerate(self._exposure_fits):
             for i, e in zip(indices.tolist(), log_e.tolist(), strict=True):
@@ -457,29 +509,36 @@ class OnlineVignette:
             np.array([latest[i][1] for i in order]),
             np.array([reported[i] for i in order], dtype=np.float64),
             np.array([latest[i][0] for i in order]),
+            linearized_with=linearized_with,
         )
 
     @property
     def vignette(self) -> VignetteEstimate | None:
-        """The vignette in the domain of the frames :meth:`correct` is given: the fit itself
-        (``V^(1/γ)`` on a gamma camera), or ``V`` once :meth:`linearize` was called."""
-        if self.estimate is None or not self.response_applied or self.response is None:
+        """The vignette in the domain of the frames :meth:`correct` is given: the fit on the
+        recorded frames (``V^(1/γ)`` on a gamma camera), raised to the ``γ̂`` applied once
+        :meth:`linearize` was called (``V``)."""
+        if self.estimate is None or self.applied_gamma is None:
             return self.estimate
-        assert self.response.gamma is not None  # response_applied implies it
-        return self.estimate.raised(self.response.gamma)
+        return self.estimate.raised(self.applied_gamma)
 
     def linearize(self) -> NDArray[np.float32] | None:
         """Switches :meth:`correct` to linearised frames, when the response was estimated.
 
         The caller must from now on feed frames linearised with the returned inverse
         response (``G⁻¹``, 256 values: :class:`srvo.data.photometric.PhotometricCalibration`
-        applies it); :meth:`correct` divides them by the vignette raised to ``γ̂``. Returns
-        ``None`` (and changes nothing) before convergence or when the response is
-        unobservable.
+        applies it, to the raw frames); :meth:`correct` divides them by the vignette raised to
+        ``γ̂``. The first call also starts the refit on those frames. Returns ``None`` (and
+        changes nothing) before convergence or when the response is unobservable.
         """
-        if not self.converged or self.response is None or not self.response.observable:
+        if not self.converged or self.response is None or self.response.gamma is None:
             return None
-        self.response_applied = True
+        if self.applied_gamma is None:  # refit on the linearised frames to come
+            self.refining = True
+            self._since_fit = 0
+            self._last_fit = None
+            self._exposure_fits = []
+            self._frames.clear()
+        self.applied_gamma = self.response.gamma
         vignette = self.vignette
         assert vignette is not None  # converged
         self._correction = self._inverse_image(vignette)

@@ -134,6 +134,7 @@ def run_odometry(
     online_vignette: bool = False,
     vignette_replay_frames: int = DEFAULT_VIGNETTE_REPLAY_FRAMES,
     online_response: bool = True,
+    response_restart_tolerance: float | None = None,
     impulse_threshold: float | None = None,
     settings: Mapping[str, float | int | bool] | None = None,
 ) -> VoRun:
@@ -159,7 +160,12 @@ def run_odometry(
             and, when the run starts again from the first frame, linearise every frame with
             it (and divide by the vignette raised to ``γ̂``, the vignette of linear frames);
             ``summary["response"]`` reports it. A late convergence (no replay) only reports
-            the estimate: linearising mid-run would break the map's brightness model.
+            the estimate: linearising mid-run would break the map's brightness model. On the
+            linearised replay the estimate is refitted and, when it moves by more than
+            ``response_restart_tolerance``, the run starts a third time linearised with it
+            (:class:`srvo.vignetting.OnlineVignette`; ``summary["response"]["passes"]``).
+        response_restart_tolerance: ``None``: :data:`srvo.response.RESTART_TOLERANCE`;
+            ``math.inf``: never a third pass (the refined ``γ̂`` is only reported).
         impulse_threshold: The engine's impulse filter (0–255 units; a pixel beyond all
             eight neighbours by more is replaced by its 3×3 median; 0 turns it off; ``None``
             keeps the engine's default, 40).
@@ -215,13 +221,22 @@ def run_odometry(
 
         online = None
         if online_vignette and not calibrated_vignette:
+            from srvo.response import RESTART_TOLERANCE
             from srvo.vignetting import OnlineVignette
 
-            online = OnlineVignette(camera.width, camera.height, camera.k_matrix())
+            tolerance = (
+                RESTART_TOLERANCE
+                if response_restart_tolerance is None
+                else response_restart_tolerance
+            )
+            online = OnlineVignette(
+                camera.width, camera.height, camera.k_matrix(), restart_tolerance=tolerance
+            )
         statuses: list[str] = []
         ms = np.zeros(n)
         keyframes = 0
         replayed = 0
+        passes = 1
         start = time.perf_counter()
         # The next frame is read and rectified on a second thread while the engine (which
         # releases the GIL) tracks this one: reading a 640×480 PNG is a tenth of a frame's
@@ -240,8 +255,10 @@ def run_odometry(
                 result = odometry.track(image, float(stamps[i]), exposure)
                 if online is not None and online.update(odometry, i) and i < vignette_replay_frames:
                     # The map so far was built on uncorrected frames and disagrees with the
-                    # corrected ones to come: start again from the first frame, corrected.
-                    replayed = i + 1
+                    # corrected ones to come: start again from the first frame, corrected (and
+                    # again, linearised with the refined response, when the refit asks).
+                    replayed = replayed or i + 1
+                    passes += 1
                     lut = online.linearize() if estimate_response else None
                     if lut is not None:
                         linearized = PhotometricCalibration(lut, None)
@@ -305,7 +322,7 @@ def run_odometry(
             "ms_per_frame_max": float(ms.max()),
             "vignette": vignette_summary(calibrated_vignette, online, replayed),
             "response": response_summary(
-                calibrated_response, online if estimate_response else None
+                calibrated_response, online if estimate_response else None, passes
             ),
         }
         gt = seq.groundtruth
@@ -320,7 +337,8 @@ def vignette_summary(calibrated: bool, online: Any, replayed: int = 0) -> dict[s
     """``summary["vignette"]`` of a run: where its vignetting correction came from (the
     calibration file, an :class:`srvo.vignetting.OnlineVignette`, or none), the estimate, and
     how many first frames ran twice (``replayed_frames``: tracked uncorrected until the
-    estimate converged, then again corrected)."""
+    estimate converged, then again corrected; a third pass for the response is in
+    ``summary["response"]``)."""
     if calibrated:
         return {"source": "vignette.png"}
     if online is None:
@@ -338,16 +356,21 @@ def vignette_summary(calibrated: bool, online: Any, replayed: int = 0) -> dict[s
     }
 
 
-def response_summary(calibrated: bool, online: Any) -> dict[str, Any]:
+def response_summary(calibrated: bool, online: Any, passes: int = 1) -> dict[str, Any]:
     """``summary["response"]`` of a run: where the response the frames were linearised with
     came from (``pcalib.txt``, ``online``: estimated by :mod:`srvo.response` and applied, or
-    ``none``: taken as linear), ``gamma`` (``γ̂`` whenever one was estimated, applied or not)
-    and, when no estimate was applied, ``reason``.
+    ``none``: taken as linear), ``gamma`` (the best ``γ̂`` whenever one was estimated,
+    applied or not: the refined one once its refit converged), ``applied_gamma`` (the one the
+    final pass was linearised with), ``first_gamma`` (fitted on the recorded frames),
+    ``refined_at_frame``, ``passes`` (over the first frames: 1, 2 when replayed linearised
+    with ``first_gamma``, 3 when again with the refined one) and, when no estimate was
+    applied, ``reason``.
 
     Args:
         calibrated: The folder's ``pcalib.txt`` was applied.
         online: The run's :class:`srvo.vignetting.OnlineVignette` when it estimated the
             response, else ``None``.
+        passes: Times the run started from its first frame, the first included.
     """
     if calibrated:
         return {"source": "pcalib.txt"}
@@ -357,9 +380,14 @@ def response_summary(calibrated: bool, online: Any) -> dict[str, Any]:
     if estimate is None:
         reason = "the online vignette did not converge, so no response was fitted"
         return {"source": "none", "gamma": None, "reason": reason}
+    first = online.first_response
     report: dict[str, Any] = {
         "source": "online" if online.response_applied else "none",
         "gamma": estimate.gamma,
+        "applied_gamma": online.applied_gamma,
+        "first_gamma": None if first is None else first.gamma,
+        "refined_at_frame": online.refined_at,
+        "passes": passes,
         "estimate": estimate.to_dict(),
     }
     if not online.response_applied:

@@ -3,17 +3,19 @@
 A 60-frame 320x240 room recorded through the ``mild`` camera (γ = 1.8, ±0.25-stop exposure
 drift, 20 % vignetting, noise, blur, JPEG), tracked without its ``pcalib.txt`` /
 ``vignette.png``: the estimate must find the gamma within :data:`GAMMA_TOLERANCE` (measured
-1.55 here; 1.53-1.81 over six seeds of this fixture and 1.60-1.94 on the ``hard`` suite: the
-first pass tracks gamma'd frames under the linear exposure prior, which pulls the estimate
-toward 1, see ``bench/results/vo_response.md``), and the vignette it reports, in the linear
-domain, the true 20 % (within 0.03; measured 0.819 at the corner against the 0.884 of the
-recorded-domain fit). A linear camera with a drifting exposure must give γ̂ ≈ 1 (measured
-1.008) and constant or missing exposures an unobservable response and unchanged poses.
+1.730 here, refined from a first 1.545 on a third pass; 1.73-1.83 over six seeds of this
+fixture, whose first estimates, 1.53-1.79, would fail it: the first pass tracks gamma'd
+frames under the linear exposure prior, which pulls the estimate toward 1, and the refit on
+the linearised replay removes that, see ``bench/results/vo_response.md``), and the vignette
+it reports, in the linear domain, the true 20 % (within 0.03; measured 0.800 at the corner
+against the 0.884 of the recorded-domain fit). A linear camera with a drifting exposure must
+give γ̂ ≈ 1 and constant or missing exposures an unobservable response and unchanged poses.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import shutil
 from pathlib import Path
 
@@ -33,7 +35,7 @@ from srvo.vignetting import VignetteEstimate
 from srvo.vo import run_odometry
 
 GAMMA = 1.8
-GAMMA_TOLERANCE = 0.35
+GAMMA_TOLERANCE = 0.1
 CORNER = 0.8  # the mild camera's 1 - 0.2 r² at r = 1
 
 
@@ -76,6 +78,25 @@ def test_the_line_fit_recovers_a_known_slope_from_noisy_grouped_estimates() -> N
     assert lut[128] == pytest.approx(255 * (128 / 255) ** estimate.gamma, rel=1e-5)
     # Without group offsets the same data would have given nonsense: they are needed.
     assert not fit_gamma_response(log_e, 10.0 * np.exp(log_t)).observable
+
+
+def test_a_fit_on_linearised_frames_composes_with_their_linearisation() -> None:
+    # Frames linearised with 1.6 read 255 (E/255)^(1.6/1.8): slope 1.6/1.8, gamma 1.6/slope.
+    rng = np.random.default_rng(2)
+    log_t = 0.1 * np.sin(np.linspace(0, 6, 60))
+    applied = 1.6
+    log_e = log_t * applied / GAMMA + rng.normal(0, 0.001, 60)
+    estimate = fit_gamma_response(log_e, 10.0 * np.exp(log_t), linearized_with=applied)
+    assert estimate.slope == pytest.approx(applied / GAMMA, abs=0.005)
+    assert estimate.gamma == pytest.approx(GAMMA, abs=0.01)
+    assert estimate.linearized_with == applied
+    assert estimate.gamma_stderr == pytest.approx(
+        applied * estimate.slope_stderr / estimate.slope**2
+    )
+    lut = estimate.inverse_response()  # of the raw frames, the composition
+    assert lut[128] == pytest.approx(255 * (128 / 255) ** estimate.gamma, rel=1e-5)
+    with pytest.raises(ValueError, match="linearized_with"):
+        fit_gamma_response(log_e, np.ones(60), linearized_with=0.0)
 
 
 def test_unobservable_outcomes_say_why() -> None:
@@ -125,6 +146,10 @@ def test_the_online_estimate_finds_the_gamma_and_linearises_the_replay(
     report = s["response"]
     assert report["source"] == "online" and "reason" not in report, report
     assert abs(report["gamma"] - GAMMA) < GAMMA_TOLERANCE, report
+    # The first estimate was off by more than the restart tolerance: a third pass applied
+    # the refined one.
+    assert report["passes"] == 3 and report["applied_gamma"] == report["gamma"], report
+    assert abs(report["first_gamma"] - GAMMA) > GAMMA_TOLERANCE, report
     vignette = s["vignette"]
     assert vignette["replayed_frames"] == vignette["converged_at_frame"] + 1
     assert vignette["domain"] == "linearized"
@@ -137,6 +162,12 @@ def test_the_online_estimate_finds_the_gamma_and_linearises_the_replay(
     assert before.summary["vignette"]["domain"] == "recorded"
     assert before.summary["vignette"]["estimate"]["corner_factor"] > CORNER + 0.05
     assert not np.array_equal(_positions(before), _positions(gamma_run))
+    # Never a third pass: the first estimate stays applied, the refined one is reported.
+    two = run_odometry(
+        gamma_camera, photometric=False, online_vignette=True, response_restart_tolerance=math.inf
+    ).summary["response"]
+    assert two["passes"] == 2 and two["applied_gamma"] == two["first_gamma"], two
+    assert two["gamma"] == report["gamma"]  # the same refit, on the same second pass
 
 
 def test_a_linearised_replay_is_the_run_linearised_from_its_first_frame(
@@ -148,7 +179,10 @@ def test_a_linearised_replay_is_the_run_linearised_from_its_first_frame(
 
     seq = Sequence(gamma_camera)
     camera = seq.rectifier.output
-    linear = PhotometricCalibration(gamma_run.response.inverse_response(), None)  # type: ignore[attr-defined]
+    applied = gamma_run.summary["response"]["applied_gamma"]  # type: ignore[attr-defined]
+    linear = PhotometricCalibration(
+        (255 * (np.arange(256) / 255) ** applied).astype(np.float32), None
+    )
     vignette = gamma_run.vignette  # type: ignore[attr-defined]
     correction = (1.0 / vignette.image(camera.width, camera.height)).astype(np.float32)
     odometry = Odometry(camera, "default")

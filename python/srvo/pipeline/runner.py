@@ -233,16 +233,22 @@ def run(
                 online_vignette=online,
                 replay_before=vignette_replay_frames,
             )
-            replayed = 0
-            if times.stopped_at is not None:
-                replayed = times.stopped_at + 1
+            replayed, passes = 0, 1
+            while times.stopped_at is not None:  # a replay: see srvo.vo.run_odometry
+                replayed = replayed or times.stopped_at + 1
+                passes += 1
                 lut = online.linearize() if online is not None and estimate_response else None
                 if lut is not None:  # the data layer's pcalib path, after SR
                     source.photometric = PhotometricCalibration(lut, source.photometric.vignette)
                 del odometry  # its map goes before the new one is built (peak memory)
                 odometry = Odometry(source.camera, config)
                 rows, again = stream_frames(
-                    source, odometry, queue_size=queue_size, on_row=report, online_vignette=online
+                    source,
+                    odometry,
+                    queue_size=queue_size,
+                    on_row=report,
+                    online_vignette=online,
+                    replay_before=vignette_replay_frames,
                 )
                 times = times + again
             final, backfilled = final_statuses(odometry, [r.status for r in rows])
@@ -259,7 +265,7 @@ def run(
             summary["backfilled"] = backfilled
             summary["vignette"] = vignette_summary(calibrated_vignette, online, replayed)
             summary["response"] = response_summary(
-                calibrated_response, online if estimate_response else None
+                calibrated_response, online if estimate_response else None, passes
             )
             ids, counts = np.unique(segments, return_counts=True)
             summary["segments"] = len(ids)
