@@ -2,12 +2,14 @@
 
 Run: ``python bench/bench_response.py HARD_ROOT`` (a built ``hard`` suite, e.g. by
 ``bench/bench_vo.py ROOT --suite hard``). Every ``mild`` and ``vignette`` input at the chosen
-sizes runs as ``srvo vo --no-photometric --online-vignette`` twice, in child processes on the
-same engine binary: without the response estimate (``online_response=False``: exactly the
-code before it, the online vignette alone) and with it; and once with the folder's true
-``pcalib.txt`` / ``vignette.png`` for reference. Per run: ``γ̂`` (and its standard error),
-where the estimate converged, the vignette's corner factor, the ATE over all frames (every
-segment Sim(3)-aligned on its own) and fps.
+sizes runs as ``srvo vo --no-photometric --online-vignette`` three times, in child processes
+on the same engine binary: without the response estimate (``online_response=False``: the
+online vignette alone), with it but never a third pass (``response_restart_tolerance=inf``:
+the first ``γ̂`` applied, the refined one only reported, which is the code before the
+refinement) and as shipped; and once with the folder's true ``pcalib.txt`` / ``vignette.png``
+for reference. Per run: the first and the final ``γ̂`` (with standard errors), the passes,
+where the estimate and its refit converged, the vignette's corner factor, the ATE over all
+frames (every segment Sim(3)-aligned on its own) and the wall time.
 """
 
 from __future__ import annotations
@@ -21,22 +23,25 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from bench_data import report_header  # type: ignore[import-not-found]
 
 CHILD = r"""
-import json, sys
+import json, math, sys
 from srvo.vo import run_odometry
 mode = sys.argv[2]
 run = run_odometry(
     sys.argv[1],
     photometric=mode == "calibrated",
     online_vignette=mode != "calibrated",
-    online_response=mode == "after",
+    online_response=mode in ("first", "after"),
+    response_restart_tolerance=math.inf if mode == "first" else None,
 )
 print(json.dumps(run.summary))
 """
 
-MODES = ("before", "after", "calibrated")
+MODES = ("before", "first", "after", "calibrated")
 
 
 def run_one(folder: Path, mode: str) -> dict[str, Any]:
@@ -57,24 +62,37 @@ def _mm(s: dict[str, Any], key: str = "ate_sim3_m") -> str:
     return f"{1000 * v:.1f}" if isinstance(v, float) else "—"
 
 
+def _gamma(s: dict[str, Any]) -> str:
+    resp = s.get("response", {})
+    gamma, est = resp.get("gamma"), resp.get("estimate") or {}
+    return f"{gamma:.3f} ± {est['gamma_stderr']:.3f}" if gamma else "—"
+
+
+def _first_gamma(s: dict[str, Any]) -> float | None:
+    value: float | None = s.get("response", {}).get("first_gamma")
+    return value
+
+
 def row(name: str, runs: dict[str, dict[str, Any]]) -> str:
-    """One table row: γ̂ ± its standard error (``se(1/γ)·γ²``), then before / after."""
-    before, after, calibrated = (runs[m] for m in MODES)
+    """One table row: the first γ̂ (the estimate before the refinement), the final one ± its
+    standard error, then the four runs."""
+    before, first, after, calibrated = (runs[m] for m in MODES)
     resp = after.get("response", {})
-    est = resp.get("estimate") or {}
-    gamma = resp.get("gamma")
-    g = f"{gamma:.3f} ± {est['slope_stderr'] * gamma**2:.3f}" if gamma else "—"
-    vig, vb = after.get("vignette", {}), before.get("vignette", {})
+    g1 = _first_gamma(after)
+    vig, vf = after.get("vignette", {}), first.get("vignette", {})
 
     def corner(v: dict[str, Any]) -> str:
         e = v.get("estimate")
         return f"{e['corner_factor']:.3f}" if isinstance(e, dict) else "—"
 
     return (
-        f"| {name} | {g} | {resp.get('source', '—')} | {vig.get('converged_at_frame', '—')} "
-        f"| {corner(vb)} | {corner(vig)} | {_mm(before)} | {_mm(after)} | {_mm(calibrated)} "
-        f"| {before.get('segments', '—')}/{after.get('segments', '—')} "
-        f"| {before.get('fps', 0):.1f} | {after.get('fps', 0):.1f} |"
+        f"| {name} | {'—' if g1 is None else f'{g1:.3f}'} | {_gamma(after)} "
+        f"| {resp.get('passes', '—')} | {vig.get('converged_at_frame', '—')} "
+        f"| {resp.get('refined_at_frame') or '—'} | {corner(vf)} | {corner(vig)} "
+        f"| {_mm(before)} | {_mm(first)} | {_mm(after)} | {_mm(calibrated)} "
+        f"| {before.get('segments', '—')}/{first.get('segments', '—')}/"
+        f"{after.get('segments', '—')} "
+        f"| {first.get('wall_seconds', 0):.1f} | {after.get('wall_seconds', 0):.1f} |"
     )
 
 
@@ -107,22 +125,40 @@ def main() -> int:
         *report_header("Online response estimate (hard suite)", command),
         f"- odometry threads: {threads}",
         "",
-        "| input | γ̂ ± se | response | converged at | corner before | corner after "
-        "| ATE before (mm) | ATE after (mm) | ATE calibrated (mm) | segments b/a "
-        "| fps before | fps after |",
-        "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| input | γ̂ first | γ̂ final ± se | passes | converged at | refit at | corner first "
+        "| corner final | ATE no response (mm) | ATE first γ̂ (mm) | ATE final (mm) "
+        "| ATE calibrated (mm) | segments n/f/a | wall first (s) | wall final (s) |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: "
+        "| ---: | ---: | ---: |",
     ]
     lines += [row(name, runs) for name, runs in results.items()]
     for preset in presets:
         for size in sizes:
             picked = [r for n, r in results.items() if n.endswith(f"{size}_{preset}")]
-            b = [r["before"]["ate_sim3_m"] for r in picked if "ate_sim3_m" in r["before"]]
-            a = [r["after"]["ate_sim3_m"] for r in picked if "ate_sim3_m" in r["after"]]
-            if b and a:
+            ate = {
+                m: [1000 * r[m]["ate_sim3_m"] for r in picked if "ate_sim3_m" in r[m]]
+                for m in MODES
+            }
+            if all(len(v) == len(picked) for v in ate.values()) and picked:
+                cells = ", ".join(
+                    f"{m} {statistics.mean(v):.1f} / {statistics.median(v):.1f}"
+                    for m, v in ate.items()
+                )
+                walls = {m: [r[m].get("wall_seconds", 0.0) for r in picked] for m in MODES}
                 lines.append(
-                    f"\n{preset} {size}: mean ATE before {1000 * statistics.mean(b):.1f} mm, "
-                    f"after {1000 * statistics.mean(a):.1f} mm; median "
-                    f"{1000 * statistics.median(b):.1f} / {1000 * statistics.median(a):.1f} mm"
+                    f"\n{preset} {size}: ATE mean / median (mm): {cells}; wall per run mean "
+                    f"(s): first {statistics.mean(walls['first']):.2f}, final "
+                    f"{statistics.mean(walls['after']):.2f}"
+                )
+        first = [_first_gamma(r["after"]) for n, r in results.items() if n.endswith(preset)]
+        final = [r["after"]["response"].get("gamma") for n, r in results.items()]
+        final = [g for n, g in zip(results, final, strict=True) if n.endswith(preset)]
+        if all(g is not None for g in first + final) and first:
+            for label, gs in (("first", first), ("final", final)):
+                v = np.asarray(gs, dtype=np.float64)
+                lines.append(
+                    f"\n{preset} γ̂ {label}: {v.min():.2f}-{v.max():.2f}, median "
+                    f"{np.median(v):.3f}, mean {v.mean():.3f}, sd {v.std(ddof=1):.3f} (n={len(v)})"
                 )
     print("\n".join(lines))
     args.out.write_text("\n".join(lines) + "\n")
