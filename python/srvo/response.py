@@ -17,15 +17,16 @@ ratio from ``times.txt``, ``t_i / t_j``, while the recorded frames change by
 
 Unobservable. Without exposures the response cannot be estimated this way: with ``E`` unknown,
 ``E^(1/γ)`` for any γ is matched by other exposures and radiances (the exponential ambiguity of
-radiometric self-calibration, Grossberg and Nayar 2003). Nor when the exposures vary too little:
-the slope's standard error is ``σ_e / (s_t·√n)`` for a per-frame exposure noise ``σ_e``, an
-exposure spread ``s_t`` (standard deviation of ``log t`` within a fit) over ``n`` frames.
-:data:`MAX_SLOPE_STDERR` bounds it, and :data:`MIN_LOG_EXPOSURE_SPREAD` refuses, whatever the
-fit says, a spread under 1 %: with the largest per-frame noise measured on the ``hard`` suite
-(``σ_e`` = 0.18 %) and the 20 frames of an early convergence, that is where the standard error
-reaches the bound, and the floor keeps it when a fit's residual scale comes out too small
-(exposures constant but for rounding, an exact-looking fit). The ``mild`` camera's 1 % gain
-jitter alone sits at the floor; its drift takes the hard suite's runs to 1.1-3.1 %.
+radiometric self-calibration, Grossberg and Nayar 2003). Nor when the exposures vary too
+little: the slope's standard error is ``σ_e / (s_t·√n)`` for a per-frame exposure noise
+``σ_e``, an exposure spread ``s_t`` (standard deviation of ``log t`` within a fit) over ``n``
+frames. :data:`MAX_SLOPE_STDERR` bounds it (as the standard error of ``1/γ``, on a refit too),
+and :data:`MIN_LOG_EXPOSURE_SPREAD` refuses, whatever the fit says, a spread under 1 %: with
+the largest per-frame noise measured on the ``hard`` suite (``σ_e`` = 0.18 %) and the 20 frames
+of an early convergence, that is where the standard error reaches the bound, and the floor
+keeps it when a fit's residual scale comes out too small (exposures constant but for rounding,
+an exact-looking fit). The ``mild`` camera's 1 % gain jitter alone sits at the floor; its drift
+takes the hard suite's runs to 1.1-3.1 %.
 
 Refinement. The first fit is biased low (toward 1): its frames were tracked, before the
 response was known, under the engine's exposure prior ``t_i / t_j`` for frames that change by
@@ -89,7 +90,12 @@ MIN_LOG_EXPOSURE_SPREAD = 0.01
 are refused as constant, whatever the fit says."""
 
 MAX_SLOPE_STDERR = 0.05
-"""The fitted ``1/γ`` must have a standard error below this (about ±9 % on γ = 1.8)."""
+"""The fitted ``1/γ`` must have a standard error below this (about ±9 % on γ = 1.8).
+
+What is bounded is the standard error of ``1/γ`` itself, ``se(slope) / linearized_with``: the
+slope of a fit on frames linearised with ``γ̂₁`` is ``γ̂₁/γ`` and its standard error ``γ̂₁``
+times that of ``1/γ``, so the bound means the same on the first fit and on the refit (a fit on
+``γ̂₁·log e`` is refused or accepted as the fit on ``log e`` is)."""
 
 RESTART_TOLERANCE = 0.05
 """Start the run once more, linearised with the refined ``γ̂₂``, when it differs from the
@@ -97,9 +103,11 @@ first ``γ̂₁`` by more than this (about the first fit's median standard error
 suite, see ``bench/results/vo_response.md``)."""
 
 _SLOPE_RANGE = (0.25, 2.0)  # 1/γ: γ from 0.5 to 4, what cameras have
-_HUBER_K = 1.345
-_MAD_TO_SIGMA = 1.4826
-_LEVELS = np.arange(256, dtype=np.float64)
+HUBER_K = 1.345
+"""Huber threshold in robust standard deviations (95 % efficiency on Gaussian residuals); also
+the online vignette's fit (:func:`srvo.vignetting.fit_vignette`)."""
+MAD_TO_SIGMA = 1.4826
+"""Median absolute deviation to standard deviation, for Gaussian residuals."""
 
 
 @dataclass(frozen=True)
@@ -134,22 +142,27 @@ class ResponseEstimate:
 
     @property
     def gamma_stderr(self) -> float:
-        """The standard error of ``γ̂`` (``linearized_with · se(slope) / slope²``; NaN
-        without a fit)."""
+        """The standard error of ``γ̂`` (``linearized_with · se(slope) / slope²``, the delta
+        method); NaN without a fit or when the slope is 0 or not finite."""
+        if not (math.isfinite(self.slope) and self.slope != 0.0):
+            return math.nan
         return self.linearized_with * self.slope_stderr / self.slope**2
 
     def inverse_response(self) -> NDArray[np.float32]:
-        """``G⁻¹[k] = 255·(k/255)^γ̂``, ``(256,)`` float32, what ``pcalib.txt`` holds.
+        """``G⁻¹[k] = 255·(k/255)^γ̂``, ``(256,)`` float32, what ``pcalib.txt`` holds
+        (:func:`srvo.data.camera_model.sensor.inverse_response`).
 
         Raises:
             ValueError: The response is unobservable.
         """
+        from srvo.data.camera_model.sensor import inverse_response
+
         if self.gamma is None:
             raise ValueError(f"no response estimate: {self.reason}")
-        return (255.0 * (_LEVELS / 255.0) ** self.gamma).astype(np.float32)
+        return inverse_response(self.gamma)
 
     def to_dict(self) -> dict[str, object]:
-        """A JSON-ready summary."""
+        """A JSON-ready summary (non-finite values, e.g. without a fit, as ``None``)."""
 
         def finite(x: float) -> float | None:
             return x if math.isfinite(x) else None
@@ -201,8 +214,9 @@ def fit_gamma_response(
 
     Returns:
         The estimate; ``gamma`` is ``None`` with the ``reason`` when the response is
-        unobservable (no exposures, too few frames, exposures that vary too little, a slope
-        too uncertain or outside what cameras have).
+        unobservable (no exposures, too few frames, exposures that vary too little, a
+        ``1/γ`` whose standard error is not below :data:`MAX_SLOPE_STDERR`, or one outside what
+        cameras have), each with its own message.
 
     Raises:
         ValueError: Arrays of different lengths, non-finite estimates or non-positive
@@ -258,8 +272,8 @@ def fit_gamma_response(
         sxx = float(np.sum(weights * xc**2))
         slope = float(np.sum(weights * xc * yc)) / sxx
         residual = yc - slope * xc
-        scale = _MAD_TO_SIGMA * float(np.median(np.abs(residual)))
-        threshold = max(_HUBER_K * scale, 1e-12)
+        scale = MAD_TO_SIGMA * float(np.median(np.abs(residual)))
+        threshold = max(HUBER_K * scale, 1e-12)
         weights = np.minimum(1.0, threshold / np.maximum(np.abs(residual), 1e-15))
         # The robust scale, not the weighted residuals: down-weighted frames would inflate it.
         stderr = scale / math.sqrt(sxx)
@@ -271,11 +285,14 @@ def fit_gamma_response(
         "residual_scale": scale,
         "linearized_with": linearized_with,
     }
-    if not stderr < MAX_SLOPE_STDERR:
+    # The standard error of 1/γ (the slope over linearized_with), what the bound is on.
+    inverse_stderr = stderr / linearized_with
+    if not inverse_stderr < MAX_SLOPE_STDERR:
         return ResponseEstimate(
             None,
-            f"the exposures vary too little for this fit: 1/gamma = {slope:.3f} +- "
-            f"{stderr:.3f}, need a standard error below {MAX_SLOPE_STDERR}",
+            f"the fitted slope is too uncertain: 1/gamma = {slope / linearized_with:.3f} +- "
+            f"{inverse_stderr:.3f}, need a standard error below {MAX_SLOPE_STDERR} (from a "
+            f"log-exposure spread of {spread:.4f} and a residual scale of {scale:.4f})",
             **common,  # type: ignore[arg-type]
         )
     low, high = _SLOPE_RANGE

@@ -56,7 +56,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from srvo.response import RESTART_TOLERANCE, ResponseEstimate, fit_gamma_response
+from srvo.response import (
+    HUBER_K,
+    MAD_TO_SIGMA,
+    RESTART_TOLERANCE,
+    ResponseEstimate,
+    fit_gamma_response,
+)
 
 __all__ = [
     "OnlineVignette",
@@ -80,8 +86,6 @@ DEFAULT_MIN_VIEWS = 5
 _BORDER_PX = 3
 _MIN_INTENSITY = 5.0
 _MAX_INTENSITY = 250.0
-_HUBER_K = 1.345
-_MAD_TO_SIGMA = 1.4826
 _RADII = np.linspace(0.0, 1.0, 101)
 
 
@@ -316,8 +320,8 @@ def fit_vignette(
             log_e -= log_e.mean()
         z = log_i - basis @ a - log_e[frame]
         residual = z - point_mean(z, weights)
-        scale = _MAD_TO_SIGMA * float(np.median(np.abs(residual)))
-        threshold = max(_HUBER_K * scale, 1e-9)
+        scale = MAD_TO_SIGMA * float(np.median(np.abs(residual)))
+        threshold = max(HUBER_K * scale, 1e-9)
         weights = np.minimum(1.0, threshold / np.maximum(np.abs(residual), 1e-12))
     return VignetteEstimate(
         (float(a[0]), float(a[1]), float(a[2])),
@@ -399,9 +403,13 @@ class OnlineVignette:
         exposures, then the refined one once the refit converged (``None`` before)."""
         self.first_response: ResponseEstimate | None = None
         """The response fitted at convergence, on the recorded frames."""
-        self.applied_gamma: float | None = None
-        """The ``γ̂`` of the last :meth:`linearize`: the frames are expected linearised with it
-        (``None``: as recorded)."""
+        self.applied_response: ResponseEstimate | None = None
+        """The estimate of the last :meth:`linearize`: the frames are expected linearised with
+        its ``γ̂`` (``None``: as recorded). The refined :attr:`response` differs from it when
+        the refit moved ``γ̂`` by no more than ``restart_tolerance`` (no third pass)."""
+        self.refit_response: ResponseEstimate | None = None
+        """The refit on the linearised frames, once it converged (possibly unobservable: its
+        ``reason`` says why, and :attr:`response` then stays the first estimate)."""
         self.refining = False
         """Whether the refit on linearised frames is under way (from the first
         :meth:`linearize` until it converges)."""
@@ -415,6 +423,11 @@ class OnlineVignette:
     def converged(self) -> bool:
         """Whether the estimate has converged (and frames are corrected)."""
         return self.converged_at is not None
+
+    @property
+    def applied_gamma(self) -> float | None:
+        """The ``γ̂`` of :attr:`applied_response` (``None``: the frames are as recorded)."""
+        return None if self.applied_response is None else self.applied_response.gamma
 
     @property
     def response_applied(self) -> bool:
@@ -482,14 +495,15 @@ class OnlineVignette:
     def _refined(self, index: int) -> bool:
         """The refit converged: the response from the linearised frames, composed with the
         one they were linearised with; whether it moved enough to start again."""
-        assert self.applied_gamma is not None  # refining starts at linearize
+        applied = self.applied_gamma
+        assert applied is not None  # refining starts at linearize
         self.refining = False
         self.refined_at = index
-        refined = self._fit_response(self.applied_gamma)
+        refined = self.refit_response = self._fit_response(applied)
         if refined.gamma is None:
-            return False  # keep the first estimate; the refit's reason is lost
+            return False  # keep the first estimate; refit_response says why
         self.response = refined
-        return abs(refined.gamma - self.applied_gamma) > self.restart_tolerance
+        return abs(refined.gamma - applied) > self.restart_tolerance
 
     def _inverse_image(self, estimate: VignetteEstimate) -> NDArray[np.float32]:
         return (1.0 / estimate.image(self.width, self.height)).astype(np.float32)
@@ -536,9 +550,8 @@ class OnlineVignette:
             self.refining = True
             self._since_fit = 0
             self._last_fit = None
-            self._exposure_fits = []
-            self._frames.clear()
-        self.applied_gamma = self.response.gamma
+            self._exposure_fits = []  # (no frames kept: cleared at convergence)
+        self.applied_response = self.response
         vignette = self.vignette
         assert vignette is not None  # converged
         self._correction = self._inverse_image(vignette)

@@ -70,7 +70,11 @@ class VoRun:
         vignette: The online vignette estimate (:mod:`srvo.vignetting`), when one was made, in
             the domain of the frames it corrected (``V`` once the frames were linearised).
         response: The online response estimate (:mod:`srvo.response`), when one was made
-            (possibly unobservable: its ``reason`` says why).
+            (possibly unobservable: its ``reason`` says why): the best one, refined or not.
+        applied_response: The estimate the frames of the final pass were linearised with
+            (``None`` when none was applied): what ``srvo vo --response-out`` writes, so that
+            it and ``vignette`` describe the same frames. It differs from ``response`` when
+            the refit moved ``γ̂`` by no more than the restart tolerance (no third pass).
     """
 
     trajectory: Any
@@ -82,6 +86,7 @@ class VoRun:
     summary: dict[str, Any] = field(default_factory=dict)
     vignette: Any = None
     response: Any = None
+    applied_response: Any = None
 
 
 def trajectory_from_matrices(timestamps: NDArray[np.float64], poses: NDArray[np.float64]) -> Any:
@@ -296,6 +301,7 @@ def run_odometry(
             segments=segments,
             vignette=None if online is None else online.vignette,
             response=None if online is None or not estimate_response else online.response,
+            applied_response=None if online is None else online.applied_response,
         )
         ids, counts = np.unique(segments, return_counts=True)
         run.summary = {
@@ -360,11 +366,14 @@ def response_summary(calibrated: bool, online: Any, passes: int = 1) -> dict[str
     """``summary["response"]`` of a run: where the response the frames were linearised with
     came from (``pcalib.txt``, ``online``: estimated by :mod:`srvo.response` and applied, or
     ``none``: taken as linear), ``gamma`` (the best ``γ̂`` whenever one was estimated,
-    applied or not: the refined one once its refit converged), ``applied_gamma`` (the one the
-    final pass was linearised with), ``first_gamma`` (fitted on the recorded frames),
-    ``refined_at_frame``, ``passes`` (over the first frames: 1, 2 when replayed linearised
-    with ``first_gamma``, 3 when again with the refined one) and, when no estimate was
-    applied, ``reason``.
+    applied or not: the refined one once its refit converged with an estimate),
+    ``applied_gamma`` (the one the final pass was linearised with, what ``--response-out``
+    writes), ``first_gamma`` (fitted on the recorded frames), ``refined_at_frame`` (where the
+    refit converged), ``refit_reason`` (why the refit gave no estimate, so ``gamma`` stayed
+    ``first_gamma``: its own unobservable reason, or that it did not converge before the run
+    ended; ``None`` when it gave one or none was started), ``passes`` (over the first frames:
+    1, 2 when replayed linearised with ``first_gamma``, 3 when again with the refined one)
+    and, when no estimate was applied, ``reason``.
 
     Args:
         calibrated: The folder's ``pcalib.txt`` was applied.
@@ -381,12 +390,21 @@ def response_summary(calibrated: bool, online: Any, passes: int = 1) -> dict[str
         reason = "the online vignette did not converge, so no response was fitted"
         return {"source": "none", "gamma": None, "reason": reason}
     first = online.first_response
+    assert first is not None  # fitted with the first response, at convergence
+    refit = online.refit_response
+    if refit is not None:
+        refit_reason = refit.reason
+    elif online.refining:
+        refit_reason = "the refit on the linearised replay did not converge before the run ended"
+    else:
+        refit_reason = None
     report: dict[str, Any] = {
         "source": "online" if online.response_applied else "none",
         "gamma": estimate.gamma,
         "applied_gamma": online.applied_gamma,
-        "first_gamma": None if first is None else first.gamma,
+        "first_gamma": first.gamma,
         "refined_at_frame": online.refined_at,
+        "refit_reason": refit_reason,
         "passes": passes,
         "estimate": estimate.to_dict(),
     }
@@ -526,14 +544,17 @@ def add_vo_subcommand(sub: Any) -> None:
         type=Path,
         default=None,
         help="write the online estimate as a vignette.png-style 16-bit PNG (the vignette of "
-        "linearised frames when the response was estimated too)",
+        "the frames the run tracked: of frames linearised with the applied gamma when the "
+        "response was applied)",
     )
     p.add_argument(
         "--response-out",
         type=Path,
         default=None,
-        help="write the online gamma response estimate as a pcalib.txt-style inverse response "
-        "(implies --online-vignette; an error when the response is unobservable)",
+        help="write the gamma response the frames were linearised with (the summary's "
+        "applied_gamma) as a pcalib.txt-style inverse response, the model --vignette-out's "
+        "vignette belongs to (implies --online-vignette; an error when no response was "
+        "applied: unobservable, or estimated too late to start again)",
     )
     add_vignette_replay_argument(p)
     p.add_argument(
@@ -587,7 +608,9 @@ def _run_vo(args: Any) -> int:
             "no vignette estimate to write (the folder's vignette.png was applied, or too few "
             "frames were tracked to fit one)"
         )
-    if args.response_out is not None and (run.response is None or not run.response.observable):
+    # The response the tracked frames were linearised with, not a refined one left unapplied
+    # (within the restart tolerance of it): --vignette-out's vignette is raised to this one.
+    if args.response_out is not None and run.applied_response is None:
         reason = run.summary["response"].get("reason") or "the folder's pcalib.txt was applied"
         raise ValueError(f"no response estimate to write: {reason}")  # before any output
     write_tum(args.out, run.trajectory)
@@ -605,7 +628,7 @@ def _run_vo(args: Any) -> int:
     if args.response_out is not None:
         from srvo.response import write_response_estimate
 
-        write_response_estimate(args.response_out, run.response)
+        write_response_estimate(args.response_out, run.applied_response)
     s = run.summary
     if args.json:
         print(json.dumps(s, indent=2, sort_keys=True))

@@ -26,13 +26,14 @@ from srvo.cli import main
 from srvo.data import DegradeConfig, Sequence, SynthConfig, degrade_sequence, synthesize
 from srvo.data.photometric import PhotometricCalibration, read_pcalib, read_vignette
 from srvo.response import (
+    MAX_SLOPE_STDERR,
     MIN_LOG_EXPOSURE_SPREAD,
     ResponseEstimate,
     fit_gamma_response,
     write_response_estimate,
 )
-from srvo.vignetting import VignetteEstimate
-from srvo.vo import run_odometry
+from srvo.vignetting import OnlineVignette, VignetteEstimate
+from srvo.vo import response_summary, run_odometry
 
 GAMMA = 1.8
 GAMMA_TOLERANCE = 0.1
@@ -50,6 +51,15 @@ def render(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def gamma_camera(render: Path) -> Path:
     root = render.parent / "mild"
     degrade_sequence(render, root, DegradeConfig(320, 240, seed=1, camera="mild"))
+    return root
+
+
+@pytest.fixture(scope="module")
+def constant_exposure(render: Path) -> Path:
+    """A linear camera with 30 % vignetting and a fixed exposure: the vignette converges, the
+    response is unobservable because the exposures vary too little."""
+    root = render.parent / "constant"
+    synthesize(root, SynthConfig(frames=60, width=320, height=240, seed=1, vignette=0.3))
     return root
 
 
@@ -90,13 +100,62 @@ def test_a_fit_on_linearised_frames_composes_with_their_linearisation() -> None:
     assert estimate.slope == pytest.approx(applied / GAMMA, abs=0.005)
     assert estimate.gamma == pytest.approx(GAMMA, abs=0.01)
     assert estimate.linearized_with == applied
-    assert estimate.gamma_stderr == pytest.approx(
-        applied * estimate.slope_stderr / estimate.slope**2
-    )
     lut = estimate.inverse_response()  # of the raw frames, the composition
     assert lut[128] == pytest.approx(255 * (128 / 255) ** estimate.gamma, rel=1e-5)
     with pytest.raises(ValueError, match="linearized_with"):
         fit_gamma_response(log_e, np.ones(60), linearized_with=0.0)
+
+
+def test_the_gamma_standard_error_is_the_spread_of_the_estimates() -> None:
+    # Independent of the code's formula: over repeated noise draws (frames linearised with
+    # 1.6, as on the refit) the estimates' standard deviation is what gamma_stderr says.
+    rng = np.random.default_rng(0)
+    log_t = 0.1 * np.sin(np.linspace(0, 6, 60))
+    fits = [
+        fit_gamma_response(
+            log_t * 1.6 / GAMMA + rng.normal(0, 0.003, 60),
+            10.0 * np.exp(log_t),
+            linearized_with=1.6,
+        )
+        for _ in range(400)
+    ]
+    gammas = np.array([f.gamma for f in fits], dtype=np.float64)
+    stderrs = np.array([f.gamma_stderr for f in fits])
+    assert float(np.median(stderrs)) == pytest.approx(float(gammas.std(ddof=1)), rel=0.15)
+
+
+def test_a_zero_slope_has_no_gamma_stderr_and_a_strict_json_summary() -> None:
+    flat = fit_gamma_response(np.zeros(30), np.linspace(8, 12, 30))  # slope exactly 0
+    assert flat.slope == 0.0 and not flat.observable and "outside" in str(flat.reason)
+    assert math.isnan(flat.gamma_stderr)
+    summary = flat.to_dict()
+    assert summary["gamma_stderr"] is None
+    json.dumps(summary, allow_nan=False)  # strict JSON: no NaN
+    assert math.isnan(ResponseEstimate(None, slope=math.inf).gamma_stderr)
+
+
+def test_the_standard_error_bound_means_the_same_on_a_refit() -> None:
+    # Frames linearised with 1.6 have log exposures 1.6 times the recorded ones: the same
+    # data, so the same gamma, standard error and verdict, though the slope's standard error
+    # is 1.6 times larger (here beyond the bound, which is on 1/gamma).
+    rng = np.random.default_rng(3)
+    log_t = rng.normal(0, 0.02, 30)
+    log_e = log_t / GAMMA + rng.normal(0, 0.004, 30)
+    recorded = fit_gamma_response(log_e, 10.0 * np.exp(log_t))
+    assert MAX_SLOPE_STDERR / 1.6 < recorded.slope_stderr < MAX_SLOPE_STDERR  # measured 0.032
+    refit = fit_gamma_response(1.6 * log_e, 10.0 * np.exp(log_t), linearized_with=1.6)
+    assert refit.slope_stderr > MAX_SLOPE_STDERR
+    assert recorded.observable and refit.observable, refit.reason
+    assert refit.gamma == pytest.approx(recorded.gamma)
+    assert refit.gamma_stderr == pytest.approx(recorded.gamma_stderr)
+    # Noisier, both are refused alike, and the message gives 1/gamma's standard error.
+    noisy = log_e + rng.normal(0, 0.01, 30)
+    refused = [
+        fit_gamma_response(g * noisy, 10.0 * np.exp(log_t), linearized_with=g) for g in (1, 1.6)
+    ]
+    assert not any(f.observable for f in refused)
+    verdicts = [str(f.reason).split(" (from")[0] for f in refused]  # then each fit's own scale
+    assert verdicts[0] == verdicts[1] and "1/gamma = 0.476 +- 0.114" in verdicts[0], verdicts
 
 
 def test_unobservable_outcomes_say_why() -> None:
@@ -111,7 +170,8 @@ def test_unobservable_outcomes_say_why() -> None:
     rng = np.random.default_rng(1)  # a spread, but estimates that do not follow it
     t = 10 * np.exp(rng.normal(0, 0.02, 30))
     noisy = fit_gamma_response(rng.normal(0, 0.05, 30), t)
-    assert not noisy.observable and "standard error" in str(noisy.reason)
+    assert not noisy.observable and "too uncertain" in str(noisy.reason)
+    assert "standard error" in str(noisy.reason) and "vary too little" not in str(noisy.reason)
     with pytest.raises(ValueError, match="no response estimate"):
         none.inverse_response()
     assert none.to_dict()["gamma"] is None and none.to_dict()["slope"] is None
@@ -145,6 +205,7 @@ def test_the_online_estimate_finds_the_gamma_and_linearises_the_replay(
     assert s["tracked"] == 60 and s["segments"] == 1
     report = s["response"]
     assert report["source"] == "online" and "reason" not in report, report
+    assert report["refit_reason"] is None, report
     assert abs(report["gamma"] - GAMMA) < GAMMA_TOLERANCE, report
     # The first estimate was off by more than the restart tolerance: a third pass applied
     # the refined one.
@@ -210,15 +271,15 @@ def test_a_linear_camera_with_a_drifting_exposure_gives_gamma_one(tmp_path: Path
 
 @pytest.mark.parametrize("case", ["constant", "none"])
 def test_unobservable_exposures_change_nothing(
-    render: Path, gamma_camera: Path, tmp_path: Path, case: str
+    render: Path, constant_exposure: Path, tmp_path: Path, case: str
 ) -> None:
-    root = tmp_path / case
     if case == "none":  # the mild camera without exposures in times.txt
+        root = tmp_path / case
         config = DegradeConfig(320, 240, seed=1, camera="mild", report_exposure=False)
         degrade_sequence(render, root, config)
         want = "no exposures"
-    else:  # a linear camera with 30 % vignetting and a fixed exposure
-        synthesize(root, SynthConfig(frames=60, width=320, height=240, seed=1, vignette=0.3))
+    else:
+        root = constant_exposure
         want = "vary too little"
     with_response = run_odometry(root, photometric=False, online_vignette=True)
     report = with_response.summary["response"]
@@ -268,16 +329,74 @@ def test_srvo_vo_writes_the_response_and_the_linear_vignette(
     assert float(np.abs(read_vignette(png) - truth).max()) < 0.04
 
 
-def test_srvo_vo_refuses_to_write_an_unobservable_response(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+def test_srvo_vo_writes_the_applied_response_not_an_unapplied_refinement(
+    gamma_camera: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    root = tmp_path / "constant"
-    synthesize(root, SynthConfig(frames=30, width=160, height=120, seed=1))
+    # Never a third pass: the refined gamma is reported, the first one stays applied, and
+    # the pcalib.txt and vignette.png written describe the frames tracked, linearised with it.
+    monkeypatch.setattr("srvo.response.RESTART_TOLERANCE", math.inf)
+    out, pcalib, png = tmp_path / "traj.txt", tmp_path / "pcalib.txt", tmp_path / "v.png"
+    args = ["vo", str(gamma_camera), "--out", str(out), "--no-photometric", "--json"]
+    assert main([*args, "--response-out", str(pcalib), "--vignette-out", str(png)]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    report = summary["response"]
+    assert report["passes"] == 2 and report["applied_gamma"] == report["first_gamma"], report
+    assert abs(report["gamma"] - report["applied_gamma"]) > 0.05, report
+    np.testing.assert_allclose(
+        read_pcalib(pcalib),
+        255 * (np.arange(256) / 255) ** report["applied_gamma"],
+        rtol=1e-5,
+        atol=1e-4,
+    )
+    # The vignette written is the run's, raised to the applied gamma (its corner pixel is at
+    # r just under 1; raised to the refined gamma it would be 0.02 darker).
+    corner = summary["vignette"]["estimate"]["corner_factor"]
+    assert float(read_vignette(png)[0, 0]) == pytest.approx(corner, abs=0.005)
+
+
+def test_srvo_vo_refuses_to_write_an_unobservable_response(
+    constant_exposure: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out, pcalib = tmp_path / "traj.txt", tmp_path / "pcalib.txt"
-    code = main(["vo", str(root), "--out", str(out), "--response-out", str(pcalib)])
-    assert code == 1
-    assert "no response estimate to write" in capsys.readouterr().err
+    args = ["vo", str(constant_exposure), "--out", str(out), "--no-photometric"]
+    assert main([*args, "--response-out", str(pcalib)]) == 1
+    err = capsys.readouterr().err
+    assert "no response estimate to write: the exposures vary too little" in err, err
     assert not out.exists() and not pcalib.exists()
+
+
+def test_srvo_vo_refuses_to_write_a_response_it_did_not_apply(
+    gamma_camera: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # No replay: the estimate is only reported, the frames tracked were never linearised.
+    out, pcalib = tmp_path / "traj.txt", tmp_path / "pcalib.txt"
+    args = ["vo", str(gamma_camera), "--out", str(out), "--no-photometric"]
+    assert main([*args, "--vignette-replay-frames", "0", "--response-out", str(pcalib)]) == 1
+    err = capsys.readouterr().err
+    assert "no response estimate to write" in err and "too late" in err, err
+    assert not out.exists() and not pcalib.exists()
+
+
+def test_an_unobservable_refit_keeps_the_first_estimate_and_says_why() -> None:
+    online = OnlineVignette(64, 48, np.eye(3))
+    online.estimate = VignetteEstimate((-0.1, 0.0, 0.0), 0, 0, 0, 0.0)
+    online.converged_at = 19
+    first = ResponseEstimate(1.7, slope=1 / 1.7, slope_stderr=0.01, frames=30)
+    online.response = online.first_response = first
+    assert online.linearize() is not None and online.refining
+    report = response_summary(False, online, passes=2)
+    assert "did not converge" in report["refit_reason"], report  # the replay ended first
+    # The refit's frames: reported exposures that no longer vary.
+    online._exposure_fits = [(np.arange(30), np.zeros(30))]
+    online._exposures_ms = dict.fromkeys(range(30), 10.0)
+    assert online._refined(29) is False
+    report = response_summary(False, online, passes=2)
+    assert report["refined_at_frame"] == 29
+    assert report["gamma"] == report["first_gamma"] == report["applied_gamma"] == 1.7, report
+    assert "vary too little" in report["refit_reason"], report
 
 
 def test_the_pipeline_estimates_the_response_as_srvo_vo_does(
