@@ -9,7 +9,9 @@ the first ``γ̂`` applied, the refined one only reported, which is the code bef
 refinement) and as shipped; and once with the folder's true ``pcalib.txt`` / ``vignette.png``
 for reference. Per run: the first and the final ``γ̂`` (with standard errors), the passes,
 where the estimate and its refit converged, the vignette's corner factor, the ATE over all
-frames (every segment Sim(3)-aligned on its own) and the wall time.
+frames (every segment Sim(3)-aligned on its own) and the wall time. A child run that fails
+reads ``failed`` in its cells and is listed under the table; the outputs are written
+atomically.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from bench_data import report_header  # type: ignore[import-not-found]
+from srvo.outputs import atomic_write_json, atomic_write_text
 
 CHILD = r"""
 import json, math, sys
@@ -57,15 +60,30 @@ def run_one(folder: Path, mode: str) -> dict[str, Any]:
     return result
 
 
+def _failed(s: dict[str, Any]) -> bool:
+    return "error" in s
+
+
 def _mm(s: dict[str, Any], key: str = "ate_sim3_m") -> str:
+    if _failed(s):
+        return "failed"
     v = s.get(key)
     return f"{1000 * v:.1f}" if isinstance(v, float) else "—"
 
 
+def _wall(s: dict[str, Any]) -> str:
+    return "failed" if _failed(s) else f"{s.get('wall_seconds', 0):.1f}"
+
+
 def _gamma(s: dict[str, Any]) -> str:
+    if _failed(s):
+        return "failed"
     resp = s.get("response", {})
     gamma, est = resp.get("gamma"), resp.get("estimate") or {}
-    return f"{gamma:.3f} ± {est['gamma_stderr']:.3f}" if gamma else "—"
+    if gamma is None:
+        return "—"
+    se = est.get("gamma_stderr")  # None when it was not finite
+    return f"{gamma:.3f}" + ("" if se is None else f" ± {se:.3f}")
 
 
 def _first_gamma(s: dict[str, Any]) -> float | None:
@@ -92,7 +110,7 @@ def row(name: str, runs: dict[str, dict[str, Any]]) -> str:
         f"| {_mm(before)} | {_mm(first)} | {_mm(after)} | {_mm(calibrated)} "
         f"| {before.get('segments', '—')}/{first.get('segments', '—')}/"
         f"{after.get('segments', '—')} "
-        f"| {first.get('wall_seconds', 0):.1f} | {after.get('wall_seconds', 0):.1f} |"
+        f"| {_wall(first)} | {_wall(after)} |"
     )
 
 
@@ -118,7 +136,7 @@ def main() -> int:
         results[name] = {m: run_one(folder, m) for m in MODES}
         print(row(name, results[name]), flush=True)
     if args.json_out is not None:
-        args.json_out.write_text(json.dumps(results, indent=1, sort_keys=True))
+        atomic_write_json(args.json_out, results)
     threads = os.environ.get("RAYON_NUM_THREADS", "all cores")
     command = "python bench/bench_response.py " + " ".join(sys.argv[1:])
     lines = [
@@ -132,6 +150,14 @@ def main() -> int:
         "| ---: | ---: | ---: |",
     ]
     lines += [row(name, runs) for name, runs in results.items()]
+    failures = [
+        f"- {name} {m}: {' '.join(r[m]['error']) or 'no message'}"
+        for name, r in results.items()
+        for m in MODES
+        if _failed(r[m])
+    ]
+    if failures:
+        lines += ["", "Failed child runs (their cells read `failed`):", *failures]
     for preset in presets:
         for size in sizes:
             picked = [r for n, r in results.items() if n.endswith(f"{size}_{preset}")]
@@ -150,9 +176,9 @@ def main() -> int:
                     f"(s): first {statistics.mean(walls['first']):.2f}, final "
                     f"{statistics.mean(walls['after']):.2f}"
                 )
-        first = [_first_gamma(r["after"]) for n, r in results.items() if n.endswith(preset)]
-        final = [r["after"]["response"].get("gamma") for n, r in results.items()]
-        final = [g for n, g in zip(results, final, strict=True) if n.endswith(preset)]
+        mine = [r["after"] for n, r in results.items() if n.endswith(preset)]
+        first = [_first_gamma(a) for a in mine]
+        final = [a.get("response", {}).get("gamma") for a in mine]  # none when it failed
         if all(g is not None for g in first + final) and first:
             for label, gs in (("first", first), ("final", final)):
                 v = np.asarray(gs, dtype=np.float64)
@@ -161,7 +187,7 @@ def main() -> int:
                     f"{np.median(v):.3f}, mean {v.mean():.3f}, sd {v.std(ddof=1):.3f} (n={len(v)})"
                 )
     print("\n".join(lines))
-    args.out.write_text("\n".join(lines) + "\n")
+    atomic_write_text(args.out, "\n".join(lines) + "\n")
     return 0
 
 
