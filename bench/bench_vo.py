@@ -32,6 +32,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from bench_data import report_header  # type: ignore[import-not-found]
+from srvo.vo import parse_setting
 
 CHILD = r"""
 import json, resource, sys
@@ -44,6 +45,7 @@ run = run_odometry(
     preset=sys.argv[2],
     photometric=sys.argv[3] == "1",
     online_vignette=sys.argv[4] == "1",
+    settings=json.loads(sys.argv[5]),
 )
 s = dict(run.summary)
 t = run.trajectory
@@ -61,10 +63,14 @@ print(json.dumps(s))
 """
 
 
+# Engine settings over the preset for every run (``--set KEY=VALUE``, as ``srvo vo --set``).
+SETTINGS: dict[str, float | int | bool] = {}
+
+
 def run_one(
     folder: Path, preset: str, *, photometric: bool = True, online_vignette: bool = False
 ) -> dict[str, object]:
-    flags = ["1" if photometric else "0", "1" if online_vignette else "0"]
+    flags = ["1" if photometric else "0", "1" if online_vignette else "0", json.dumps(SETTINGS)]
     proc = subprocess.run(
         [sys.executable, "-c", CHILD, str(folder), preset, *flags],
         capture_output=True,
@@ -102,6 +108,15 @@ def main() -> int:
     )
     parser.add_argument("--frames", type=int, default=None, help="override sequence length")
     parser.add_argument("--preset", choices=("default", "fast"), default="default")
+    parser.add_argument(
+        "--set",
+        dest="settings",
+        type=parse_setting,
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one engine setting of the preset in every run (repeatable; srvo vo --set)",
+    )
     parser.add_argument("--out", type=Path, default=None, help="results file")
     hard = parser.add_argument_group("hard suite and pan test (to vo_hard.md)")
     hard.add_argument("--scene", action="append", default=None, help="only this scene")
@@ -136,6 +151,7 @@ def main() -> int:
         help="no runs: rewrite the results file from the JSON lines an earlier run printed",
     )
     args = parser.parse_args()
+    SETTINGS.update(dict(args.settings))
     if (args.suite and "hard" in args.suite) or args.pan:
         if args.suite and set(args.suite) - {"hard"}:
             parser.error("--suite hard / --pan cannot be mixed with ideal or paper")
@@ -159,6 +175,7 @@ def main() -> int:
         [f"--suite {s}" for s in suites]
         + ([f"--frames {args.frames}"] if args.frames else [])
         + [f"--preset {args.preset}"]
+        + [f"--set {k}={json.dumps(v)}" for k, v in SETTINGS.items()]
     )
     lines = report_header("Odometry benchmark (srvo vo)", cmd)
     lines += [

@@ -41,6 +41,8 @@ VARIANTS: list[tuple[str, dict[str, float | int]]] = [
     ("keyframes ×0.8", {"keyframe_weight": 0.8}),
     ("keyframes ×1.25", {"keyframe_weight": 1.25}),
     ("12 BA iterations", {"ba_iterations": 12}),
+    # DSO's immature-point deletion (OdometryConfig::prune_immature; bench/results/vo_immature.md).
+    ("prune immature", {"prune_immature": True}),
     # Not a small change: the robustness machinery of the engine switched off (no impulse
     # filter; the loss tests can never fire, so neither can recovery). On clean input it
     # should cost neither accuracy nor speed (the robustness issue's "ideal" target).
@@ -50,7 +52,9 @@ VARIANTS: list[tuple[str, dict[str, float | int]]] = [
     ),
 ]
 # The variants run when --variants is not given.
-DEFAULT_VARIANTS = [label for label, _ in VARIANTS if label != "robustness off"]
+DEFAULT_VARIANTS = [
+    label for label, _ in VARIANTS if label not in ("robustness off", "prune immature")
+]
 
 CHILD = r"""
 import json, sys
@@ -60,6 +64,36 @@ s = run.summary
 print(json.dumps({k: s.get(k) for k in ("tracked", "frames", "keyframes", "lost",
                                           "ate_percent_of_length", "ate_sim3_m", "fps")}))
 """
+
+
+# The scenes of the ideal suite, in its order.
+SCENES = ("room", "corridor", "open")
+
+
+def extra_seed_render(root: Path, scene: str, seed: int, size: str) -> Path:
+    """The ``ideal``-style render of ``scene`` with another seed (rendered when missing)."""
+    folder = root / "extra_seeds" / f"{scene}_s{seed}_{size}" / "render"
+    if not (folder / "groundtruth.txt").exists():
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "srvo",
+                "synth",
+                "--scene",
+                scene,
+                "--seed",
+                str(seed),
+                "--frames",
+                "300",
+                "--size",
+                size,
+                str(folder),
+            ],
+            check=True,
+            stdout=subprocess.DEVNULL,
+        )
+    return folder
 
 
 def run_one(folder: Path, preset: str, settings: dict[str, float | int]) -> dict[str, object]:
@@ -93,6 +127,13 @@ def main() -> int:
         "--out", type=Path, default=Path(__file__).parent / "results" / "vo_sensitivity.md"
     )
     parser.add_argument("--note", default=None, help="a line for the report (e.g. the commit)")
+    parser.add_argument(
+        "--extra-seeds",
+        default="",
+        help="comma-separated seeds beyond the suite's 1-3 (e.g. 4,5,6): every scene is "
+        "rendered with them at --size, 300 frames (srvo synth, ROOT/extra_seeds, built when "
+        "missing) and run too, so that a change is judged on more than the nine runs",
+    )
     args = parser.parse_args()
 
     suite = args.root / "ideal"
@@ -110,6 +151,13 @@ def main() -> int:
     folders = [f for f in inputs(suite) if f.parent.name.endswith(args.size)]
     if not folders:
         parser.error(f"no {args.size} input in {suite}")
+    try:
+        extra = [int(v) for v in args.extra_seeds.split(",") if v.strip()]
+    except ValueError:
+        parser.error(f"--extra-seeds: not a list of integers: {args.extra_seeds!r}")
+    folders += [
+        extra_seed_render(args.root, scene, seed, args.size) for scene in SCENES for seed in extra
+    ]
     jobs = [(f, label, settings) for f in folders for label, settings in variants]
     with ThreadPoolExecutor(max_workers=max(1, args.workers)) as pool:
         results = list(pool.map(lambda j: run_one(j[0], args.preset, j[2]), jobs))
@@ -125,7 +173,9 @@ def main() -> int:
         lines.append(f"- {args.note}")
     lines += [
         "",
-        f"Preset `{args.preset}`, the `ideal` suite's {args.size} inputs (300 frames). ATE: "
+        f"Preset `{args.preset}`, the `ideal` suite's {args.size} inputs (300 frames)"
+        + (f" and its scenes rendered with seeds {args.extra_seeds}" if extra else "")
+        + ". ATE: "
         "Sim(3), every frame, % of the ground truth's path length. Variants change one "
         "setting of the preset (`srvo vo --set`): "
         + "; ".join(

@@ -322,6 +322,17 @@ def test_srvo_vo_set_overrides_engine_settings(
     assert not (tmp_path / "u.txt").exists()
 
 
+def test_prune_immature_reaches_the_engine(room: Path) -> None:
+    # DSO's immature-point deletion (off by default) changes which points survive, and so the
+    # trajectory; a non-bool value is refused by name.
+    plain = run_odometry(room)
+    pruned = run_odometry(room, settings={"prune_immature": True})
+    assert pruned.summary["tracked"] == plain.summary["tracked"] == FRAMES
+    assert not np.array_equal(pruned.trajectory.positions, plain.trajectory.positions)
+    with pytest.raises(ValueError, match="prune_immature"):
+        run_odometry(room, settings={"prune_immature": 2})
+
+
 def test_parse_setting_types() -> None:
     assert parse_setting("huber=9") == ("huber", 9)
     assert parse_setting(" huber = 9.5 ") == ("huber", 9.5)

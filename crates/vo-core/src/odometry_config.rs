@@ -144,6 +144,17 @@ pub struct OdometryConfig {
     /// flat. Off, `points` returns the window's active points only. Trajectories do not depend
     /// on it.
     pub keep_map_points: bool,
+    /// Give up an older keyframe's immature points at each activation once their last trace
+    /// was an outlier or left the image, or their depth interval never closed (DSO's rule; see
+    /// [`crate::points::ImmaturePoint::is_hopeless`]). Off (the default), they stay until they
+    /// leave the image twice in a row, so a keyframe whose active points are all gone keeps
+    /// 5 %+ of its points as immature ones that cannot activate and stays in the window
+    /// 100–230 frames (DSO: 20–60). On, the ATE moves by the runs' own noise, both ways:
+    /// geometric mean ×1.08 on the `ideal` suite's 640×480 runs, ×0.77 on nine more seeds,
+    /// ×1.26 / ×1.06 on the `paper` suite's 320×240 / 192×144 inputs, and frames/s within
+    /// the machine's run-to-run spread (`bench/results/vo_immature.md`). Not the default
+    /// until it is measured to help.
+    pub prune_immature: bool,
 }
 
 impl Default for OdometryConfig {
@@ -201,6 +212,7 @@ impl OdometryConfig {
             impulse_threshold: 40.0,
             max_working_pixels: 0,
             keep_map_points: true,
+            prune_immature: false,
         }
     }
 

@@ -137,6 +137,25 @@ impl ImmaturePoint {
             && self.quality > min_quality
             && self.last_interval_px < max_interval_px
     }
+
+    /// Whether the point should be given up at an activation, when it was not activated.
+    ///
+    /// With `prune` (DSO's rule, [`crate::OdometryConfig::prune_immature`]), a point of an
+    /// older keyframe goes once its last trace was an outlier or left the image, or once its
+    /// interval was never bounded: such a point will not become activatable, and keeping it
+    /// keeps its host's "points remaining" fraction up, so the host is not marginalised when
+    /// its view is gone. Points of the newest keyframe (`hosted_by_newest`) have not been
+    /// traced yet and always stay. Without `prune`, a point goes only after leaving the image
+    /// on two traces in a row.
+    #[must_use]
+    pub fn is_hopeless(&self, prune: bool, hosted_by_newest: bool) -> bool {
+        if prune && !hosted_by_newest {
+            !self.idepth_max.is_finite()
+                || matches!(self.status, TraceStatus::Outlier | TraceStatus::OutOfBounds)
+        } else {
+            matches!(self.status, TraceStatus::OutOfBounds) && self.outliers_in_a_row >= 2
+        }
+    }
 }
 
 /// State of one residual of an active point.
@@ -190,5 +209,46 @@ impl ActivePoint {
             .iter()
             .filter(|r| r.state == ResidualState::Inlier)
             .count()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn point(status: TraceStatus, idepth_max: f64, outliers_in_a_row: u8) -> ImmaturePoint {
+        let patch = HostPatch {
+            u: 10.0,
+            v: 10.0,
+            colors: [0.0; PATTERN_SIZE],
+            weights: [1.0; PATTERN_SIZE],
+            gradient_hessian: [0.0; 3],
+        };
+        ImmaturePoint {
+            status,
+            idepth_max,
+            outliers_in_a_row,
+            ..ImmaturePoint::new(1, 1, patch, 1)
+        }
+    }
+
+    #[test]
+    fn pruning_gives_up_outliers_unbounded_and_departed_points_of_older_keyframes() {
+        let outlier = point(TraceStatus::Outlier, 2.0, 1);
+        let unbounded = point(TraceStatus::Good, f64::INFINITY, 0);
+        let departed = point(TraceStatus::OutOfBounds, 2.0, 1);
+        let good = point(TraceStatus::Good, 2.0, 0);
+        for p in [&outlier, &unbounded, &departed] {
+            assert!(p.is_hopeless(true, false), "{p:?}");
+            // The newest keyframe's points have not been traced: they stay either way.
+            assert!(!p.is_hopeless(true, true), "{p:?}");
+            // The old rule keeps them (only two departures in a row drop a point).
+            assert!(!p.is_hopeless(false, false), "{p:?}");
+        }
+        assert!(!good.is_hopeless(true, false));
+        assert!(!good.is_hopeless(false, false));
+        let departed_twice = point(TraceStatus::OutOfBounds, 2.0, 2);
+        assert!(departed_twice.is_hopeless(false, false));
+        assert!(departed_twice.is_hopeless(true, false));
     }
 }

@@ -115,9 +115,7 @@ impl System {
                 || !p.is_activatable(min_q, max_i)
                 || activated.len() + have >= wanted + wanted / 4
             {
-                let drop = matches!(p.status, crate::points::TraceStatus::OutOfBounds)
-                    && p.outliers_in_a_row >= 2;
-                if !drop {
+                if !p.is_hopeless(self.config.prune_immature, p.host == newest_id) {
                     keep.push(p);
                 }
                 continue;
