@@ -225,24 +225,11 @@ def run(
                         row.queue_depth,
                     )
 
-            rows, times = stream_frames(
-                source,
-                odometry,
-                queue_size=queue_size,
-                on_row=report,
-                online_vignette=online,
-                replay_before=vignette_replay_frames,
-            )
-            replayed, passes = 0, 1
-            while times.stopped_at is not None:  # a replay: see srvo.vo.run_odometry
-                replayed = replayed or times.stopped_at + 1
+            times = StreamTimes(0.0, 0.0, 0.0, 0.0)  # every pass's times add up
+            replayed, passes = 0, 0
+            while True:  # a pass stopped for a replay starts again: see srvo.vo.run_odometry
                 passes += 1
-                lut = online.linearize() if online is not None and estimate_response else None
-                if lut is not None:  # the data layer's pcalib path, after SR
-                    source.photometric = PhotometricCalibration(lut, source.photometric.vignette)
-                del odometry  # its map goes before the new one is built (peak memory)
-                odometry = Odometry(source.camera, config)
-                rows, again = stream_frames(
+                rows, pass_times = stream_frames(
                     source,
                     odometry,
                     queue_size=queue_size,
@@ -250,7 +237,15 @@ def run(
                     online_vignette=online,
                     replay_before=vignette_replay_frames,
                 )
-                times = times + again
+                times = times + pass_times
+                if pass_times.stopped_at is None:
+                    break
+                replayed = replayed or pass_times.stopped_at + 1
+                lut = online.linearize() if online is not None and estimate_response else None
+                if lut is not None:  # the data layer's pcalib path, after SR
+                    source.photometric = PhotometricCalibration(lut, source.photometric.vignette)
+                del odometry  # its map goes before the new one is built (peak memory)
+                odometry = Odometry(source.camera, config)
             final, backfilled = final_statuses(odometry, [r.status for r in rows])
             frame_segments = list(odometry.segments())
             rows = [
