@@ -27,6 +27,11 @@ high-gradient pixels of smooth true depth whose parallax is at least a pixel; th
 (estimated / true inverse depth) is reported for points nearer and farther than 20 m. Near
 1 for both: the frames and their depth maps agree, and a depth bias of the engine's far points
 comes from its poses.
+
+``--tracker-check`` runs the coarse tracker alone (``srvo._srvo.Tracker``) on pairs of frames
+``--gap`` apart, from the true pose, with the true inverse depths of up to 2000 high-gradient
+pixels of the reference frame, and fits the same per-axis slope to its rotation error: no slope
+there means the tracker's photometric optimum is unbiased given exact depths.
 """
 
 from __future__ import annotations
@@ -146,6 +151,44 @@ def photometric_depth_ratios(
     return ratios
 
 
+def tracker_rotation_errors(
+    folder: Path, gap: int, *, step: int = 6, samples: int = 2000, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
+    """The tracker alone, exact depths, started at the truth: (true rotation, error), mrad."""
+    from srvo import _srvo
+
+    seq = Sequence(folder)
+    if seq.groundtruth is None:
+        raise ValueError(f"{folder}: no ground truth")
+    cam = seq.calibration.camera
+    tracker = _srvo.Tracker(cam)
+    gt = world_from_cam(seq.groundtruth)
+    stamps = sorted(gt)
+    rng = np.random.default_rng(seed)
+    true_rel, errors = [], []
+    for ref in range(10, len(stamps) - gap - 10, step):
+        image = seq.frame(ref)
+        depth = np.load(folder / "depth" / f"{ref:05d}.npy").astype(np.float64)
+        grad2 = (sobel(image.astype(np.float64), 1) / 8) ** 2
+        grad2 += (sobel(image.astype(np.float64), 0) / 8) ** 2
+        vs, us = np.nonzero(grad2 > 64)
+        keep = (us > 4) & (us < image.shape[1] - 5) & (vs > 4) & (vs < image.shape[0] - 5)
+        keep &= np.isfinite(depth[vs, us]) & (depth[vs, us] > 0)
+        us, vs = us[keep], vs[keep]
+        if len(us) < 300:
+            continue
+        pick = rng.choice(len(us), min(samples, len(us)), replace=False)
+        points = np.stack([us[pick], vs[pick]], axis=1).astype(np.float64)
+        truth = np.linalg.inv(gt[stamps[ref + gap]]) @ gt[stamps[ref]]  # target from reference
+        result = tracker.track(
+            image, points, 1.0 / depth[vs[pick], us[pick]], seq.frame(ref + gap), initial=truth
+        )
+        est = np.asarray(result.target_from_reference)
+        true_rel.append(Rotation.from_matrix(truth[:3, :3]).as_rotvec())
+        errors.append(Rotation.from_matrix(truth[:3, :3].T @ est[:3, :3]).as_rotvec())
+    return 1e3 * np.array(true_rel), 1e3 * np.array(errors)
+
+
 def run_keyframes(folder: Path, settings: list[tuple[str, object]], tmp: Path) -> Path:
     """``srvo vo`` on ``folder``; the keyframe trajectory's path."""
     kf = tmp / f"{folder.parent.name}_kf.txt"
@@ -163,6 +206,7 @@ def main() -> int:
     parser.add_argument("--size", default="640x480", help="input size to run (default 640x480)")
     parser.add_argument("--set", dest="settings", type=parse_setting, action="append", default=[])
     parser.add_argument("--photometric-check", action="store_true")
+    parser.add_argument("--tracker-check", action="store_true")
     parser.add_argument("--gap", type=int, default=8, help="frames between host and targets")
     parser.add_argument(
         "--out", type=Path, default=Path(__file__).parent / "results" / "vo_rotation.md"
@@ -228,6 +272,25 @@ def main() -> int:
                 f"| {len(pooled['far'])} | {median(pooled['far'])} |"
             )
             print(folder.parent.name, {k: median(v) for k, v in pooled.items()}, flush=True)
+    if args.tracker_check:
+        lines += [
+            "",
+            f"The tracker alone with exact depths, started at the true pose, frame pairs "
+            f"{args.gap} apart (every 6th frame as reference): its rotation error per axis.",
+            "",
+            "| run | pairs | axis | true rms | slope | offset | corr | error rms |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for folder in folders:
+            true_rel, errors = tracker_rotation_errors(folder, args.gap)
+            for k, st in enumerate(axis_stats(true_rel, errors)):
+                true_rms = float(np.sqrt(np.mean(true_rel[:, k] ** 2)))
+                lines.append(
+                    f"| {folder.parent.name} | {len(true_rel)} | {'xyz'[k]} | {true_rms:.1f} "
+                    f"| {st['slope']:+.4f} | {st['offset']:+.3f} | {st['corr']:+.2f} "
+                    f"| {st['rms']:.3f} |"
+                )
+            print(folder.parent.name, "tracker", axis_stats(true_rel, errors)[1], flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(args.out, "\n".join(lines) + "\n")
     print(f"wrote {args.out}")
