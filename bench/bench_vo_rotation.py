@@ -97,6 +97,19 @@ def axis_stats(true_rel: np.ndarray, errors: np.ndarray) -> list[dict[str, float
     return out
 
 
+def axis_rows(run: str, count: int, true_rel: np.ndarray, errors: np.ndarray) -> list[str]:
+    """The table rows of one run, one per axis (printed as they are made)."""
+    rows = []
+    for k, st in enumerate(axis_stats(true_rel, errors)):
+        true_rms = float(np.sqrt(np.mean(true_rel[:, k] ** 2)))
+        rows.append(
+            f"| {run} | {count} | {'xyz'[k]} | {true_rms:.1f} | {st['slope']:+.4f} "
+            f"| {st['offset']:+.3f} | {st['corr']:+.2f} | {st['rms']:.3f} |"
+        )
+        print(rows[-1], flush=True)
+    return rows
+
+
 def photometric_depth_ratios(
     folder: Path, host: int, gap: int, *, samples: int = 3000, seed: int = 0
 ) -> dict[str, list[float]]:
@@ -240,14 +253,7 @@ def main() -> int:
             if gt is None:
                 raise SystemExit(f"{folder}: no ground truth")
             true_rel, errors = rotation_errors(gt, read_tum(kf))
-            for axis, st in zip("xyz", axis_stats(true_rel, errors), strict=True):
-                true_rms = float(np.sqrt(np.mean(true_rel[:, "xyz".index(axis)] ** 2)))
-                lines.append(
-                    f"| {folder.parent.name} | {len(true_rel) + 1} | {axis} | {true_rms:.1f} "
-                    f"| {st['slope']:+.4f} | {st['offset']:+.3f} | {st['corr']:+.2f} "
-                    f"| {st['rms']:.3f} |"
-                )
-                print(folder.parent.name, axis, st, flush=True)
+            lines += axis_rows(folder.parent.name, len(true_rel) + 1, true_rel, errors)
     if args.photometric_check:
         lines += [
             "",
@@ -283,14 +289,7 @@ def main() -> int:
         ]
         for folder in folders:
             true_rel, errors = tracker_rotation_errors(folder, args.gap)
-            for k, st in enumerate(axis_stats(true_rel, errors)):
-                true_rms = float(np.sqrt(np.mean(true_rel[:, k] ** 2)))
-                lines.append(
-                    f"| {folder.parent.name} | {len(true_rel)} | {'xyz'[k]} | {true_rms:.1f} "
-                    f"| {st['slope']:+.4f} | {st['offset']:+.3f} | {st['corr']:+.2f} "
-                    f"| {st['rms']:.3f} |"
-                )
-            print(folder.parent.name, "tracker", axis_stats(true_rel, errors)[1], flush=True)
+            lines += axis_rows(folder.parent.name, len(true_rel), true_rel, errors)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(args.out, "\n".join(lines) + "\n")
     print(f"wrote {args.out}")
