@@ -43,6 +43,8 @@ VARIANTS: list[tuple[str, dict[str, float | int]]] = [
     ("12 BA iterations", {"ba_iterations": 12}),
     # DSO's immature-point deletion (OdometryConfig::prune_immature; bench/results/vo_immature.md).
     ("prune immature", {"prune_immature": True}),
+    # Points may pass beyond infinity (OdometryConfig::min_idepth; vo_min_idepth.md).
+    ("min idepth -0.2", {"min_idepth": -0.2}),
     # Not a small change: the robustness machinery of the engine switched off (no impulse
     # filter; the loss tests can never fire, so neither can recovery). On clean input it
     # should cost neither accuracy nor speed (the robustness issue's "ideal" target).
@@ -53,7 +55,9 @@ VARIANTS: list[tuple[str, dict[str, float | int]]] = [
 ]
 # The variants run when --variants is not given.
 DEFAULT_VARIANTS = [
-    label for label, _ in VARIANTS if label not in ("robustness off", "prune immature")
+    label
+    for label, _ in VARIANTS
+    if label not in ("robustness off", "prune immature", "min idepth -0.2")
 ]
 
 CHILD = r"""

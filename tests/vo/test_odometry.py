@@ -333,6 +333,18 @@ def test_prune_immature_reaches_the_engine(room: Path) -> None:
         run_odometry(room, settings={"prune_immature": 2})
 
 
+def test_min_idepth_lets_points_pass_infinity_and_is_checked(room: Path) -> None:
+    # Points may sit beyond infinity in the window; none of them reaches the point cloud
+    # (no finite position), and a floor outside [-1, 0] is refused by name.
+    run = run_odometry(room, settings={"min_idepth": -0.2})
+    assert run.summary["tracked"] == FRAMES
+    assert np.isfinite(run.trajectory.positions).all()
+    assert np.isfinite(run.points).all() and len(run.points) > 0
+    for bad in (0.5, -2.0, float("nan")):
+        with pytest.raises(ValueError, match="min_idepth"):
+            run_odometry(room, settings={"min_idepth": bad})
+
+
 def test_parse_setting_types() -> None:
     assert parse_setting("huber=9") == ("huber", 9)
     assert parse_setting(" huber = 9.5 ") == ("huber", 9.5)

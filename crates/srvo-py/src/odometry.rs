@@ -98,6 +98,7 @@ fn config_from(config: Option<&Bound<'_, PyAny>>) -> PyResult<OdometryConfig> {
             "max_working_pixels" => max_working_pixels,
             "keep_map_points" => keep_map_points,
             "prune_immature" => prune_immature,
+            "min_idepth" => min_idepth,
             "init_snap_translation" => init_snap_translation,
             "init_snap_threshold" => init_snap_threshold,
             "init_snap_rmse_rise" => init_snap_rmse_rise,

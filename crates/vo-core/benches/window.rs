@@ -125,6 +125,7 @@ fn window(c: &mut Criterion) {
         project_gauge: true,
         force_accept: false,
         first_estimate_jacobians: false,
+        min_idepth: 1e-6,
     };
     c.bench_function("window_ba_iteration_7kf_2000_points", |b| {
         b.iter(|| {

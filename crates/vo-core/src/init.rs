@@ -348,6 +348,7 @@ impl Initializer {
                 project_gauge: false,
                 force_accept: false,
                 first_estimate_jacobians: false,
+                min_idepth: config.idepth_floor(),
             };
             let points = &mut self.levels[l];
             let report = optimize(

@@ -155,6 +155,17 @@ pub struct OdometryConfig {
     /// the machine's run-to-run spread (`bench/results/vo_immature.md`). Not the default
     /// until it is measured to help.
     pub prune_immature: bool,
+    /// Lowest inverse depth an active point may take, in units of the map's initial mean
+    /// inverse depth (the initialisation scales that to 1). 0 (the default) keeps points in
+    /// front of infinity, as DSO does: a step that pushes a point's inverse depth to or below
+    /// zero removes the point. Negative values let a distant point's estimate pass beyond
+    /// infinity by that much and stay, so that noise on points 50–60 m away (inverse depth
+    /// ≈ 0.1 here) does not remove the ones estimated too far while keeping those estimated
+    /// too near. Measured with −0.2 (`bench/results/vo_min_idepth.md`): on 18 clean 640×480
+    /// runs the median ATE went from 0.034 % to 0.028 % and the mean from 0.033 to 0.030 %,
+    /// no run worse by more than 1 %; on the `ideal` 704×528 and the `paper` 320×240 /
+    /// 192×144 inputs the geometric mean ratio was 1.01 / 0.99 / 1.01.
+    pub min_idepth: f64,
 }
 
 impl Default for OdometryConfig {
@@ -213,6 +224,7 @@ impl OdometryConfig {
             max_working_pixels: 0,
             keep_map_points: true,
             prune_immature: false,
+            min_idepth: 0.0,
         }
     }
 
@@ -249,6 +261,17 @@ impl OdometryConfig {
         }
     }
 
+    /// The floor the window applies to inverse depths: [`OdometryConfig::min_idepth`], or
+    /// 10⁻⁶ for 0 (strictly in front of infinity).
+    #[must_use]
+    pub fn idepth_floor(&self) -> f64 {
+        if self.min_idepth < 0.0 {
+            self.min_idepth
+        } else {
+            1e-6
+        }
+    }
+
     /// Checks every range.
     ///
     /// # Errors
@@ -270,6 +293,9 @@ impl OdometryConfig {
         }
         if self.ba_iterations == 0 {
             return bad("ba_iterations must be positive");
+        }
+        if !(self.min_idepth.is_finite() && (-1.0..=0.0).contains(&self.min_idepth)) {
+            return bad("min_idepth must be in [-1, 0]");
         }
         if ![
             f64::from(self.huber),

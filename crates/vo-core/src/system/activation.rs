@@ -175,7 +175,7 @@ impl System {
                 if !(hs > 1e-9) {
                     break;
                 }
-                d = (d - gs / hs).max(1e-6);
+                d = (d - gs / hs).max(self.config.idepth_floor());
             }
             if inliers == 0 || h_dd < self.config.min_idepth_hessian_activate || !d.is_finite() {
                 continue; // drop: not constrained or not seen

@@ -52,6 +52,7 @@ impl System {
             project_gauge: true,
             force_accept: false,
             first_estimate_jacobians: self.config.first_estimate_jacobians,
+            min_idepth: self.config.idepth_floor(),
         };
         {
             let frames = problem_frames(&self.window);
@@ -69,9 +70,15 @@ impl System {
             k.state = *s;
         }
         self.update_keyframe_poses();
-        // Outliers: points behind their host or without an inlier residual go.
+        // Outliers: points held at the inverse-depth floor (pushed behind their host, or past
+        // the allowed distance beyond infinity) or without an inlier residual go.
+        let keep_above = if self.config.min_idepth < 0.0 {
+            self.config.min_idepth
+        } else {
+            1e-5
+        };
         self.active
-            .retain(|p| p.idepth > 1e-5 && p.idepth.is_finite() && p.inliers() > 0);
+            .retain(|p| p.idepth > keep_above && p.idepth.is_finite() && p.inliers() > 0);
         for p in &mut self.active {
             p.residuals
                 .retain(|r| r.state != ResidualState::OutOfBounds);
@@ -244,6 +251,9 @@ impl System {
 
     /// World coordinates of an active point.
     pub(super) fn world_point(&self, p: &ActivePoint) -> Option<[f32; 3]> {
+        if !(p.idepth > 0.0) {
+            return None; // at or beyond infinity (`min_idepth` < 0): no finite position
+        }
         let host = self.window.iter().find(|k| k.id == p.host)?;
         let x = self.camera.unproject(
             Point2::new(f64::from(p.patch.u), f64::from(p.patch.v)),

@@ -51,6 +51,9 @@ pub struct BaParams {
     /// (the prior's linearisation points) instead of their current states (DSO's FEJ): the
     /// window and its marginalisation prior are then linearised at one point per keyframe.
     pub first_estimate_jacobians: bool,
+    /// Lowest inverse depth a step may give a point (see
+    /// [`crate::OdometryConfig::min_idepth`]); a point held there is removed by the caller.
+    pub min_idepth: f64,
 }
 
 /// The 7 gauge directions of the window (window order, `8N` each): a left perturbation
@@ -200,6 +203,7 @@ fn apply_step(
     points: &mut [ActivePoint],
     reduced: &Reduced,
     dx: &DVector<f64>,
+    min_idepth: f64,
 ) {
     for (i, s) in states.iter_mut().enumerate() {
         let o = i * FRAME_DOF;
@@ -211,8 +215,8 @@ fn apply_step(
     let steps = PairSteps::new(models, dx);
     for (p, point) in points.iter_mut().enumerate() {
         let step = idepth_step(reduced, &steps, p);
-        // Keep inverse depths positive: a point pushed behind its host is removed later.
-        point.idepth = (point.idepth + step).max(1e-6);
+        // Keep inverse depths above the floor: a point pushed below it is removed later.
+        point.idepth = (point.idepth + step).max(min_idepth);
     }
 }
 
@@ -265,7 +269,7 @@ pub fn optimize(
         let saved_states: Vec<FrameState> = states.to_vec();
         let saved_idepths: Vec<f64> = points.iter().map(|p| p.idepth).collect();
         let models = PairModels::new(frames, states, fej);
-        apply_step(&models, states, points, scratch, &dx);
+        apply_step(&models, states, points, scratch, &dx, params.min_idepth);
         trial.share_buffer_from(scratch);
         linearize_window(
             ids,
