@@ -164,7 +164,8 @@ pub struct OdometryConfig {
     /// too near. Measured with −0.2 (`bench/results/vo_min_idepth.md`): on 18 clean 640×480
     /// runs the median ATE went from 0.034 % to 0.028 % and the mean from 0.033 to 0.030 %,
     /// no run worse by more than 1 %; on the `ideal` 704×528 and the `paper` 320×240 /
-    /// 192×144 inputs the geometric mean ratio was 1.01 / 0.99 / 1.01.
+    /// 192×144 inputs the geometric mean ratio was 1.01 / 0.99 / 1.01, and on the `hard`
+    /// suite 0.96–1.03. Not the default until it is measured to help beyond clean frames.
     pub min_idepth: f64,
 }
 
