@@ -51,6 +51,7 @@ from scipy.spatial.transform import Rotation
 from bench_data import report_header  # type: ignore[import-not-found]
 from bench_vo import inputs  # type: ignore[import-not-found]
 from srvo.data import Sequence
+from srvo.eval.associate import associate
 from srvo.eval.trajectory import Trajectory, read_tum
 from srvo.outputs import atomic_write_text
 from srvo.vo import parse_setting
@@ -61,26 +62,22 @@ PATTERN = np.array([(0, -2), (-1, -1), (1, -1), (-2, 0), (0, 0), (2, 0), (-1, 1)
 FAR_M = 20.0
 
 
-def world_from_cam(traj: Trajectory) -> dict[float, np.ndarray]:
-    """4×4 poses by timestamp (rounded to the microsecond, for matching)."""
-    out = {}
-    rotations = Rotation.from_quat(traj.quaternions_xyzw).as_matrix()
-    for t, p, r in zip(traj.timestamps_secs, traj.positions, rotations, strict=True):
-        m = np.eye(4)
-        m[:3, :3], m[:3, 3] = r, p
-        out[round(float(t), 6)] = m
-    return out
+def world_from_cam(traj: Trajectory) -> np.ndarray:
+    """``(n, 4, 4)`` poses of a trajectory, in its order."""
+    poses = np.tile(np.eye(4), (len(traj), 1, 1))
+    poses[:, :3, :3] = traj.rotations()
+    poses[:, :3, 3] = traj.positions
+    return poses
 
 
 def rotation_errors(gt: Trajectory, keyframes: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     """Per consecutive keyframe pair: (true relative rotation, its error), rotation vectors in
     the first camera's frame, mrad."""
-    truth, est = world_from_cam(gt), world_from_cam(keyframes)
-    stamps = [t for t in sorted(est) if t in truth]
+    truth, est = (world_from_cam(t) for t in associate(gt, keyframes).apply(gt, keyframes))
     true_rel, errors = [], []
-    for a, b in itertools.pairwise(stamps):
-        rg = (np.linalg.inv(truth[a]) @ truth[b])[:3, :3]
-        re = (np.linalg.inv(est[a]) @ est[b])[:3, :3]
+    for (ga, gb), (ea, eb) in zip(itertools.pairwise(truth), itertools.pairwise(est), strict=True):
+        rg = (np.linalg.inv(ga) @ gb)[:3, :3]
+        re = (np.linalg.inv(ea) @ eb)[:3, :3]
         true_rel.append(Rotation.from_matrix(rg).as_rotvec())
         errors.append(Rotation.from_matrix(rg.T @ re).as_rotvec())
     return 1e3 * np.array(true_rel), 1e3 * np.array(errors)
@@ -119,8 +116,7 @@ def photometric_depth_ratios(
         raise ValueError(f"{folder}: no ground truth")
     cam = seq.calibration.camera  # the ideal suite's renders are undistorted pinhole frames
     fx, fy, cx, cy = cam.fx, cam.fy, cam.cx, cam.cy
-    gt = world_from_cam(seq.groundtruth)
-    stamps = sorted(gt)
+    gt = world_from_cam(seq.groundtruth)  # one pose per frame
     image = seq.frame(host).astype(np.float64)
     depth = np.load(folder / "depth" / f"{host:05d}.npy").astype(np.float64)
     grad2 = (sobel(image, 1) / 8) ** 2 + (sobel(image, 0) / 8) ** 2
@@ -131,10 +127,10 @@ def photometric_depth_ratios(
     ratios: dict[str, list[float]] = {"near": [], "far": []}
     factors = np.linspace(0.5, 1.5, 201)
     for target in (host - gap, host + gap):
-        if not 0 <= target < len(stamps):
+        if not 0 <= target < len(gt):
             continue
         other = seq.frame(target).astype(np.float64)
-        rel = np.linalg.inv(gt[stamps[target]]) @ gt[stamps[host]]
+        rel = np.linalg.inv(gt[target]) @ gt[host]
         rot, trans = rel[:3, :3], rel[:3, 3]
         for k in pick:
             u, v = int(us[k]), int(vs[k])
@@ -175,11 +171,10 @@ def tracker_rotation_errors(
         raise ValueError(f"{folder}: no ground truth")
     cam = seq.calibration.camera
     tracker = _srvo.Tracker(cam)
-    gt = world_from_cam(seq.groundtruth)
-    stamps = sorted(gt)
+    gt = world_from_cam(seq.groundtruth)  # one pose per frame
     rng = np.random.default_rng(seed)
     true_rel, errors = [], []
-    for ref in range(10, len(stamps) - gap - 10, step):
+    for ref in range(10, len(gt) - gap - 10, step):
         image = seq.frame(ref)
         depth = np.load(folder / "depth" / f"{ref:05d}.npy").astype(np.float64)
         grad2 = (sobel(image.astype(np.float64), 1) / 8) ** 2
@@ -192,7 +187,7 @@ def tracker_rotation_errors(
             continue
         pick = rng.choice(len(us), min(samples, len(us)), replace=False)
         points = np.stack([us[pick], vs[pick]], axis=1).astype(np.float64)
-        truth = np.linalg.inv(gt[stamps[ref + gap]]) @ gt[stamps[ref]]  # target from reference
+        truth = np.linalg.inv(gt[ref + gap]) @ gt[ref]  # target from reference
         result = tracker.track(
             image, points, 1.0 / depth[vs[pick], us[pick]], seq.frame(ref + gap), initial=truth
         )

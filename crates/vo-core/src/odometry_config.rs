@@ -273,6 +273,17 @@ impl OdometryConfig {
         }
     }
 
+    /// Active points whose inverse depth is not above this after a window optimisation are
+    /// removed: [`OdometryConfig::min_idepth`] (a point held at the floor goes), or 10⁻⁵ for 0.
+    #[must_use]
+    pub fn idepth_keep_above(&self) -> f64 {
+        if self.min_idepth < 0.0 {
+            self.min_idepth
+        } else {
+            1e-5
+        }
+    }
+
     /// Checks every range.
     ///
     /// # Errors

@@ -72,11 +72,7 @@ impl System {
         self.update_keyframe_poses();
         // Outliers: points held at the inverse-depth floor (pushed behind their host, or past
         // the allowed distance beyond infinity) or without an inlier residual go.
-        let keep_above = if self.config.min_idepth < 0.0 {
-            self.config.min_idepth
-        } else {
-            1e-5
-        };
+        let keep_above = self.config.idepth_keep_above();
         self.active
             .retain(|p| p.idepth > keep_above && p.idepth.is_finite() && p.inliers() > 0);
         for p in &mut self.active {
