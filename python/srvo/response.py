@@ -64,6 +64,8 @@ __all__ = [
     "RESTART_TOLERANCE",
     "ResponseEstimate",
     "fit_gamma_response",
+    "group_means",
+    "huber_weights",
     "write_response_estimate",
 ]
 
@@ -181,10 +183,31 @@ class ResponseEstimate:
         }
 
 
+def group_means(
+    x: NDArray[np.float64], w: NDArray[np.float64], groups: NDArray[np.intp], n: int
+) -> NDArray[np.float64]:
+    """The ``w``-weighted mean of ``x`` over each of the ``n`` groups (0 for an empty one)."""
+    means: NDArray[np.float64] = np.bincount(groups, w * x, n) / np.maximum(
+        np.bincount(groups, w, n), 1e-12
+    )
+    return means
+
+
+def huber_weights(
+    residual: NDArray[np.float64], *, min_threshold: float, min_residual: float
+) -> tuple[NDArray[np.float64], float]:
+    """Huber weights of ``residual`` with the threshold :data:`HUBER_K` robust standard
+    deviations (the median absolute residual's), and that robust scale."""
+    scale = MAD_TO_SIGMA * float(np.median(np.abs(residual)))
+    threshold = max(HUBER_K * scale, min_threshold)
+    weights: NDArray[np.float64] = np.minimum(
+        1.0, threshold / np.maximum(np.abs(residual), min_residual)
+    )
+    return weights, scale
+
+
 def _group_centred(x: NDArray[np.float64], w: NDArray[np.float64], g: NDArray[np.intp]) -> Any:
-    n = int(g.max()) + 1
-    mean = np.bincount(g, w * x, n) / np.maximum(np.bincount(g, w, n), 1e-12)
-    return x - mean[g]
+    return x - group_means(x, w, g, int(g.max()) + 1)[g]
 
 
 def fit_gamma_response(
@@ -272,9 +295,7 @@ def fit_gamma_response(
         sxx = float(np.sum(weights * xc**2))
         slope = float(np.sum(weights * xc * yc)) / sxx
         residual = yc - slope * xc
-        scale = MAD_TO_SIGMA * float(np.median(np.abs(residual)))
-        threshold = max(HUBER_K * scale, 1e-12)
-        weights = np.minimum(1.0, threshold / np.maximum(np.abs(residual), 1e-15))
+        weights, scale = huber_weights(residual, min_threshold=1e-12, min_residual=1e-15)
         # The robust scale, not the weighted residuals: down-weighted frames would inflate it.
         stderr = scale / math.sqrt(sxx)
     common = {

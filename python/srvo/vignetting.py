@@ -57,11 +57,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from srvo.response import (
-    HUBER_K,
-    MAD_TO_SIGMA,
     RESTART_TOLERANCE,
     ResponseEstimate,
     fit_gamma_response,
+    group_means,
+    huber_weights,
 )
 
 __all__ = [
@@ -296,8 +296,7 @@ def fit_vignette(
     log_e: NDArray[np.float64] = np.zeros(n_frames)
 
     def point_mean(x: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray[np.float64]:
-        totals = np.bincount(point, w * x, n_points)
-        return (totals / np.maximum(np.bincount(point, w, n_points), 1e-12))[point]
+        return group_means(x, w, point, n_points)[point]
 
     scale = math.nan
     for _ in range(iterations):
@@ -314,15 +313,11 @@ def fit_vignette(
             )
             z = log_i - basis @ a
             log_l = point_mean(z - log_e[frame], weights)
-            log_e = np.bincount(frame, weights * (z - log_l), n_frames) / np.maximum(
-                np.bincount(frame, weights, n_frames), 1e-12
-            )
+            log_e = group_means(z - log_l, weights, frame, n_frames)
             log_e -= log_e.mean()
         z = log_i - basis @ a - log_e[frame]
         residual = z - point_mean(z, weights)
-        scale = MAD_TO_SIGMA * float(np.median(np.abs(residual)))
-        threshold = max(HUBER_K * scale, 1e-9)
-        weights = np.minimum(1.0, threshold / np.maximum(np.abs(residual), 1e-12))
+        weights, scale = huber_weights(residual, min_threshold=1e-9, min_residual=1e-12)
     return VignetteEstimate(
         (float(a[0]), float(a[1]), float(a[2])),
         observations=n,

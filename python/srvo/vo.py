@@ -219,10 +219,7 @@ def run_odometry(
         linearized: PhotometricCalibration | None = None
 
         def read(index: int, linear: PhotometricCalibration | None) -> NDArray[np.float32]:
-            if linear is None:
-                return seq.rectified(index, photometric=photometric)
-            rectified: NDArray[np.float32] = seq.rectifier.rectify(linear.correct(seq.frame(index)))
-            return rectified
+            return seq.rectified(index, photometric=photometric, calibration=linear)
 
         online = None
         if online_vignette and not calibrated_vignette:

@@ -195,11 +195,21 @@ class Sequence:
             )
         return image
 
-    def rectified(self, index: int, *, photometric: bool = True) -> NDArray[np.float32]:
+    def rectified(
+        self,
+        index: int,
+        *,
+        photometric: bool = True,
+        calibration: PhotometricCalibration | None = None,
+    ) -> NDArray[np.float32]:
         """Frame ``index`` rectified to the pinhole output (float32, 0 outside the raw image),
-        photometrically corrected first unless ``photometric=False``."""
+        photometrically corrected first unless ``photometric=False``; with ``calibration``,
+        corrected by it instead of the folder's (e.g. an estimated response)."""
         raw = self.frame(index)
-        image = self.photometric.correct(raw) if photometric else raw.astype(np.float32)
+        if calibration is not None:
+            image = calibration.correct(raw)
+        else:
+            image = self.photometric.correct(raw) if photometric else raw.astype(np.float32)
         result: NDArray[np.float32] = self.rectifier.rectify(image)
         return result
 
