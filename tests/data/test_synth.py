@@ -213,3 +213,65 @@ def test_pan_path_turns_at_its_peak_rate_after_the_start(tmp_path: Path) -> None
     assert '"camera_path"' in (tmp_path / "pan" / "synth.json").read_text()
     with pytest.raises(ValueError, match="period_secs"):
         PanPath(base, 1.0, period_secs=0.0)
+
+
+def test_distant_texture_moves_with_the_geometry() -> None:
+    """Far, minified texture must move as its depth and the poses say, to a hundredth of a
+    pixel. A photo of odd size (the 191-row `page`) once had mip levels whose wrap period
+    differed from level 0's, so on the open scene's 60 m backdrop (many repetitions in) the
+    coarse levels showed other content and trilinear blending shifted it between frames:
+    0.048 px along the epipolar lines of this pair (the 4 frames 207 -> 211 of open s1), which
+    biased far points' depths by 5-10 % with the true poses (vo_rotation.md)."""
+    spec = build_scene("open", 1)
+    path = path_for_scene(spec, 1)
+    camera = Camera(640, 480, 384.0, 384.0, 319.5, 239.5)
+    renderer, scene = Renderer(camera), spec.compile()
+    pose_a, pose_b = path.world_from_camera(6.9), path.world_from_camera(6.9 + 4 / 30)
+    image_a, depth_a = renderer.render(scene, pose_a)
+    image_b, depth_b = renderer.render(scene, pose_b)
+    h, w = depth_b.shape
+    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    z = depth_b.astype(np.float64)
+    a_from_b = np.linalg.inv(pose_a) @ pose_b
+
+    def project(depth: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        p = np.stack(
+            [(u - camera.cx) / camera.fx * depth, (v - camera.cy) / camera.fy * depth, depth], -1
+        )
+        q = p @ a_from_b[:3, :3].T + a_from_b[:3, 3]
+        return (
+            camera.fx * q[..., 0] / q[..., 2] + camera.cx,
+            camera.fy * q[..., 1] / q[..., 2] + camera.cy,
+            q[..., 2],
+        )
+
+    ua, va, za = project(z)
+    un, vn, _ = project(0.5 * z)  # the epipolar direction, toward nearer
+    du, dv = un - ua, vn - va
+    norm = np.hypot(du, dv)
+    image = image_a.astype(np.float32)
+    gx = cv2.Sobel(image, cv2.CV_32F, 1, 0, ksize=3) / 8
+    gy = cv2.Sobel(image, cv2.CV_32F, 0, 1, ksize=3) / 8
+    mx, my = ua.astype(np.float32), va.astype(np.float32)
+
+    def at(a: np.ndarray, mode: int = cv2.INTER_CUBIC) -> np.ndarray:
+        return cv2.remap(a.astype(np.float32), mx, my, mode, borderValue=np.nan)
+
+    sampled = at(image)
+    along = (at(gx) * du + at(gy) * dv) / np.maximum(norm, 1e-12)
+    inv = 1.0 / z
+    crease = np.abs(cv2.Laplacian(inv, cv2.CV_64F)) > 1e-3 * inv
+    smooth = cv2.erode((~crease).astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    visible = np.abs(at(depth_a, cv2.INTER_NEAREST) - za) < 0.01 * za
+    inside = (ua > 3) & (ua < w - 4) & (va > 3) & (va < h - 4)
+    usable = smooth & visible & inside & np.isfinite(sampled) & np.isfinite(along)
+
+    def shift(mask: np.ndarray) -> float:
+        """Least-squares common shift along the epipolar lines (one Gauss-Newton step)."""
+        r, g = (image_b - sampled)[mask], along[mask]
+        return float(np.sum(r * g) / np.sum(g * g))
+
+    far = usable & (z > 20.0)
+    assert far.sum() > 20000  # the backdrop fills a good part of this view
+    assert abs(shift(far)) < 0.015
+    assert abs(shift(usable & (z < 10.0))) < 0.015

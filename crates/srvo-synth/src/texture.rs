@@ -83,10 +83,15 @@ impl Texture {
     #[inline]
     fn bilinear(&self, level: usize, u: f32, v: f32) -> f32 {
         let lvl = &self.levels[level];
-        #[allow(clippy::cast_precision_loss, clippy::cast_possible_wrap)]
-        let scale = (1_i32 << level) as f32;
-        let x = u / scale - 0.5;
-        let y = v / scale - 0.5;
+        let base = &self.levels[0];
+        // Level-0 texels per texel of this level (2^level for power-of-two sizes).
+        #[allow(clippy::cast_precision_loss)]
+        let (sx, sy) = (
+            base.width as f32 / lvl.width as f32,
+            base.height as f32 / lvl.height as f32,
+        );
+        let x = u / sx - 0.5;
+        let y = v / sy - 0.5;
         let (xf, yf) = (x.floor(), y.floor());
         let (fx, fy) = (x - xf, y - yf);
         #[allow(clippy::cast_possible_truncation, clippy::cast_possible_wrap)]
@@ -106,30 +111,66 @@ impl Texture {
     }
 }
 
+/// The next mip level: `⌈w/2⌉ × ⌈h/2⌉` texels, each the area average of the span of `src` it
+/// covers (`w / ⌈w/2⌉` texels per axis, fractional at odd sizes, wrapping like the
+/// addressing). Every level so spans exactly the texture's period: a plain 2×2 average of an
+/// odd-sized level would drop a texel, so that level's wrap period would differ from level 0's
+/// and, one repetition of the texture after another, its content would drift away from the
+/// finer levels' (by `k` texels after `k` repetitions); trilinear blending of two such levels
+/// then moves the texture's content when the footprint changes between frames.
 fn downsample(src: &Level) -> Level {
-    let width = (src.width / 2).max(1);
-    let height = (src.height / 2).max(1);
-    let mut data = vec![0.0; width * height];
-    for y in 0..height {
-        for x in 0..width {
-            let mut sum = 0.0;
-            let mut count = 0.0;
-            for dy in 0..2 {
-                for dx in 0..2 {
-                    let sx = (2 * x + dx).min(src.width - 1);
-                    let sy = (2 * y + dy).min(src.height - 1);
-                    sum += src.data[sy * src.width + sx];
-                    count += 1.0;
-                }
-            }
-            data[y * width + x] = sum / count;
-        }
-    }
+    let width = src.width.div_ceil(2).max(1);
+    let height = src.height.div_ceil(2).max(1);
+    let rows = reduce_axis(&src.data, src.width, src.height, width, true);
+    let data = reduce_axis(&rows, width, src.height, height, false);
     Level {
         width,
         height,
         data,
     }
+}
+
+/// Area-average resampling of one axis of a row-major `w × h` buffer to `n` texels along it
+/// (`horizontal`: along rows, to `n × h`; else along columns, to `w × n`), wrapping.
+#[allow(
+    clippy::cast_precision_loss,
+    clippy::cast_possible_truncation,
+    clippy::cast_sign_loss
+)]
+fn reduce_axis(data: &[f32], w: usize, h: usize, n: usize, horizontal: bool) -> Vec<f32> {
+    let len = if horizontal { w } else { h };
+    let span = len as f64 / n as f64;
+    // Per output texel: (source index, weight) pairs, weights summing to 1.
+    let taps: Vec<Vec<(usize, f32)>> = (0..n)
+        .map(|j| {
+            let (a, b) = (j as f64 * span, (j + 1) as f64 * span);
+            let mut out = Vec::new();
+            let mut k = a.floor();
+            while k < b {
+                let overlap = (k + 1.0).min(b) - k.max(a);
+                if overlap > 1e-12 {
+                    out.push(((k as usize) % len, (overlap / span) as f32));
+                }
+                k += 1.0;
+            }
+            out
+        })
+        .collect();
+    let (ow, oh) = if horizontal { (n, h) } else { (w, n) };
+    let mut out = vec![0.0; ow * oh];
+    for y in 0..oh {
+        for x in 0..ow {
+            let j = if horizontal { x } else { y };
+            out[y * ow + x] = taps[j]
+                .iter()
+                .map(|&(k, wt)| {
+                    let (sx, sy) = if horizontal { (k, y) } else { (x, k) };
+                    wt * data[sy * w + sx]
+                })
+                .sum();
+        }
+    }
+    out
 }
 
 #[cfg(test)]
@@ -152,6 +193,33 @@ mod tests {
         assert!((t.sample(1.5 + 4.0, 2.5 - 8.0, 1.0) - 9.0).abs() < 1e-6);
         // Far away the texture averages out.
         assert!((t.sample(1.0, 1.0, 64.0) - 7.5).abs() < 1e-5);
+    }
+
+    /// Odd sizes (a 191-row photo): every level must repeat with level 0's period, or the
+    /// coarse levels' content drifts by a texel per repetition and a trilinear sample moves
+    /// when the footprint changes (a plain 2×2 average gave a 95-row level 1, period 190).
+    #[test]
+    fn coarse_levels_keep_the_period_of_odd_sizes() {
+        let (w, h) = (7, 191);
+        let data: Vec<f32> = (0..w * h)
+            .map(|i| ((i % w) as f32 * 0.9).sin() + ((i / w) as f32 * 0.37).cos())
+            .collect();
+        let t = Texture::new(w, h, data).unwrap();
+        for footprint in [1.0, 2.0, 3.0, 6.0, 12.0] {
+            for (u, v) in [(2.3, 17.8), (5.1, 120.4)] {
+                let here = t.sample(u, v, footprint);
+                for k in [1.0, 5.0, 12.0] {
+                    let there = t.sample(u + k * w as f32, v + k * h as f32, footprint);
+                    assert!(
+                        (here - there).abs() < 1e-3,
+                        "footprint {footprint}, {k} periods on: {here} vs {there}"
+                    );
+                }
+            }
+        }
+        // The coarsest level is still the mean.
+        let mean = t.levels[0].data.iter().sum::<f32>() / (w * h) as f32;
+        assert!((t.sample(0.0, 0.0, 1e6) - mean).abs() < 1e-4);
     }
 
     #[test]
