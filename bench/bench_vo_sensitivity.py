@@ -38,6 +38,7 @@ VARIANTS: list[tuple[str, dict[str, float | int]]] = [
     ("huber 7", {"huber": 7.0}),
     ("huber 12", {"huber": 12.0}),
     ("huber 15", {"huber": 15.0}),
+    ("keyframes ×0.7", {"keyframe_weight": 0.7}),
     ("keyframes ×0.8", {"keyframe_weight": 0.8}),
     ("keyframes ×1.25", {"keyframe_weight": 1.25}),
     ("12 BA iterations", {"ba_iterations": 12}),
@@ -48,6 +49,8 @@ VARIANTS: list[tuple[str, dict[str, float | int]]] = [
     # Not a small change: the robustness machinery of the engine switched off (no impulse
     # filter; the loss tests can never fire, so neither can recovery). On clean input it
     # should cost neither accuracy nor speed (the robustness issue's "ideal" target).
+    # The impulse filter alone off (a pixel above or below all eight neighbours is replaced).
+    ("no impulse filter", {"impulse_threshold": 0.0}),
     (
         "robustness off",
         {"impulse_threshold": 0.0, "lost_rmse_factor": 1e9, "min_inlier_fraction": 0.0},
@@ -57,7 +60,14 @@ VARIANTS: list[tuple[str, dict[str, float | int]]] = [
 DEFAULT_VARIANTS = [
     label
     for label, _ in VARIANTS
-    if label not in ("robustness off", "prune immature", "min idepth -0.2")
+    if label
+    not in (
+        "robustness off",
+        "no impulse filter",
+        "prune immature",
+        "min idepth -0.2",
+        "keyframes ×0.7",
+    )
 ]
 
 CHILD = r"""

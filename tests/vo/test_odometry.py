@@ -425,3 +425,23 @@ def test_salt_and_pepper_impulses_are_filtered_before_tracking(room: Path) -> No
     assert summary["ate_percent_of_length"] < 0.3, summary
     with pytest.raises(ValueError, match="impulse_threshold"):
         Odometry(_camera(seq), {"impulse_threshold": -1.0})
+    with pytest.raises(ValueError, match="impulse_min_fraction"):
+        Odometry(_camera(seq), {"impulse_min_fraction": 1.5})
+
+
+def test_impulse_filter_leaves_a_clean_frame_alone(room: Path) -> None:
+    # A clean render flags a handful of genuine local extrema (at most 0.018 % of the pixels on
+    # the ideal suite); below impulse_min_fraction (5e-4) the frame is not touched, so on clean
+    # input the filter is inert: the same trajectory as with the filter off.
+    seq = Sequence(room)
+
+    def run(config: dict[str, float]) -> np.ndarray:
+        odo = Odometry(_camera(seq), config)
+        for i in range(FRAMES):
+            odo.track(seq.rectified(i), float(seq.timestamps_secs[i]), float(seq.exposures_ms[i]))
+        return odo.trajectory()[2]
+
+    off = run({"impulse_threshold": 0.0})
+    np.testing.assert_array_equal(run({}), off)
+    # The fixture has such extrema: filtering every flagged pixel changes the run.
+    assert not np.array_equal(run({"impulse_min_fraction": 0.0}), off)

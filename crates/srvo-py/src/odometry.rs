@@ -95,6 +95,7 @@ fn config_from(config: Option<&Bound<'_, PyAny>>) -> PyResult<OdometryConfig> {
             "recovery_frames" => recovery_frames,
             "recovery_keyframes" => recovery_keyframes,
             "impulse_threshold" => impulse_threshold,
+            "impulse_min_fraction" => impulse_min_fraction,
             "max_working_pixels" => max_working_pixels,
             "keep_map_points" => keep_map_points,
             "prune_immature" => prune_immature,

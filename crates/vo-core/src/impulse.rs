@@ -40,11 +40,17 @@ pub fn suppress_impulses(
 /// frame is `src` itself when no pixel is flagged (a clean camera's usual frame, so the
 /// odometry's ingestion skips a frame-sized copy), else the copy in `scratch`. Returns it
 /// with the number of pixels replaced; the same pixels as [`suppress_impulses`] either way.
+///
+/// A frame with fewer than `min_count` flagged pixels is returned as it is (0 replaced): a
+/// clean frame's few genuine local extrema (a star in a photo, a specular dot) are not
+/// impulses, and replacing them would only perturb the run (see
+/// [`crate::OdometryConfig::impulse_min_fraction`]). `min_count` 0 or 1 filters any flag.
 pub fn suppress_impulses_or_borrow<'a>(
     src: &'a [f32],
     width: usize,
     height: usize,
     threshold: f32,
+    min_count: usize,
     scratch: &'a mut Vec<f32>,
 ) -> (&'a [f32], usize) {
     if !applies(src, width, height, threshold) {
@@ -56,6 +62,9 @@ pub fn suppress_impulses_or_borrow<'a>(
     scratch.clear();
     scratch.extend_from_slice(src);
     let replaced = replace_from(src, width, height, threshold, y, scratch);
+    if replaced < min_count {
+        return (src, 0);
+    }
     (scratch.as_slice(), replaced)
 }
 
@@ -308,7 +317,7 @@ mod tests {
         let (w, h) = (150, 41);
         let clean = ramp(w, h);
         let mut scratch = Vec::new();
-        let (out, n) = suppress_impulses_or_borrow(&clean, w, h, 40.0, &mut scratch);
+        let (out, n) = suppress_impulses_or_borrow(&clean, w, h, 40.0, 0, &mut scratch);
         assert_eq!((out.as_ptr(), n), (clean.as_ptr(), 0));
         // Impulses in several rows and column chunks, the first one late in the frame.
         let mut img = clean.clone();
@@ -323,10 +332,13 @@ mod tests {
         let mut copy = Vec::new();
         let want_n = suppress_impulses(&img, w, h, 40.0, &mut copy);
         assert_eq!((copy.clone(), want_n), reference(&img, w, h, 40.0));
-        let (out, n) = suppress_impulses_or_borrow(&img, w, h, 40.0, &mut scratch);
+        let (out, n) = suppress_impulses_or_borrow(&img, w, h, 40.0, 4, &mut scratch);
         assert_eq!((out, n), (copy.as_slice(), want_n));
         assert_eq!(n, 4);
-        let (out, n) = suppress_impulses_or_borrow(&img, w, h, 0.0, &mut scratch);
+        let (out, n) = suppress_impulses_or_borrow(&img, w, h, 0.0, 0, &mut scratch);
+        assert_eq!((out.as_ptr(), n), (img.as_ptr(), 0));
+        // Fewer flags than the minimum: the frame itself, untouched.
+        let (out, n) = suppress_impulses_or_borrow(&img, w, h, 40.0, 5, &mut scratch);
         assert_eq!((out.as_ptr(), n), (img.as_ptr(), 0));
     }
 }

@@ -131,6 +131,15 @@ pub struct OdometryConfig {
     /// an impulse and replaced by its 3×3 median before anything else sees the frame (40, in
     /// 0–255 units; 0 turns the filter off; see [`crate::impulse`]).
     pub impulse_threshold: f32,
+    /// Ingestion: the impulse filter replaces pixels only in a frame where at least this
+    /// fraction of the pixels is flagged (5e-4); a frame with fewer is left as it is. Clean
+    /// renders flag at most 0.018 % of their pixels (54 in a frame of the `ideal` room s3;
+    /// genuine local extrema: stars, specular dots), the `paper` and `hard` suites'
+    /// salt-and-pepper inputs 0.3–0.4 %. Replacing a clean frame's few extrema changed nothing
+    /// systematic but perturbed the runs (18 clean 640×480 runs: per-run ATE ratios 0.64–2.2,
+    /// geometric mean 1.05; `bench/results/vo_robustness_cost.md`). 0 filters every flagged
+    /// pixel.
+    pub impulse_min_fraction: f64,
     /// Ingestion: frames with more pixels than this are reduced by pixel area to the working
     /// size [`crate::resample::working_size`] (aspect kept, sides multiples of 8) after the
     /// impulse filter and before anything else; poses and points are unaffected (the camera
@@ -222,6 +231,7 @@ impl OdometryConfig {
             recovery_frames: 30,
             recovery_keyframes: 2,
             impulse_threshold: 40.0,
+            impulse_min_fraction: 5e-4,
             max_working_pixels: 0,
             keep_map_points: true,
             prune_immature: false,
@@ -352,6 +362,9 @@ impl OdometryConfig {
         }
         if !(self.impulse_threshold.is_finite() && self.impulse_threshold >= 0.0) {
             return bad("impulse_threshold must be finite and non-negative (0: off)");
+        }
+        if !(0.0..1.0).contains(&self.impulse_min_fraction) {
+            return bad("impulse_min_fraction must be in [0, 1)");
         }
         if self.recovery_keyframes == 0 {
             return bad("recovery_keyframes must be positive");

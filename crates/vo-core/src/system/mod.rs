@@ -364,12 +364,20 @@ impl System {
     ) -> Result<FrameResult> {
         let filtered = if self.config.impulse_threshold > 0.0 {
             let input = *self.input_camera();
-            // The frame itself when it has no impulse: no frame-sized copy.
+            #[allow(
+                clippy::cast_precision_loss,
+                clippy::cast_possible_truncation,
+                clippy::cast_sign_loss
+            )]
+            let min_count = (self.config.impulse_min_fraction * (input.width * input.height) as f64)
+                .ceil() as usize;
+            // The frame itself when it has no impulse (or too few): no frame-sized copy.
             crate::impulse::suppress_impulses_or_borrow(
                 image,
                 input.width,
                 input.height,
                 self.config.impulse_threshold,
+                min_count,
                 despiked,
             )
             .0
