@@ -39,8 +39,9 @@ __all__ = [
     "suite",
 ]
 
-SUITE_VERSION = 1
-"""Bumped whenever a suite's definition or the renderer's output changes."""
+SUITE_VERSION = 2
+"""Bumped whenever a suite's definition or the renderer's output changes (2: the mip chain of
+odd-sized textures keeps their period, commit 23ed92c)."""
 
 
 @dataclass(frozen=True)
