@@ -2,7 +2,10 @@
 
 use crate::error::{Result, SynthError};
 
-/// A grey texture and its 2×2 box-filtered mip chain. Addressing wraps in both directions.
+/// A grey texture and its mip chain (each level about half the size of the one before, an area
+/// average that keeps the wrap period; see `downsample`). Addressing wraps in both directions;
+/// the level of a footprint is `log2` of it, as if every level halved exactly (at odd sizes a
+/// level's texels are a little smaller than that, so slightly sharper).
 ///
 /// Texture coordinates are in level-0 texels, with texel `i` centred at `i + 0.5`.
 #[derive(Debug, Clone)]
