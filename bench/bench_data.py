@@ -29,6 +29,7 @@ from srvo.data.scene import build_scene
 from srvo.data.sequence import Sequence
 from srvo.data.synth import SynthConfig, make_camera, synthesize
 from srvo.machine import cpu_model
+from srvo.outputs import atomic_write_text
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -72,6 +73,13 @@ def report_header(title: str, command: str) -> list[str]:
         f"- machine: {machine()}",
         f"- command: `{command}`",
     ]
+
+
+def write_report(path: Path, lines: list[str]) -> None:
+    """Writes a results file's ``lines`` to ``path`` atomically (its folder made if missing)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, "\n".join(lines) + "\n")
+    print(f"wrote {path}")
 
 
 def main() -> int:

@@ -24,9 +24,8 @@ import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from bench_data import report_header  # type: ignore[import-not-found]
+from bench_data import report_header, write_report  # type: ignore[import-not-found]
 from bench_vo import inputs  # type: ignore[import-not-found]
-from srvo.outputs import atomic_write_text
 
 
 def srvo(*args: str) -> subprocess.CompletedProcess[str]:
@@ -147,9 +146,7 @@ def main() -> int:
                 f"| {label} | {statistics.median(values):.3f} | {statistics.mean(values):.3f} "
                 f"| {max(values):.3f} |"
             )
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(args.out, "\n".join(lines) + "\n")
-    print(f"wrote {args.out}")
+    write_report(args.out, lines)
     return 0
 
 

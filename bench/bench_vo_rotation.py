@@ -48,12 +48,11 @@ import numpy as np
 from scipy.ndimage import map_coordinates, sobel
 from scipy.spatial.transform import Rotation
 
-from bench_data import report_header  # type: ignore[import-not-found]
+from bench_data import report_header, write_report  # type: ignore[import-not-found]
 from bench_vo import inputs  # type: ignore[import-not-found]
 from srvo.data import Sequence
 from srvo.eval.associate import associate
 from srvo.eval.trajectory import Trajectory, read_tum
-from srvo.outputs import atomic_write_text
 from srvo.vo import parse_setting
 
 # DSO's 8-pixel residual pattern (dx, dy).
@@ -285,9 +284,7 @@ def main() -> int:
         for folder in folders:
             true_rel, errors = tracker_rotation_errors(folder, args.gap)
             lines += axis_rows(folder.parent.name, len(true_rel), true_rel, errors)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(args.out, "\n".join(lines) + "\n")
-    print(f"wrote {args.out}")
+    write_report(args.out, lines)
     return 0
 
 

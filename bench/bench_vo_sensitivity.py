@@ -28,47 +28,38 @@ import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from bench_data import report_header  # type: ignore[import-not-found]
+from bench_data import report_header, write_report  # type: ignore[import-not-found]
 from bench_vo import inputs  # type: ignore[import-not-found]
-from srvo.outputs import atomic_write_text
 
-# Each variant: a label and the settings it changes (none: the preset itself).
-VARIANTS: list[tuple[str, dict[str, float | int]]] = [
+# Each variant: a label and the settings it changes (none: the preset itself). These run when
+# --variants is not given.
+DEFAULT_VARIANTS: list[tuple[str, dict[str, float | int]]] = [
     ("preset", {}),
     ("huber 7", {"huber": 7.0}),
     ("huber 12", {"huber": 12.0}),
     ("huber 15", {"huber": 15.0}),
-    ("keyframes ×0.7", {"keyframe_weight": 0.7}),
     ("keyframes ×0.8", {"keyframe_weight": 0.8}),
     ("keyframes ×1.25", {"keyframe_weight": 1.25}),
     ("12 BA iterations", {"ba_iterations": 12}),
+]
+# Run only when named.
+OPTIONAL_VARIANTS: list[tuple[str, dict[str, float | int]]] = [
+    ("keyframes ×0.7", {"keyframe_weight": 0.7}),
     # DSO's immature-point deletion (OdometryConfig::prune_immature; bench/results/vo_immature.md).
     ("prune immature", {"prune_immature": True}),
     # Points may pass beyond infinity (OdometryConfig::min_idepth; vo_min_idepth.md).
     ("min idepth -0.2", {"min_idepth": -0.2}),
+    # The impulse filter alone off (a pixel above or below all eight neighbours is replaced).
+    ("no impulse filter", {"impulse_threshold": 0.0}),
     # Not a small change: the robustness machinery of the engine switched off (no impulse
     # filter; the loss tests can never fire, so neither can recovery). On clean input it
     # should cost neither accuracy nor speed (the robustness issue's "ideal" target).
-    # The impulse filter alone off (a pixel above or below all eight neighbours is replaced).
-    ("no impulse filter", {"impulse_threshold": 0.0}),
     (
         "robustness off",
         {"impulse_threshold": 0.0, "lost_rmse_factor": 1e9, "min_inlier_fraction": 0.0},
     ),
 ]
-# The variants run when --variants is not given.
-DEFAULT_VARIANTS = [
-    label
-    for label, _ in VARIANTS
-    if label
-    not in (
-        "robustness off",
-        "no impulse filter",
-        "prune immature",
-        "min idepth -0.2",
-        "keyframes ×0.7",
-    )
-]
+VARIANTS = DEFAULT_VARIANTS + OPTIONAL_VARIANTS
 
 CHILD = r"""
 import json, sys
@@ -132,9 +123,9 @@ def main() -> int:
     parser.add_argument("--workers", type=int, default=2, help="runs at once (default 2)")
     parser.add_argument(
         "--variants",
-        default=",".join(DEFAULT_VARIANTS),
+        default=",".join(label for label, _ in DEFAULT_VARIANTS),
         help="comma-separated labels of the variants to run (default: "
-        + ", ".join(DEFAULT_VARIANTS)
+        + ", ".join(label for label, _ in DEFAULT_VARIANTS)
         + f"; known: {', '.join(label for label, _ in VARIANTS)})",
     )
     parser.add_argument(
@@ -240,9 +231,7 @@ def main() -> int:
             f"Median of the {len(table)} runs over the variants: {min(medians):.3f} to "
             f"{max(medians):.3f} % of length.",
         ]
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(args.out, "\n".join(lines) + "\n")
-    print(f"wrote {args.out}")
+    write_report(args.out, lines)
     return 0
 
 

@@ -39,9 +39,8 @@ pub fn suppress_impulses(
 /// [`suppress_impulses`] without the copy when there is nothing to replace: the filtered
 /// frame is `src` itself when no pixel is flagged (a clean camera's usual frame, so the
 /// odometry's ingestion skips a frame-sized copy), else the copy in `scratch`. Returns it
-/// with the number of pixels replaced; the same pixels as [`suppress_impulses`] either way.
-///
-/// A frame with fewer than `min_count` flagged pixels is returned as it is (0 replaced): a
+/// with the number of pixels replaced: the same pixels as [`suppress_impulses`], except that
+/// a frame with fewer than `min_count` flagged pixels is returned as it is (0 replaced): a
 /// clean frame's few genuine local extrema (a star in a photo, a specular dot) are not
 /// impulses, and replacing them would only perturb the run (see
 /// [`crate::OdometryConfig::impulse_min_fraction`]). `min_count` 0 or 1 filters any flag.
