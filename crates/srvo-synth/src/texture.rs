@@ -17,6 +17,9 @@ pub struct Texture {
 struct Level {
     width: usize,
     height: usize,
+    /// Level-0 texels per texel of this level along x and y (`2^level` for power-of-two
+    /// sizes), fixed at construction so that a sample does not divide the sizes again.
+    texel: (f32, f32),
     data: Vec<f32>,
 }
 
@@ -40,13 +43,14 @@ impl Texture {
         let mut levels = vec![Level {
             width,
             height,
+            texel: (1.0, 1.0),
             data,
         }];
         while let Some(last) = levels.last() {
             if last.width == 1 && last.height == 1 {
                 break;
             }
-            let next = downsample(last);
+            let next = downsample(last, width, height);
             levels.push(next);
         }
         Ok(Self { levels })
@@ -86,13 +90,7 @@ impl Texture {
     #[inline]
     fn bilinear(&self, level: usize, u: f32, v: f32) -> f32 {
         let lvl = &self.levels[level];
-        let base = &self.levels[0];
-        // Level-0 texels per texel of this level (2^level for power-of-two sizes).
-        #[allow(clippy::cast_precision_loss)]
-        let (sx, sy) = (
-            base.width as f32 / lvl.width as f32,
-            base.height as f32 / lvl.height as f32,
-        );
+        let (sx, sy) = lvl.texel;
         let x = u / sx - 0.5;
         let y = v / sy - 0.5;
         let (xf, yf) = (x.floor(), y.floor());
@@ -121,14 +119,21 @@ impl Texture {
 /// and, one repetition of the texture after another, its content would drift away from the
 /// finer levels' (by `k` texels after `k` repetitions); trilinear blending of two such levels
 /// then moves the texture's content when the footprint changes between frames.
-fn downsample(src: &Level) -> Level {
+/// `base_width × base_height` is level 0's size, for the new level's texel size.
+fn downsample(src: &Level, base_width: usize, base_height: usize) -> Level {
     let width = src.width.div_ceil(2).max(1);
     let height = src.height.div_ceil(2).max(1);
     let rows = reduce_axis(&src.data, src.width, src.height, width, true);
     let data = reduce_axis(&rows, width, src.height, height, false);
+    #[allow(clippy::cast_precision_loss)]
+    let texel = (
+        base_width as f32 / width as f32,
+        base_height as f32 / height as f32,
+    );
     Level {
         width,
         height,
+        texel,
         data,
     }
 }
