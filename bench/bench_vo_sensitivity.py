@@ -121,12 +121,12 @@ def main() -> int:
     parser.add_argument("--size", default="640x480", help="input size to run (default 640x480)")
     parser.add_argument("--preset", choices=("default", "fast"), default="default")
     parser.add_argument("--workers", type=int, default=2, help="runs at once (default 2)")
+    defaults = [label for label, _ in DEFAULT_VARIANTS]
     parser.add_argument(
         "--variants",
-        default=",".join(label for label, _ in DEFAULT_VARIANTS),
-        help="comma-separated labels of the variants to run (default: "
-        + ", ".join(label for label, _ in DEFAULT_VARIANTS)
-        + f"; known: {', '.join(label for label, _ in VARIANTS)})",
+        default=",".join(defaults),
+        help=f"comma-separated labels of the variants to run (default: {', '.join(defaults)}"
+        f"; known: {', '.join(label for label, _ in VARIANTS)})",
     )
     parser.add_argument(
         "--out", type=Path, default=Path(__file__).parent / "results" / "vo_sensitivity.md"
