@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import textwrap
 from pathlib import Path
 
 import pytest
@@ -55,3 +56,56 @@ def test_torchrun_two_gloo_processes(sr_data: Path, tmp_path: Path) -> None:
     assert ckpt["epoch"] == 1
     assert len(ckpt["history"]) == 2
     assert all(row["loss"] > 0 for row in ckpt["history"])  # the all-reduced mean over ranks
+
+
+_PROBE = """
+import torch
+import torch.distributed as dist
+from srvo.sr import distributed
+from srvo.sr.distributed import all_reduce_sum, barrier, cleanup, setup
+
+info = setup("cpu")
+stats = torch.tensor([1.0, float(info.rank)], dtype=torch.float64)
+all_reduce_sum(info, stats)
+barrier(info)
+cleanup(info)
+held = len(distributed._HELD)
+print(f"rank {info.rank} sum {stats.tolist()} held {held} initialized {dist.is_initialized()}")
+"""
+
+
+def test_collectives_keep_their_works_past_cleanup(tmp_path: Path) -> None:
+    """The helpers reduce across ranks and keep their works (and tensors) referenced after the
+    group is destroyed, so no gloo worker thread frees a Python tensor at interpreter exit."""
+    probe = tmp_path / "probe.py"
+    probe.write_text(textwrap.dedent(_PROBE))
+    cmd = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--nproc_per_node=2",
+        "--standalone",
+        str(probe),
+    ]
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONWARNINGS": "ignore"}
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-3000:]
+    lines = sorted(line for line in done.stdout.splitlines() if line.startswith("rank "))
+    assert lines == [
+        "rank 0 sum [2.0, 1.0] held 2 initialized False",
+        "rank 1 sum [2.0, 1.0] held 2 initialized False",
+    ], done.stdout
+
+
+def test_helpers_are_no_ops_in_one_process() -> None:
+    from srvo.sr import distributed
+
+    info = distributed.setup("cpu")
+    assert not info.distributed
+    stats = torch.ones(2)
+    before = len(distributed._HELD)
+    distributed.all_reduce_sum(info, stats)
+    distributed.barrier(info)
+    distributed.cleanup(info)
+    assert stats.tolist() == [1.0, 1.0]
+    assert len(distributed._HELD) == before

@@ -4,6 +4,18 @@
 sets ``RANK``, ``WORLD_SIZE``, ``LOCAL_RANK`` and the rendezvous variables; without them
 training runs in one process. The backend is NCCL on CUDA and gloo on CPU; multi-node runs
 work the same way (``--nnodes``, ``--rdzv-endpoint``).
+
+Collectives go through :func:`all_reduce_sum` and :func:`barrier`, which keep each work (and
+its tensor) referenced for the rest of the process. gloo runs collectives on its own C++ worker
+threads, and a worker that drops the last reference to a tensor Python created takes the GIL
+to free it. A barrier holds the works still in flight when it starts, and its worker lets go
+of it only after the main thread may have returned from the barrier: a process that then exits
+can reach interpreter shutdown first, and the worker's GIL request there aborts it ("terminate
+called without an active exception", after both ranks had finished: 2 of 70 two-rank
+trainings on a loaded 2-core machine). Held here, a worker's release is only a decrement;
+the main thread frees the works when the interpreter clears this module at exit, long after
+the last collective. (Destroying the group does not join gloo's threads once a
+DistributedDataParallel has used it: something in torch keeps the group alive until exit.)
 """
 
 from __future__ import annotations
@@ -14,7 +26,10 @@ from dataclasses import dataclass
 import torch
 import torch.distributed as dist
 
-__all__ = ["DistInfo", "cleanup", "setup"]
+__all__ = ["DistInfo", "all_reduce_sum", "barrier", "cleanup", "setup"]
+
+# Every collective's work and tensors, kept for the life of the process (see the module doc).
+_HELD: list[object] = []
 
 
 @dataclass(frozen=True)
@@ -64,7 +79,27 @@ def setup(device: str | None = None) -> DistInfo:
     return DistInfo(rank, world, local, dev)
 
 
+def all_reduce_sum(info: DistInfo, tensor: torch.Tensor) -> None:
+    """Sums ``tensor`` over the ranks, in place, and waits for it (no-op in one process)."""
+    if not info.distributed:
+        return
+    work = dist.all_reduce(tensor, async_op=True)
+    if work is not None:
+        work.wait()
+    _HELD.append((work, tensor))
+
+
+def barrier(info: DistInfo) -> None:
+    """Waits until every rank arrives (no-op in one process)."""
+    if not info.distributed:
+        return
+    work = dist.barrier(async_op=True)
+    if work is not None:
+        work.wait()
+    _HELD.append(work)
+
+
 def cleanup(info: DistInfo) -> None:
-    """Destroys the process group if :func:`setup` created one."""
+    """Destroys the process group if :func:`setup` created one (the held works stay)."""
     if info.distributed and dist.is_initialized():
         dist.destroy_process_group()

@@ -31,7 +31,6 @@ from typing import Any
 
 import numpy as np
 import torch
-import torch.distributed as dist
 from torch import nn
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader
@@ -40,7 +39,7 @@ from srvo.outputs import MARKER, atomic_write_text, check_output, mark_output
 from srvo.sr.augment import AugmentConfig, package_photos
 from srvo.sr.baselines import bicubic_upsample, to_uint8
 from srvo.sr.dataset import PatchConfig, PatchStream
-from srvo.sr.distributed import DistInfo, cleanup, setup
+from srvo.sr.distributed import DistInfo, all_reduce_sum, barrier, cleanup, setup
 from srvo.sr.metrics import default_shave, psnr
 from srvo.sr.models import SRModel, build_model
 from srvo.sr.pairs import (
@@ -601,7 +600,7 @@ def _train(
         bar.close()
         if info.distributed:
             stats = torch.stack([total, torch.tensor(float(count), dtype=torch.float64)])
-            dist.all_reduce(stats)
+            all_reduce_sum(info, stats)
             total, count = stats[0], int(stats[1].item())
         mean_loss = float(total) / max(count, 1)
         lr_now = float(opt.param_groups[0]["lr"])
@@ -636,6 +635,5 @@ def _train(
             logger.info("%s (lr %.1e, %.1f s)", msg, lr_now, row["seconds"])
             if config.progress:
                 tqdm.write(msg)
-        if info.distributed:
-            dist.barrier()
+        barrier(info)
     return TrainResult(last, best_path, best if best > -math.inf else math.nan, history)
