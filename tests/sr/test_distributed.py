@@ -59,6 +59,8 @@ def test_torchrun_two_gloo_processes(sr_data: Path, tmp_path: Path) -> None:
 
 
 _PROBE = """
+import os
+
 import torch
 import torch.distributed as dist
 from srvo.sr import distributed
@@ -70,7 +72,10 @@ all_reduce_sum(info, stats)
 barrier(info)
 cleanup(info)
 held = len(distributed._HELD)
-print(f"rank {info.rank} sum {stats.tolist()} held {held} initialized {dist.is_initialized()}")
+line = f"rank {info.rank} sum {stats.tolist()} held {held} initialized {dist.is_initialized()}"
+# One file per rank: the ranks share stdout, and their writes interleave there.
+with open(os.path.join(os.environ["PROBE_OUT"], f"rank{info.rank}.txt"), "w") as f:
+    f.write(line)
 """
 
 
@@ -87,14 +92,21 @@ def test_collectives_keep_their_works_past_cleanup(tmp_path: Path) -> None:
         "--standalone",
         str(probe),
     ]
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONWARNINGS": "ignore"}
+    out = tmp_path / "out"
+    out.mkdir()
+    env = {
+        **os.environ,
+        "OMP_NUM_THREADS": "1",
+        "PYTHONWARNINGS": "ignore",
+        "PROBE_OUT": str(out),
+    }
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-3000:]
-    lines = sorted(line for line in done.stdout.splitlines() if line.startswith("rank "))
+    lines = [(out / f"rank{r}.txt").read_text() for r in (0, 1)]
     assert lines == [
         "rank 0 sum [2.0, 1.0] held 2 initialized False",
         "rank 1 sum [2.0, 1.0] held 2 initialized False",
-    ], done.stdout
+    ]
 
 
 def test_helpers_are_no_ops_in_one_process() -> None:
