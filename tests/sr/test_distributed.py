@@ -12,15 +12,14 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
+# Two local ranks started by torchrun; the program and its arguments follow.
+_TORCHRUN = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "--standalone"]
+
 
 def test_torchrun_two_gloo_processes(sr_data: Path, tmp_path: Path) -> None:
     out = tmp_path / "ddp"
     cmd = [
-        sys.executable,
-        "-m",
-        "torch.distributed.run",
-        "--nproc_per_node=2",
-        "--standalone",
+        *_TORCHRUN,
         "-m",
         "srvo",
         "train",
@@ -84,14 +83,7 @@ def test_collectives_keep_their_works_past_cleanup(tmp_path: Path) -> None:
     group is destroyed, so no gloo worker thread frees a Python tensor at interpreter exit."""
     probe = tmp_path / "probe.py"
     probe.write_text(textwrap.dedent(_PROBE))
-    cmd = [
-        sys.executable,
-        "-m",
-        "torch.distributed.run",
-        "--nproc_per_node=2",
-        "--standalone",
-        str(probe),
-    ]
+    cmd = [*_TORCHRUN, str(probe)]
     out = tmp_path / "out"
     out.mkdir()
     env = {
