@@ -13,9 +13,8 @@ of it only after the main thread may have returned from the barrier: a process t
 can reach interpreter shutdown first, and the worker's GIL request there aborts it ("terminate
 called without an active exception", after both ranks had finished: 2 of 70 two-rank
 trainings on a loaded 2-core machine; 0 of 100 with the works held). Held here, a worker's
-release is only a decrement;
-the main thread frees the works when the interpreter clears this module at exit, long after
-the last collective. (Destroying the group does not join gloo's threads once a
+release is only a decrement; the main thread frees the works when the interpreter clears this
+module at exit, long after the last collective. (Destroying the group does not join gloo's threads once a
 DistributedDataParallel has used it: something in torch keeps the group alive until exit.)
 """
 
