@@ -14,8 +14,9 @@ can reach interpreter shutdown first, and the worker's GIL request there aborts 
 called without an active exception", after both ranks had finished: 2 of 70 two-rank
 trainings on a loaded 2-core machine; 0 of 100 with the works held). Held here, a worker's
 release is only a decrement; the main thread frees the works when the interpreter clears this
-module at exit, long after the last collective. (Destroying the group does not join gloo's threads once a
-DistributedDataParallel has used it: something in torch keeps the group alive until exit.)
+module at exit, long after the last collective. (Destroying the group does not join gloo's
+threads once a DistributedDataParallel has used it: something in torch keeps the group alive
+until exit.)
 """
 
 from __future__ import annotations
