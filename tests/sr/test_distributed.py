@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import textwrap
 from pathlib import Path
 
 import pytest
@@ -14,6 +13,11 @@ torch = pytest.importorskip("torch")
 
 # Two local ranks started by torchrun; the program and its arguments follow.
 _TORCHRUN = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "--standalone"]
+
+
+def _env(**extra: str) -> dict[str, str]:
+    """The ranks' environment: one thread each, no warnings on stderr."""
+    return {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONWARNINGS": "ignore", **extra}
 
 
 def test_torchrun_two_gloo_processes(sr_data: Path, tmp_path: Path) -> None:
@@ -47,8 +51,7 @@ def test_torchrun_two_gloo_processes(sr_data: Path, tmp_path: Path) -> None:
         "1",
         "--no-progress",
     ]
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONWARNINGS": "ignore"}
-    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
+    done = subprocess.run(cmd, env=_env(), capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-3000:]
     assert done.stdout.count("best validation PSNR") == 2  # both ranks finished
     ckpt = torch.load(out / "last.pt", weights_only=True)
@@ -82,16 +85,11 @@ def test_collectives_keep_their_works_past_cleanup(tmp_path: Path) -> None:
     """The helpers reduce across ranks and keep their works (and tensors) referenced after the
     group is destroyed, so no gloo worker thread frees a Python tensor at interpreter exit."""
     probe = tmp_path / "probe.py"
-    probe.write_text(textwrap.dedent(_PROBE))
+    probe.write_text(_PROBE)
     cmd = [*_TORCHRUN, str(probe)]
     out = tmp_path / "out"
     out.mkdir()
-    env = {
-        **os.environ,
-        "OMP_NUM_THREADS": "1",
-        "PYTHONWARNINGS": "ignore",
-        "PROBE_OUT": str(out),
-    }
+    env = _env(PROBE_OUT=str(out))
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-3000:]
     lines = [(out / f"rank{r}.txt").read_text() for r in (0, 1)]
