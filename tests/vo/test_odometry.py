@@ -322,15 +322,16 @@ def test_srvo_vo_set_overrides_engine_settings(
     assert not (tmp_path / "u.txt").exists()
 
 
-def test_prune_immature_reaches_the_engine(room: Path) -> None:
-    # DSO's immature-point deletion (off by default) changes which points survive, and so the
-    # trajectory; a non-bool value is refused by name.
+@pytest.mark.parametrize("key", ["prune_immature", "drop_outlier_residuals"])
+def test_dso_deletion_rules_reach_the_engine(room: Path, key: str) -> None:
+    # DSO's deletion of immature points and of outlier residuals (both off by default)
+    # changes what the window keeps, and so the trajectory; a non-bool value is refused by name.
     plain = run_odometry(room)
-    pruned = run_odometry(room, settings={"prune_immature": True})
-    assert pruned.summary["tracked"] == plain.summary["tracked"] == FRAMES
-    assert not np.array_equal(pruned.trajectory.positions, plain.trajectory.positions)
-    with pytest.raises(ValueError, match="prune_immature"):
-        run_odometry(room, settings={"prune_immature": 2})
+    switched = run_odometry(room, settings={key: True})
+    assert switched.summary["tracked"] == plain.summary["tracked"] == FRAMES
+    assert not np.array_equal(switched.trajectory.positions, plain.trajectory.positions)
+    with pytest.raises(ValueError, match=key):
+        run_odometry(room, settings={key: 2})
 
 
 def test_min_idepth_lets_points_pass_infinity_and_is_checked(room: Path) -> None:

@@ -89,6 +89,7 @@ fn config_from(config: Option<&Bound<'_, PyAny>>) -> PyResult<OdometryConfig> {
             "marginalization_weight" => marginalization_weight,
             "first_estimate_jacobians" => first_estimate_jacobians,
             "keep_marginal_gradient" => keep_marginal_gradient,
+            "drop_outlier_residuals" => drop_outlier_residuals,
             "optimize_affine" => tracker.optimize_affine,
             "lost_rmse_factor" => lost_rmse_factor,
             "min_inlier_fraction" => min_inlier_fraction,

@@ -60,6 +60,16 @@ pub struct OdometryConfig {
     /// states. Then the window and its marginalisation prior share one linearisation point per
     /// keyframe, and the rigid gauge stays in the null space of what is marginalised.
     pub first_estimate_jacobians: bool,
+    /// Delete a residual once a BA ends with it above its target keyframe's energy threshold,
+    /// as DSO does, instead of keeping it to be classified again at the next BA (off, the
+    /// default). The residual into the newest keyframe is kept either way: without it the
+    /// point would count as having left the view and be marginalised at once (deleting that
+    /// one too moved runs both ways, `bench/results/vo_dso_peer.md`). On, consecutive
+    /// keyframes' final relative rotations are 8 % closer to the truth (27 clean runs, the
+    /// same on each third of them), but the ATE moves by the runs' own noise: geometric mean
+    /// ×0.96 over those 27 runs, ×1.05 / ×0.94 / ×1.06 / ×1.02 on `vo.md`'s 640×480,
+    /// 704×528, 320×240 and 192×144 inputs. Not the default until it is measured to help.
+    pub drop_outlier_residuals: bool,
     /// Keep the gradient of the marginalised points' information in the prior (DSO does);
     /// when off, the prior gets their Hessian only, centred on the current estimate. Ignored
     /// without [`OdometryConfig::first_estimate_jacobians`]: then the gradient is taken at
@@ -210,6 +220,7 @@ impl OdometryConfig {
             marginalization_weight: 0.25,
             first_estimate_jacobians: true,
             keep_marginal_gradient: true,
+            drop_outlier_residuals: false,
             min_points_remaining: 0.05,
             max_log_affine_in_window: 0.7,
             affine_prior_a: 1e12,

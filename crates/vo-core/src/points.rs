@@ -210,6 +210,19 @@ impl ActivePoint {
             .filter(|r| r.state == ResidualState::Inlier)
             .count()
     }
+
+    /// Deletes the residuals the last BA found spent: those whose pattern left the target
+    /// image and, with `drop_outliers`, those above their target's energy threshold, except
+    /// the one into `newest` (see [`crate::OdometryConfig::drop_outlier_residuals`]). A deleted
+    /// residual is never linearised again, so the point stays out of that keyframe's
+    /// equations however its depth moves later.
+    pub fn drop_spent_residuals(&mut self, newest: KeyframeId, drop_outliers: bool) {
+        self.residuals.retain(|r| match r.state {
+            ResidualState::Inlier => true,
+            ResidualState::Outlier => !drop_outliers || r.target == newest,
+            ResidualState::OutOfBounds => false,
+        });
+    }
 }
 
 #[cfg(test)]
@@ -230,6 +243,43 @@ mod tests {
             outliers_in_a_row,
             ..ImmaturePoint::new(1, 1, patch, 1)
         }
+    }
+
+    #[test]
+    fn spent_residuals_go_but_the_newest_keyframes_outlier_stays() {
+        let residual = |target, state| PointResidual {
+            target,
+            state,
+            energy: 0.0,
+        };
+        let p = ActivePoint {
+            id: 7,
+            host: 1,
+            patch: HostPatch {
+                u: 10.0,
+                v: 10.0,
+                colors: [0.0; PATTERN_SIZE],
+                weights: [1.0; PATTERN_SIZE],
+                gradient_hessian: [0.0; 3],
+            },
+            idepth: 1.0,
+            idepth_hessian: 1e3,
+            idepth_prior: 0.0,
+            idepth_prior_mean: 0.0,
+            residuals: vec![
+                residual(2, ResidualState::Inlier),
+                residual(3, ResidualState::Outlier),
+                residual(4, ResidualState::OutOfBounds),
+                residual(5, ResidualState::Outlier),
+            ],
+        };
+        let targets = |p: &ActivePoint| p.residuals.iter().map(|r| r.target).collect::<Vec<_>>();
+        let mut dropped = p.clone();
+        dropped.drop_spent_residuals(5, true);
+        assert_eq!(targets(&dropped), [2, 5]);
+        let mut kept = p;
+        kept.drop_spent_residuals(5, false);
+        assert_eq!(targets(&kept), [2, 3, 5]);
     }
 
     #[test]

@@ -75,9 +75,9 @@ impl System {
         let keep_above = self.config.idepth_keep_above();
         self.active
             .retain(|p| p.idepth > keep_above && p.idepth.is_finite() && p.inliers() > 0);
+        let drop_outliers = self.config.drop_outlier_residuals;
         for p in &mut self.active {
-            p.residuals
-                .retain(|r| r.state != ResidualState::OutOfBounds);
+            p.drop_spent_residuals(new_id, drop_outliers);
         }
         // Keyframes to marginalise (decided with the new keyframe in the window).
         let flagged = self.flag_keyframes();
