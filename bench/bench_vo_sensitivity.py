@@ -49,6 +49,8 @@ OPTIONAL_VARIANTS: list[tuple[str, dict[str, float | int]]] = [
     ("prune immature", {"prune_immature": True}),
     # Points may pass beyond infinity (OdometryConfig::min_idepth; vo_min_idepth.md).
     ("min idepth -0.2", {"min_idepth": -0.2}),
+    # DSO's deletion of outlier residuals after each BA (OdometryConfig::drop_outlier_residuals).
+    ("drop outlier residuals", {"drop_outlier_residuals": True}),
     # The impulse filter alone off (a pixel above or below all eight neighbours is replaced).
     ("no impulse filter", {"impulse_threshold": 0.0}),
     # Not a small change: the robustness machinery of the engine switched off (no impulse

@@ -67,8 +67,9 @@ pub struct OdometryConfig {
     /// one too moved runs both ways, `bench/results/vo_dso_peer.md`). On, consecutive
     /// keyframes' final relative rotations are 8 % closer to the truth (27 clean runs, the
     /// same on each third of them), but the ATE moves by the runs' own noise: geometric mean
-    /// ×0.96 over those 27 runs, ×1.05 / ×0.94 / ×1.06 / ×1.02 on `vo.md`'s 640×480,
-    /// 704×528, 320×240 and 192×144 inputs. Not the default until it is measured to help.
+    /// ×0.96 over those 27 runs, ×1.00 over the 18 of `vo_dso_rules.md`, ×1.05 / ×0.94 /
+    /// ×1.06 / ×1.02 on `vo.md`'s 640×480, 704×528, 320×240 and 192×144 inputs. Not the
+    /// default until it is measured to help.
     pub drop_outlier_residuals: bool,
     /// Keep the gradient of the marginalised points' information in the prior (DSO does);
     /// when off, the prior gets their Hessian only, centred on the current estimate. Ignored
@@ -168,11 +169,12 @@ pub struct OdometryConfig {
     /// [`crate::points::ImmaturePoint::is_hopeless`]). Off (the default), they stay until they
     /// leave the image twice in a row, so a keyframe whose active points are all gone keeps
     /// 5 %+ of its points as immature ones that cannot activate and stays in the window
-    /// 100–230 frames (DSO: 20–60). On, the ATE moves by the runs' own noise, both ways:
-    /// geometric mean ×1.08 on the `ideal` suite's 640×480 runs, ×0.77 on nine more seeds,
-    /// ×1.26 / ×1.06 on the `paper` suite's 320×240 / 192×144 inputs, and frames/s within
-    /// the machine's run-to-run spread (`bench/results/vo_immature.md`). Not the default
-    /// until it is measured to help.
+    /// 100–230 frames (DSO: 20–60). On, the window is DSO's in span and shape
+    /// (`bench/results/vo_dso_peer.md`), but the ATE moves by the runs' own noise, both ways:
+    /// geometric mean ×1.22 on the `ideal` suite's 640×480 runs, ×0.84 on nine more seeds,
+    /// ×1.09 on its 704×528 and on the `paper` suite's 320×240 and 192×144 inputs
+    /// (`bench/results/vo_dso_rules.md`, `vo_immature_suites.md`). Not the default until it
+    /// is measured to help.
     pub prune_immature: bool,
     /// Lowest inverse depth an active point may take, in units of the map's initial mean
     /// inverse depth (the initialisation scales that to 1). 0 (the default) keeps points in
@@ -180,11 +182,12 @@ pub struct OdometryConfig {
     /// zero removes the point. Negative values let a distant point's estimate pass beyond
     /// infinity by that much and stay, so that noise on points 50–60 m away (inverse depth
     /// ≈ 0.1 here) does not remove the ones estimated too far while keeping those estimated
-    /// too near. Measured with −0.2 (`bench/results/vo_min_idepth.md`): on 18 clean 640×480
-    /// runs the median ATE went from 0.034 % to 0.028 % and the mean from 0.033 to 0.030 %,
-    /// no run worse by more than 1 %; on the `ideal` 704×528 and the `paper` 320×240 /
-    /// 192×144 inputs the geometric mean ratio was 1.01 / 0.99 / 1.01, and on the `hard`
-    /// suite 0.96–1.03. Not the default until it is measured to help beyond clean frames.
+    /// too near. Measured with −0.2: on the old renders (before the renderer fix `23ed92c`,
+    /// `bench/results/vo_min_idepth.md`) it helped on 18 clean 640×480 runs (median
+    /// 0.034 → 0.028 %); on the new renders it is neutral there (geometric mean ×0.96, median
+    /// 0.010 → 0.009 %, `vo_dso_rules.md`) and on the `ideal` 704×528 and the `paper`
+    /// 320×240 / 192×144 inputs (×1.05 / 0.92 / 1.08, `vo_min_idepth_suites.md`). Not the
+    /// default until it is measured to help.
     pub min_idepth: f64,
 }
 
