@@ -40,7 +40,7 @@ import numpy as np
 from bench_data import report_header, write_report  # type: ignore[import-not-found]
 from bench_vo import inputs  # type: ignore[import-not-found]
 from srvo.eval.metrics import ate
-from srvo.eval.trajectory import Trajectory, read_tum
+from srvo.eval.trajectory import Trajectory, path_length, read_tum
 
 
 def input_name(folder: Path) -> str:
@@ -54,12 +54,7 @@ def input_name(folder: Path) -> str:
 
 def until(trajectory: Trajectory, t_max: float) -> Trajectory:
     """The poses of ``trajectory`` up to ``t_max`` seconds."""
-    keep = trajectory.timestamps_secs <= t_max + 1e-6
-    return Trajectory(
-        timestamps_secs=trajectory.timestamps_secs[keep],
-        positions=trajectory.positions[keep],
-        quaternions_xyzw=trajectory.quaternions_xyzw[keep],
-    )
+    return trajectory.select(np.flatnonzero(trajectory.timestamps_secs <= t_max + 1e-6))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,8 +65,6 @@ class Scored:
     error: str = ""
     sequence_end: float = 0.0
     peer_end: float = 0.0
-    peer_keyframes: int = 0
-    srvo_keyframes: int = 0
     peer_kf: float = 0.0
     srvo_kf: float = 0.0
     srvo_all: float = 0.0
@@ -81,7 +74,7 @@ class Scored:
 def score(folder: Path, peer: Path, preset: str) -> Scored:
     """One input: srvo run now, the peer's file read, both scored on the ground truth."""
     gt = read_tum(folder / "groundtruth.txt")
-    path_m = float(np.linalg.norm(np.diff(gt.positions, axis=0), axis=1).sum())
+    path_m = path_length(gt.positions)
 
     def pct(est: Trajectory) -> float:
         return 100.0 * ate(gt, est).rmse / path_m
@@ -100,8 +93,6 @@ def score(folder: Path, peer: Path, preset: str) -> Scored:
         input=input_name(folder),
         sequence_end=float(gt.timestamps_secs.max()),
         peer_end=peer_end,
-        peer_keyframes=len(theirs),
-        srvo_keyframes=len(srvo_kf),
         peer_kf=pct(theirs),
         srvo_kf=pct(srvo_kf),
         srvo_all=pct(srvo_all),

@@ -415,10 +415,6 @@ def response_summary(calibrated: bool, online: Any, passes: int = 1) -> dict[str
     return report
 
 
-def _path_length(positions: NDArray[np.float64]) -> float:
-    return float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum())
-
-
 def ate_summary(gt: Any, est: Any, segments: NDArray[np.int64]) -> dict[str, Any]:
     """The segmented ATE keys of the ``srvo vo`` summary (also in ``srvo run``'s metrics).
 
@@ -428,18 +424,18 @@ def ate_summary(gt: Any, est: Any, segments: NDArray[np.int64]) -> dict[str, Any
     against the path it covers; ``completeness`` is over all frames; ``ate_per_segment_m``
     maps segment id to RMSE. When no segment can be aligned, only ``ate_error`` is set.
     """
-    from srvo.eval import segmented_ate
+    from srvo.eval import path_length, segmented_ate
     from srvo.eval.errors import AlignmentError
 
     try:
         result = segmented_ate(gt, est, segments, min_completeness=0.0)
     except AlignmentError as error:
         return {"ate_error": str(error)}
-    length = _path_length(gt.positions)
+    length = path_length(gt.positions)
     rmse = float(result.pooled_rmse)
     longest = result.per_segment.get(result.longest)
     # The longest segment against the ground-truth path it covers.
-    longest_length = _path_length(longest.gt_positions) if longest is not None else 0.0
+    longest_length = path_length(longest.gt_positions) if longest is not None else 0.0
     longest_rmse = float(result.longest_rmse)
     return {
         "ate_sim3_m": rmse,

@@ -14,6 +14,7 @@ from srvo.eval import (
     TUM_HEADER,
     Trajectory,
     TrajectoryFormatError,
+    path_length,
     read_groundtruth_sync,
     read_tum,
     write_tum,
@@ -175,3 +176,9 @@ def test_groundtruth_sync_bad_rows(tmp_path: Path, content: str, message: str) -
     path.write_text(content)
     with pytest.raises(TrajectoryFormatError, match=message):
         read_groundtruth_sync(path)
+
+
+def test_path_length_sums_the_segments() -> None:
+    assert path_length([[0, 0, 0], [3, 4, 0], [3, 4, 1]]) == 6.0
+    assert path_length(np.zeros((1, 3))) == 0.0
+    assert path_length(np.zeros((0, 3))) == 0.0

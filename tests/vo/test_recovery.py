@@ -20,7 +20,7 @@ import pytest
 
 from srvo._srvo import Odometry
 from srvo.data import Sequence, SynthConfig, synthesize
-from srvo.eval import read_segments, segmented_ate, segments_path
+from srvo.eval import path_length, read_segments, segmented_ate, segments_path
 from srvo.vo import run_odometry, trajectory_from_matrices
 
 FRAMES = 80
@@ -37,10 +37,6 @@ def blackout(tmp_path_factory: pytest.TempPathFactory) -> Path:
         assert image is not None
         assert cv2.imwrite(str(path), np.zeros_like(image))
     return root
-
-
-def _path_length(positions: np.ndarray) -> float:
-    return float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum())
 
 
 def test_black_frames_are_lost_and_tracking_resumes_in_the_same_segment(blackout: Path) -> None:
@@ -87,7 +83,7 @@ def test_past_the_recovery_budget_a_new_segment_starts(blackout: Path) -> None:
     # Each segment on its own scale; measured 0.32 mm and 0.73 mm RMSE.
     for segment in (0, 1):
         part = result.per_segment[segment]
-        assert part.rmse < 0.002 * _path_length(part.gt_positions) + 1e-3, segment
+        assert part.rmse < 0.002 * path_length(part.gt_positions) + 1e-3, segment
 
 
 def test_srvo_vo_reports_lost_frames_and_segments_the_same_on_any_thread_count(

@@ -25,6 +25,7 @@ from srvo.data.camera_path import CameraPath, PanPath, path_for_scene
 from srvo.data.photometric import PhotometricCalibration
 from srvo.data.scene import SCENES, build_scene
 from srvo.data.sequence import SequenceWriter
+from srvo.eval.trajectory import path_length
 from srvo.limits import check_image_size
 
 __all__ = ["LENSES", "SynthConfig", "SynthSummary", "make_camera", "synthesize", "vignette_map"]
@@ -177,11 +178,6 @@ def _exposure_ms(cfg: SynthConfig, t: float, phase: float) -> float:
     return float(cfg.exposure_ms * 2.0**drift)
 
 
-def _path_length(path: CameraPath | PanPath, times: NDArray[np.float64]) -> float:
-    positions = path.poses(times)[:, :3, 3]
-    return float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum())
-
-
 def synthesize(
     out: str | Path,
     config: SynthConfig,
@@ -281,7 +277,7 @@ def synthesize(
         config.height,
         config.scene,
         seconds,
-        _path_length(path_probe, times),
+        path_length(path_probe.poses(times)[:, :3, 3]),
         depth_sum / max(depth_count, 1),
     )
     logger.info("%s", summary)

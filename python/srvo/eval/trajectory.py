@@ -25,6 +25,7 @@ __all__ = [
     "TUM_HEADER",
     "GroundTruthSync",
     "Trajectory",
+    "path_length",
     "read_groundtruth_sync",
     "read_tum",
     "rotation_matrices_from_quaternions_xyzw",
@@ -143,6 +144,13 @@ class Trajectory:
             self.positions[indices],
             self.quaternions_xyzw[indices],
         )
+
+
+def path_length(positions: ArrayLike) -> float:
+    """Length of the polyline through ``positions`` (``(n, 3)``, in order): the path a camera
+    travelled, against which ATEs are given in percent. 0 for fewer than two positions."""
+    p = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
 
 
 def rotation_matrices_from_quaternions_xyzw(

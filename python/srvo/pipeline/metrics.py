@@ -40,15 +40,12 @@ from srvo.eval import (
     ate,
     completeness,
     is_failed,
+    path_length,
     rpe,
 )
 from srvo.eval.align import MIN_ALIGNMENT_POSES
 
 __all__ = ["trajectory_metrics"]
-
-
-def _length(gt: Trajectory) -> float:
-    return float(np.linalg.norm(np.diff(gt.positions, axis=0), axis=1).sum()) if len(gt) else 0.0
 
 
 def trajectory_metrics(
@@ -80,7 +77,7 @@ def trajectory_metrics(
         raise ValueError(f"{len(ids)} segment ids for {len(est)} estimated poses")
     unique, counts = np.unique(ids, return_counts=True)
     metrics: dict[str, Any] = {
-        "trajectory_length_m": _length(gt),
+        "trajectory_length_m": path_length(gt.positions),
         "gt_frames": len(gt),
         "estimated_frames": len(est),
         "min_completeness": min_completeness,
