@@ -45,8 +45,9 @@ DEFAULT_VARIANTS: list[tuple[str, dict[str, float | int]]] = [
 # Run only when named.
 OPTIONAL_VARIANTS: list[tuple[str, dict[str, float | int]]] = [
     ("keyframes ×0.7", {"keyframe_weight": 0.7}),
-    # DSO's immature-point deletion (OdometryConfig::prune_immature; bench/results/vo_immature.md).
-    ("prune immature", {"prune_immature": True}),
+    # DSO's immature-point deletion off (OdometryConfig::prune_immature, on by default since
+    # session 21; bench/results/vo_immature.md, table2_hard.md).
+    ("keep immature", {"prune_immature": False}),
     # Points may pass beyond infinity (OdometryConfig::min_idepth; vo_min_idepth.md).
     ("min idepth -0.2", {"min_idepth": -0.2}),
     # DSO's deletion of outlier residuals after each BA (OdometryConfig::drop_outlier_residuals).

@@ -322,12 +322,14 @@ def test_srvo_vo_set_overrides_engine_settings(
     assert not (tmp_path / "u.txt").exists()
 
 
-@pytest.mark.parametrize("key", ["prune_immature", "drop_outlier_residuals"])
-def test_dso_deletion_rules_reach_the_engine(room: Path, key: str) -> None:
-    # DSO's deletion of immature points and of outlier residuals (both off by default)
+@pytest.mark.parametrize(
+    ("key", "flipped"), [("prune_immature", False), ("drop_outlier_residuals", True)]
+)
+def test_dso_deletion_rules_reach_the_engine(room: Path, key: str, flipped: bool) -> None:
+    # DSO's deletion of immature points (on by default) and of outlier residuals (off)
     # changes what the window keeps, and so the trajectory; a non-bool value is refused by name.
     plain = run_odometry(room)
-    switched = run_odometry(room, settings={key: True})
+    switched = run_odometry(room, settings={key: flipped})
     assert switched.summary["tracked"] == plain.summary["tracked"] == FRAMES
     assert not np.array_equal(switched.trajectory.positions, plain.trajectory.positions)
     with pytest.raises(ValueError, match=key):

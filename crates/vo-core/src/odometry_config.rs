@@ -166,15 +166,15 @@ pub struct OdometryConfig {
     pub keep_map_points: bool,
     /// Give up an older keyframe's immature points at each activation once their last trace
     /// was an outlier or left the image, or their depth interval never closed (DSO's rule; see
-    /// [`crate::points::ImmaturePoint::is_hopeless`]). Off (the default), they stay until they
-    /// leave the image twice in a row, so a keyframe whose active points are all gone keeps
-    /// 5 %+ of its points as immature ones that cannot activate and stays in the window
-    /// 100–230 frames (DSO: 20–60). On, the window is DSO's in span and shape
-    /// (`bench/results/vo_dso_peer.md`), but the ATE moves by the runs' own noise, both ways:
-    /// geometric mean ×1.22 on the `ideal` suite's 640×480 runs, ×0.84 on nine more seeds,
-    /// ×1.09 on its 704×528 and on the `paper` suite's 320×240 and 192×144 inputs
-    /// (`bench/results/vo_dso_rules.md`, `vo_immature_suites.md`). Not the default until it
-    /// is measured to help.
+    /// [`crate::points::ImmaturePoint::is_hopeless`]; on by default). Off, they stay until
+    /// they leave the image twice in a row, so a keyframe whose active points are all gone
+    /// keeps 5 %+ of its points as immature ones that cannot activate and stays in the window
+    /// 100–230 frames (DSO: 20–60); on, the window is DSO's in span and shape
+    /// (`bench/results/vo_dso_peer.md`). On clean renders either way moves the ATE by the
+    /// runs' own noise (`vo_dso_rules.md`, `vo_immature_suites.md`); on super-resolved frames
+    /// of the `hard` suite's `mild` camera the long window lets the map's scale collapse
+    /// (room s2 at 192×144 → 704×528: 0.3–0.4 m off with every frame reported tracked, 20–27
+    /// mm with the rule; `bench/results/table2_hard.md`).
     pub prune_immature: bool,
     /// Lowest inverse depth an active point may take, in units of the map's initial mean
     /// inverse depth (the initialisation scales that to 1). 0 (the default) keeps points in
@@ -248,7 +248,7 @@ impl OdometryConfig {
             impulse_min_fraction: 5e-4,
             max_working_pixels: 0,
             keep_map_points: true,
-            prune_immature: false,
+            prune_immature: true,
             min_idepth: 0.0,
         }
     }
