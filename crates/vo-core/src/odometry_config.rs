@@ -170,11 +170,12 @@ pub struct OdometryConfig {
     /// they leave the image twice in a row, so a keyframe whose active points are all gone
     /// keeps 5 %+ of its points as immature ones that cannot activate and stays in the window
     /// 100–230 frames (DSO: 20–60); on, the window is DSO's in span and shape
-    /// (`bench/results/vo_dso_peer.md`). On clean renders either way moves the ATE by the
-    /// runs' own noise (`vo_dso_rules.md`, `vo_immature_suites.md`); on super-resolved frames
-    /// of the `hard` suite's `mild` camera the long window lets the map's scale collapse
-    /// (room s2 at 192×144 → 704×528: 0.3–0.4 m off with every frame reported tracked, 20–27
-    /// mm with the rule; `bench/results/table2_hard.md`).
+    /// (`bench/results/vo_dso_peer.md`). On super-resolved frames of the `hard` suite's
+    /// `mild` camera the long window lets the map's scale collapse (room s2 at 192×144 →
+    /// 704×528: 0.10–0.41 m off with every frame reported tracked, 20–70 mm with the rule; 10
+    /// of 144 super-resolved runs more than 5 cm off without it, 3 with it;
+    /// `bench/results/table2_hard.md`). It costs a little on clean renders (ATE ×1.09–1.22
+    /// by suite, `vo.md`) and 10–19 % of the frame rate (`vo_speed.md`).
     pub prune_immature: bool,
     /// Lowest inverse depth an active point may take, in units of the map's initial mean
     /// inverse depth (the initialisation scales that to 1). 0 (the default) keeps points in
