@@ -7,10 +7,15 @@ through :class:`AtomicDir`:
    file where a folder is expected, and an existing folder unless ``overwrite`` is set; with
    ``overwrite`` it still refuses a non-empty folder without srvo's marker file
    (:data:`MARKER`), so ``--overwrite`` can never delete unrelated data.
-2. Everything is written into a hidden temporary sibling ``.NAME.srvo-tmp-XXXX``.
+2. Everything is written into a hidden temporary sibling ``.NAME.srvo-tmp-XXXX``, beside a
+   lock file ``.NAME.srvo-tmp-XXXX.lock`` that the writer holds (``flock``) while it runs.
 3. On success the marker is written and the sibling is renamed into place (the old folder, if
    any, is renamed aside first and deleted only after the new one is in place). On an error the
-   sibling is removed; after a kill it is left behind and removed by the next run.
+   sibling is removed; after a kill it is left behind and removed by the next run, which
+   takes only siblings whose lock is free: a second writer of the same output started while
+   the first still runs leaves the first one's folder alone (it used to delete it, and the
+   first then committed a sequence without its ``camera.txt``), and the later of the two to
+   finish is refused at commit (:class:`~srvo.errors.OutputExistsError`) unless ``overwrite``.
 
 Single files (checkpoints, tables, ONNX exports) use :func:`atomic_write_bytes` /
 :func:`atomic_write_text`: a temporary sibling file, then :func:`os.replace`.
@@ -26,6 +31,11 @@ import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 from types import TracebackType
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: no locks, a stale sibling is any sibling (the old rule)
+    fcntl = None  # type: ignore[assignment]
 
 from srvo.errors import OutputExistsError, UnsafeOutputError
 
@@ -124,12 +134,55 @@ def mark_output(folder: str | Path, kind: str) -> None:
     (Path(folder) / MARKER).write_text(json.dumps(record) + "\n")
 
 
+_LOCK_SUFFIX = ".lock"
+
+
+def _try_lock(path: Path) -> int | None:
+    """An open descriptor of ``path`` holding its exclusive lock, or ``None`` when another
+    process holds it (or it cannot be opened). Without ``fcntl`` every lock is free."""
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o600)
+    except OSError:
+        return None
+    if fcntl is not None:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            return None
+    return fd
+
+
 def _remove_stale(target: Path) -> None:
-    """Removes temporary siblings of ``target`` that an interrupted run left behind."""
-    for tag in (_TMP_TAG, _OLD_TAG):
-        for stale in target.parent.glob(f".{target.name}{tag}*"):
-            if stale.is_dir() and not stale.is_symlink():
-                shutil.rmtree(stale, ignore_errors=True)
+    """Removes temporary siblings of ``target`` that an interrupted run left behind.
+
+    A staging folder counts as left behind only when its lock file is free: its writer has
+    exited (a kill releases the lock), so a concurrent writer's folder is never touched.
+    """
+    for stale in target.parent.glob(f".{target.name}{_TMP_TAG}*"):
+        if stale.is_symlink():
+            continue
+        if stale.is_dir():
+            lock = stale.with_name(stale.name + _LOCK_SUFFIX)
+            fd = _try_lock(lock) if lock.exists() else None
+            if lock.exists() and fd is None:
+                continue  # a live writer's
+            shutil.rmtree(stale, ignore_errors=True)
+            if fd is not None:
+                lock.unlink(missing_ok=True)
+                os.close(fd)
+        elif (
+            stale.name.endswith(_LOCK_SUFFIX)
+            and stale.exists()
+            and not stale.with_name(stale.name[: -len(_LOCK_SUFFIX)]).exists()
+        ):
+            fd = _try_lock(stale)  # a lock whose folder is gone: its writer died in between
+            if fd is not None:
+                stale.unlink(missing_ok=True)
+                os.close(fd)
+    for stale in target.parent.glob(f".{target.name}{_OLD_TAG}*"):
+        if stale.is_dir() and not stale.is_symlink():
+            shutil.rmtree(stale, ignore_errors=True)
 
 
 class AtomicDir:
@@ -166,22 +219,46 @@ class AtomicDir:
         except OSError as error:
             raise UnsafeOutputError(f"cannot create the parent of {out}: {error}") from None
         _remove_stale(self._target)
+        # The lock first, then the folder of the same name: a folder never exists unlocked.
         try:
-            staging = tempfile.mkdtemp(
-                prefix=f".{self._target.name}{_TMP_TAG}", dir=self._target.parent
+            fd, lock = tempfile.mkstemp(
+                prefix=f".{self._target.name}{_TMP_TAG}",
+                suffix=_LOCK_SUFFIX,
+                dir=self._target.parent,
             )
         except OSError as error:
             raise UnsafeOutputError(f"cannot write into {self._target.parent}: {error}") from None
-        self.staging = Path(staging)
+        if fcntl is not None:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # new and ours: cannot be held
+        self._lock_fd: int | None = fd
+        self._lock = Path(lock)
+        self.staging = self._lock.with_name(self._lock.name[: -len(_LOCK_SUFFIX)])
+        try:
+            self.staging.mkdir(mode=0o700)
+        except OSError as error:
+            self._release()
+            raise UnsafeOutputError(f"cannot write into {self._target.parent}: {error}") from None
         self.done = False
+
+    def _release(self) -> None:
+        """Deletes and unlocks the lock file (after the folder has moved or gone)."""
+        if self._lock_fd is not None:
+            self._lock.unlink(missing_ok=True)
+            os.close(self._lock_fd)
+            self._lock_fd = None
 
     def commit(self) -> None:
         """Writes the marker and moves the staging folder into place."""
         if self.done:
             return
-        mark_output(self.staging, self.kind)
-        # Checked again: the folder may have appeared or changed while we were writing.
-        check_output(self.out, inputs=self._inputs, overwrite=self.overwrite)
+        try:
+            mark_output(self.staging, self.kind)
+            # Checked again: the folder may have appeared or changed while we were writing
+            # (another writer of the same output finished first).
+            check_output(self.out, inputs=self._inputs, overwrite=self.overwrite)
+        except BaseException:
+            self.abort()
+            raise
         old = None
         if self._target.exists():
             old = self._target.parent / f".{self._target.name}{_OLD_TAG}{os.getpid()}"
@@ -190,6 +267,7 @@ class AtomicDir:
             self._target.rename(old)
         self.staging.rename(self._target)
         self.done = True
+        self._release()
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
 
@@ -198,6 +276,7 @@ class AtomicDir:
         if not self.done:
             shutil.rmtree(self.staging, ignore_errors=True)
             self.done = True
+            self._release()
 
     def __enter__(self) -> AtomicDir:
         return self

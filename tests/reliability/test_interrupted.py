@@ -95,6 +95,44 @@ def test_killed_synth_leaves_nothing_and_reruns(tmp_path: Path) -> None:
     assert len(list((out / "images").iterdir())) == 3
 
 
+def _wait_for_stagings(procs: list[subprocess.Popen[str]], out: Path, n: int) -> list[Path]:
+    """Waits until ``n`` staging folders of ``out`` each hold a few frames."""
+    deadline = time.monotonic() + _TIMEOUT_SECS
+    while time.monotonic() < deadline:
+        for proc in procs:
+            if proc.poll() is not None:
+                pytest.fail(f"finished before the check: {proc.communicate()}")
+        writing = [s for s in _staging(out) if s.is_dir() and len(list(s.rglob("*.png"))) >= 3]
+        if len(writing) >= n:
+            return writing
+        time.sleep(0.02)
+    for proc in procs:
+        proc.kill()
+    pytest.fail(f"fewer than {n} staging folders appeared")
+
+
+def test_two_writers_of_one_output_leave_each_other_alone(tmp_path: Path) -> None:
+    # A second `srvo synth` of the same folder started while the first runs used to delete the
+    # first one's staging folder as "left behind", and the first then committed a sequence
+    # without its camera.txt. Now each keeps its own folder, the first to finish commits, the
+    # other is refused at commit with a clear error, and nothing is left behind.
+    out = tmp_path / "seq"
+    frames = "4000"
+    first = _start("synth", str(out), "--size", "48x36", "--frames", frames)
+    _wait_for_stagings([first], out, 1)
+    second = _start("synth", str(out), "--size", "48x36", "--frames", frames)
+    writing = _wait_for_stagings([first, second], out, 2)
+    assert all((s / "camera.txt").is_file() for s in writing)  # neither deleted the other's
+    results = [(p.wait(timeout=_TIMEOUT_SECS), p.communicate()[1]) for p in (first, second)]
+    codes = sorted(code for code, _ in results)
+    assert codes[0] == 0 and codes[1] != 0, results
+    refused = next(err for code, err in results if code != 0)
+    assert "exists" in refused and "Traceback" not in refused
+    assert (out / "camera.txt").is_file() and (out / MARKER).is_file()
+    assert len(list((out / "images").iterdir())) == int(frames)
+    assert not _staging(out)  # the refused run removed its folder and both lock files are gone
+
+
 def test_ctrl_c_during_degrade_overwrite_keeps_the_old_output(tmp_path: Path) -> None:
     source, low = tmp_path / "seq", tmp_path / "low"
     synthesize(source, SynthConfig(frames=400, width=48, height=36))
