@@ -169,8 +169,8 @@ def _remove_stale(target: Path) -> None:
                 continue  # a live writer's
             shutil.rmtree(stale, ignore_errors=True)
             if fd is not None:
-                lock.unlink(missing_ok=True)
                 os.close(fd)
+                lock.unlink(missing_ok=True)
         elif (
             stale.name.endswith(_LOCK_SUFFIX)
             and stale.exists()
@@ -178,8 +178,8 @@ def _remove_stale(target: Path) -> None:
         ):
             fd = _try_lock(stale)  # a lock whose folder is gone: its writer died in between
             if fd is not None:
-                stale.unlink(missing_ok=True)
                 os.close(fd)
+                stale.unlink(missing_ok=True)
     for stale in target.parent.glob(f".{target.name}{_OLD_TAG}*"):
         if stale.is_dir() and not stale.is_symlink():
             shutil.rmtree(stale, ignore_errors=True)
@@ -243,9 +243,11 @@ class AtomicDir:
     def _release(self) -> None:
         """Deletes and unlocks the lock file (after the folder has moved or gone)."""
         if self._lock_fd is not None:
-            self._lock.unlink(missing_ok=True)
+            # Closed first (an open file cannot be deleted everywhere); the folder it guarded
+            # has already been renamed or removed, so nothing is left to take.
             os.close(self._lock_fd)
             self._lock_fd = None
+            self._lock.unlink(missing_ok=True)
 
     def commit(self) -> None:
         """Writes the marker and moves the staging folder into place."""
