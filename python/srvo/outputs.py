@@ -28,6 +28,7 @@ import math
 import os
 import shutil
 import tempfile
+import time
 from collections.abc import Iterable
 from pathlib import Path
 from types import TracebackType
@@ -135,6 +136,7 @@ def mark_output(folder: str | Path, kind: str) -> None:
 
 
 _LOCK_SUFFIX = ".lock"
+_ORPHAN_LOCK_AGE_SECS = 60.0  # a lock file without its folder is left alone this long
 
 
 def _try_lock(path: Path) -> int | None:
@@ -160,26 +162,28 @@ def _remove_stale(target: Path) -> None:
     exited (a kill releases the lock), so a concurrent writer's folder is never touched.
     """
     for stale in target.parent.glob(f".{target.name}{_TMP_TAG}*"):
-        if stale.is_symlink():
+        if stale.is_symlink() or not stale.is_dir():
             continue
-        if stale.is_dir():
-            lock = stale.with_name(stale.name + _LOCK_SUFFIX)
-            fd = _try_lock(lock) if lock.exists() else None
-            if lock.exists() and fd is None:
-                continue  # a live writer's
-            shutil.rmtree(stale, ignore_errors=True)
-            if fd is not None:
-                os.close(fd)
-                lock.unlink(missing_ok=True)
-        elif (
-            stale.name.endswith(_LOCK_SUFFIX)
-            and stale.exists()
-            and not stale.with_name(stale.name[: -len(_LOCK_SUFFIX)]).exists()
-        ):
-            fd = _try_lock(stale)  # a lock whose folder is gone: its writer died in between
-            if fd is not None:
-                os.close(fd)
-                stale.unlink(missing_ok=True)
+        lock = stale.with_name(stale.name + _LOCK_SUFFIX)
+        fd = _try_lock(lock)  # a folder without a lock file is nobody's: the lock is made first
+        if fd is None:
+            continue  # a live writer's
+        shutil.rmtree(stale, ignore_errors=True)
+        os.close(fd)
+        lock.unlink(missing_ok=True)
+    # A lock whose folder is gone: its writer died between the two. A young one may be a
+    # writer that has made its lock and not yet locked it or made its folder.
+    for lock in target.parent.glob(f".{target.name}{_TMP_TAG}*{_LOCK_SUFFIX}"):
+        try:
+            young = time.time() - lock.stat().st_mtime < _ORPHAN_LOCK_AGE_SECS
+        except OSError:
+            continue
+        if young or lock.with_name(lock.name[: -len(_LOCK_SUFFIX)]).exists():
+            continue
+        fd = _try_lock(lock)
+        if fd is not None:
+            os.close(fd)
+            lock.unlink(missing_ok=True)
     for stale in target.parent.glob(f".{target.name}{_OLD_TAG}*"):
         if stale.is_dir() and not stale.is_symlink():
             shutil.rmtree(stale, ignore_errors=True)
@@ -241,7 +245,7 @@ class AtomicDir:
         self.done = False
 
     def _release(self) -> None:
-        """Deletes and unlocks the lock file (after the folder has moved or gone)."""
+        """Unlocks and deletes the lock file (after the folder has moved or gone)."""
         if self._lock_fd is not None:
             # Closed first (an open file cannot be deleted everywhere); the folder it guarded
             # has already been renamed or removed, so nothing is left to take.

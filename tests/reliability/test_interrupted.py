@@ -50,19 +50,27 @@ def _staging(out: Path) -> list[Path]:
 
 def _kill_when_writing(proc: subprocess.Popen[str], out: Path, sig: signal.Signals) -> str:
     """Waits until the staging folder of ``out`` holds a few frames, then sends ``sig``."""
-    deadline = time.monotonic() + _TIMEOUT_SECS
-    while time.monotonic() < deadline:
-        if proc.poll() is not None:
-            pytest.fail(f"finished before it could be interrupted: {proc.communicate()}")
-        if any(len(list(s.rglob("*.png"))) >= 3 for s in _staging(out)):
-            break
-        time.sleep(0.02)
-    else:
-        proc.kill()
-        pytest.fail("no staging folder appeared")
+    _wait_for_stagings([proc], out, 1)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=_TIMEOUT_SECS)
     return err
+
+
+def _wait_for_stagings(procs: list[subprocess.Popen[str]], out: Path, n: int) -> list[Path]:
+    """Waits until ``n`` staging folders of ``out`` each hold a few frames (every process in
+    ``procs`` still running)."""
+    deadline = time.monotonic() + _TIMEOUT_SECS
+    while time.monotonic() < deadline:
+        for proc in procs:
+            if proc.poll() is not None:
+                pytest.fail(f"finished before it could be interrupted: {proc.communicate()}")
+        writing = [s for s in _staging(out) if s.is_dir() and len(list(s.rglob("*.png"))) >= 3]
+        if len(writing) >= n:
+            return writing
+        time.sleep(0.02)
+    for proc in procs:
+        proc.kill()
+    pytest.fail(f"fewer than {n} staging folders appeared")
 
 
 def tree_checksums(root: Path) -> dict[str, str]:
@@ -93,22 +101,6 @@ def test_killed_synth_leaves_nothing_and_reruns(tmp_path: Path) -> None:
     assert not _staging(out)  # cleaned by the rerun
     assert (out / MARKER).is_file()
     assert len(list((out / "images").iterdir())) == 3
-
-
-def _wait_for_stagings(procs: list[subprocess.Popen[str]], out: Path, n: int) -> list[Path]:
-    """Waits until ``n`` staging folders of ``out`` each hold a few frames."""
-    deadline = time.monotonic() + _TIMEOUT_SECS
-    while time.monotonic() < deadline:
-        for proc in procs:
-            if proc.poll() is not None:
-                pytest.fail(f"finished before the check: {proc.communicate()}")
-        writing = [s for s in _staging(out) if s.is_dir() and len(list(s.rglob("*.png"))) >= 3]
-        if len(writing) >= n:
-            return writing
-        time.sleep(0.02)
-    for proc in procs:
-        proc.kill()
-    pytest.fail(f"fewer than {n} staging folders appeared")
 
 
 def test_two_writers_of_one_output_leave_each_other_alone(tmp_path: Path) -> None:
