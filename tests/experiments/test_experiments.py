@@ -214,3 +214,67 @@ def test_a_row_can_name_its_sr_precision(
     t2 = ["experiment", "table2", str(tiny_suite), str(tmp_path / "x"), "--serial"]
     assert main([*t2, "--methods", "paper@fp16"]) == 1
     assert "unknown SR precision" in capsys.readouterr().err
+
+
+def test_learned_rows_keep_one_backend_across_a_resumed_run(
+    tiny_suite: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``auto`` is measured once per grid and stored, so a resumed run (a new process, which
+    would measure again) computes its cells on the backend the finished ones used."""
+    pytest.importorskip("openvino")
+    from srvo.experiments.sr_backend import CHOICES_FILE, BackendChoices
+    from srvo.sr import backends
+
+    # Two backends as close as they are for some models here: which one measures faster
+    # depends on the machine's state at the moment.
+    faster = {"now": "onnxruntime"}
+
+    def close_race(session: Any, x: Any) -> float:
+        return 0.5 if session.backend == faster["now"] else 1.0
+
+    monkeypatch.setattr(backends, "_time_session", close_race)
+    monkeypatch.setattr(backends, "_CHOSEN", {})  # nothing remembered from earlier tests
+    paper = next(m for m in DEFAULT_METHODS if m.label == "paper")
+    entries = read_sequences(tiny_suite)
+    out = tmp_path / "t2"
+    cache = open_experiment_folder(out, "table2")
+    first = table2_cells(entries, (paper,), repeats=2, backends=BackendChoices(out))
+    chosen = {c.extra["sr_backend"] for c in first}
+    assert chosen == {"onnxruntime"}  # one backend for the whole row, measured once
+    faster["now"] = "openvino"
+    monkeypatch.setattr(backends, "_CHOSEN", {})  # a new process remembers nothing
+    resumed = table2_cells(entries, (paper,), repeats=2, backends=BackendChoices(out))
+    assert [c.key for c in resumed] == [c.key for c in first]
+    # ... where measuring again would have picked the other backend: other cells, other keys.
+    monkeypatch.setattr(backends, "_CHOSEN", {})
+    (out / CHOICES_FILE).rename(tmp_path / "kept.json")
+    again = table2_cells(entries, (paper,), repeats=2, backends=BackendChoices(out))
+    assert {c.extra["sr_backend"] for c in again} == {"openvino"}
+    assert not {c.key for c in again} & {c.key for c in first}
+    (tmp_path / "kept.json").replace(out / CHOICES_FILE)
+    results, _ = run_cells(first[:1], cache, serial=True)
+    assert results[0]["status"] != "error"
+    assert results[0]["sr_backend"] == "onnxruntime"  # the cell ran what its key says
+
+    def no_measuring(session: Any, x: Any) -> float:
+        raise AssertionError("a named backend is not measured")
+
+    monkeypatch.setattr(backends, "_time_session", no_measuring)
+    monkeypatch.setattr(backends, "_CHOSEN", {})
+    named = table2_cells(entries, (paper,), backends=BackendChoices(tmp_path / "n", "openvino"))
+    assert {c.extra["sr_backend"] for c in named} == {"openvino"}
+    with pytest.raises(ValueError, match="unknown backend"):
+        BackendChoices(out, "tensorrt")
+    (out / CHOICES_FILE).write_text("{half a record")
+    with pytest.raises(ValueError, match="sr_backends.json"):
+        BackendChoices(out)
+    assert (out / CHOICES_FILE).read_text() == "{half a record"  # left for the user to judge
+
+
+def test_table2_report_names_the_sr_backend(tiny_suite: Path, tmp_path: Path) -> None:
+    out = tmp_path / "t2"
+    argv = ["experiment", "table2", str(tiny_suite), str(out), "--serial", "--methods", "paper"]
+    assert main([*argv, "--sr-backend", "onnxruntime"]) == 0
+    assert "SR backends: paper onnxruntime." in (out / "table2.md").read_text()
+    results = [json.loads(p.read_text()) for p in (out / "cells").glob("*.json")]
+    assert results and {r["cell"]["extra"]["sr_backend"] for r in results} == {"onnxruntime"}

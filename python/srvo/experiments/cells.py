@@ -161,6 +161,7 @@ def execute_cell(cell: Cell, cache: str | Path) -> dict[str, Any]:
             seed=cell.seed,
             max_frames=cell.max_frames,
             sr_precision=cell.extra.get("sr_precision", "auto"),
+            sr_backend=cell.extra.get("sr_backend", "auto"),
             plot=False,
         )
     except Exception as error:  # recorded, never dropped: the cell is part of the table
@@ -196,8 +197,8 @@ def execute_cell(cell: Cell, cache: str | Path) -> dict[str, Any]:
                 "sr_ms": s["sr_ms_mean"],
                 "vo_ms": s["vo_ms_mean"],
                 "wall_secs": s["wall_secs"],
-                # What ran (not in the key: "auto" picks the backend at load time, so cells of
-                # one grid may differ in it; the report can say so).
+                # What ran (in the key when the grid fixed it, srvo.experiments.sr_backend;
+                # a cell left to "auto" picked it at load time).
                 "sr_backend": s.get("sr_backend"),
                 "sr_precision": s.get("sr_precision"),
             }

@@ -76,6 +76,15 @@ def add_experiment_subcommand(sub: argparse._SubParsersAction[argparse.ArgumentP
     t.add_argument(
         "--size", type=parse_size, action="append", default=None, help="LR size(s) to use"
     )
+    from srvo.sr.backends import BACKENDS
+
+    t.add_argument(
+        "--sr-backend",
+        choices=("auto", *BACKENDS),
+        default="auto",
+        help="SR backend of the learned rows (auto: measured once per model and LR size, "
+        "kept in OUT/sr_backends.json so a resumed run uses the same)",
+    )
     t.set_defaults(func=_run_table2)
 
 
@@ -121,6 +130,8 @@ def _run_resolution(args: argparse.Namespace) -> int:
 
 def _run_table2(args: argparse.Namespace) -> int:
     from srvo.experiments.inputs import read_sequences
+    from srvo.experiments.runner import open_experiment_folder
+    from srvo.experiments.sr_backend import BackendChoices
     from srvo.experiments.table2 import DEFAULT_METHODS, MethodSpec, table2_cells, write_report
 
     methods = list(DEFAULT_METHODS)
@@ -142,13 +153,16 @@ def _run_table2(args: argparse.Namespace) -> int:
 
         OnnxModel(file)  # a missing or corrupt model fails here, before any cell runs
         methods.append(MethodSpec(label, "onnx", Path(file)))
+    entries = read_sequences(args.suite)
+    open_experiment_folder(args.out, "table2")  # before the backend record is written in it
     cells = table2_cells(
-        read_sequences(args.suite),
+        entries,
         tuple(methods),
         sizes=tuple(args.size) if args.size else None,
         repeats=args.repeats,
         preset=args.preset,
         max_frames=args.max_frames,
+        backends=BackendChoices(args.out, args.sr_backend),
     )
     results = _execute(args, "table2", cells)
     print(write_report(results, args.out, workers=_workers(args)))

@@ -25,6 +25,7 @@ from srvo.experiments.aggregate import group_results, machine_line, write_cells_
 from srvo.experiments.cells import Cell
 from srvo.experiments.digest import engine_fingerprint, file_digest, folder_digest
 from srvo.experiments.inputs import SuiteEntry
+from srvo.experiments.sr_backend import BackendChoices
 
 __all__ = ["DEFAULT_METHODS", "PAPER_TABLE2", "MethodSpec", "table2_cells", "write_report"]
 
@@ -90,9 +91,17 @@ def table2_cells(
     repeats: int = 1,
     preset: str = "default",
     max_frames: int | None = None,
+    backends: BackendChoices | None = None,
 ) -> list[Cell]:
     """The grid: sequence × recording (smaller than the render, or in ``sizes``) × method ×
-    repeat."""
+    repeat.
+
+    ``backends`` fixes the SR backend of each learned row and LR size (it enters the cells'
+    keys; :mod:`srvo.experiments.sr_backend`); without it each cell's ``"auto"`` chooses for
+    itself when its model loads.
+    """
+    from srvo.sr.baselines import CLASSICAL_METHODS
+
     engine = engine_fingerprint()
     cells = []
     for e in entries:
@@ -106,6 +115,21 @@ def table2_cells(
                 continue  # nothing to super-resolve
             for m in methods:
                 model_digest = _model_digest(m, lr, hr)
+                # Only a named precision enters the key: "auto" cells keep theirs.
+                extra: dict[str, Any] = {}
+                if m.precision != "auto":
+                    extra["sr_precision"] = m.precision
+                if backends is not None and m.sr != "none" and m.sr not in CLASSICAL_METHODS:
+                    backend = backends.backend_for(
+                        m.sr,
+                        model=m.model,
+                        model_digest=model_digest,
+                        lr_size=lr,
+                        hr_size=hr,
+                        precision=m.precision,
+                    )
+                    if backend is not None:
+                        extra["sr_backend"] = backend
                 for r in range(repeats):
                     cells.append(
                         Cell(
@@ -125,8 +149,7 @@ def table2_cells(
                             preset,
                             max_frames,
                             engine,
-                            # Only a named precision enters the key: "auto" cells keep theirs.
-                            extra={} if m.precision == "auto" else {"sr_precision": m.precision},
+                            extra=dict(extra),
                         )
                     )
     return cells
@@ -169,6 +192,14 @@ def write_report(results: list[dict[str, Any]], out: Path, *, workers: str) -> s
         "method without.",
         "",
     ]
+    backends: dict[str, set[str]] = {}
+    for r in results:
+        if r.get("sr_backend"):
+            backends.setdefault(r["cell"]["method"], set()).add(str(r["sr_backend"]))
+    if backends:
+        # More than one name on a row: some of its cells were left to choose for themselves.
+        text = "; ".join(f"{m} {' + '.join(sorted(b))}" for m, b in backends.items())
+        lines += [f"SR backends: {text}.", ""]
     failures: list[str] = []
     for size in dict.fromkeys(_input(r) for r in results):
         methods = list(dict.fromkeys(r["cell"]["method"] for r in results if _input(r) == size))
