@@ -266,7 +266,7 @@ def test_learned_rows_keep_one_backend_across_a_resumed_run(
     with pytest.raises(ValueError, match="unknown backend"):
         BackendChoices(out, "tensorrt")
     (out / CHOICES_FILE).write_text("{half a record")
-    with pytest.raises(ValueError, match="sr_backends.json"):
+    with pytest.raises(ValueError, match=r"sr_backends\.json"):
         BackendChoices(out)
     assert (out / CHOICES_FILE).read_text() == "{half a record"  # left for the user to judge
 
@@ -278,3 +278,31 @@ def test_table2_report_names_the_sr_backend(tiny_suite: Path, tmp_path: Path) ->
     assert "SR backends: paper onnxruntime." in (out / "table2.md").read_text()
     results = [json.loads(p.read_text()) for p in (out / "cells").glob("*.json")]
     assert results and {r["cell"]["extra"]["sr_backend"] for r in results} == {"onnxruntime"}
+
+
+def test_a_result_cached_before_backends_were_pinned_is_reused_for_its_own_backend(
+    tiny_suite: Path, tmp_path: Path
+) -> None:
+    from srvo.experiments.sr_backend import BackendChoices
+    from srvo.sr.backends import available_backends
+
+    paper = next(m for m in DEFAULT_METHODS if m.label == "paper")
+    entries = read_sequences(tiny_suite)[:1]
+    out = tmp_path / "t2"
+    cache = open_experiment_folder(out, "table2")
+    unpinned = table2_cells(entries, (paper,))[:1]
+    assert "sr_backend" not in unpinned[0].extra  # how cells were keyed before
+    (old,), _ = run_cells(unpinned, cache, serial=True)
+    ran = old["sr_backend"]
+    other = "openvino" if ran == "onnxruntime" else "onnxruntime"
+    same = table2_cells(entries, (paper,), backends=BackendChoices(out, ran))[:1]
+    (reused,), stats = run_cells(same, cache, serial=True)
+    assert (stats.cached, stats.computed) == (1, 0)
+    assert reused["ate_rmse_m"] == old["ate_rmse_m"] and reused["adopted_from"] == old["key"]
+    assert reused["key"] == same[0].key and (cache / f"{same[0].key}.json").is_file()
+    assert (cache / f"{old['key']}.json").is_file()  # the old record is left as it was
+    if other in available_backends():
+        switched = table2_cells(entries, (paper,), backends=BackendChoices(out, other))[:1]
+        (fresh,), stats = run_cells(switched, cache, serial=True)
+        assert (stats.cached, stats.computed) == (0, 1) and fresh["sr_backend"] == other
+    assert executions(cache).count(old["key"]) == 1

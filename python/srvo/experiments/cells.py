@@ -26,13 +26,20 @@ import math
 import os
 import socket
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from srvo.experiments.digest import key_of
 
-__all__ = ["EXECUTIONS_LOG", "TIMING_FIELDS", "Cell", "execute_cell", "load_result"]
+__all__ = [
+    "EXECUTIONS_LOG",
+    "TIMING_FIELDS",
+    "Cell",
+    "adopt_unpinned_result",
+    "execute_cell",
+    "load_result",
+]
 
 EXECUTIONS_LOG = "executions.log"
 """Name of the audit log in the cache folder."""
@@ -115,6 +122,36 @@ def load_result(cache: Path, key: str) -> dict[str, Any] | None:
     except (OSError, ValueError):
         return None
     return result if result.get("key") == key else None
+
+
+def adopt_unpinned_result(cache: Path, cell: Cell) -> dict[str, Any] | None:
+    """The result of ``cell`` cached before its SR backend entered the key, if any.
+
+    A learned cell's key names its backend (``extra["sr_backend"]``,
+    :mod:`srvo.experiments.sr_backend`); one computed before that has the key of the same cell
+    without it and records the backend it ran on. When that backend is the one now chosen it
+    is the same computation: the result is stored again under the new key (the old file is
+    left as it is) and returned. ``None`` otherwise.
+    """
+    backend = cell.extra.get("sr_backend")
+    if backend is None:
+        return None
+    unpinned = replace(cell, extra={k: v for k, v in cell.extra.items() if k != "sr_backend"})
+    old = load_result(cache, unpinned.key)
+    if old is None or old.get("sr_backend") != backend:
+        return None
+    from srvo.outputs import atomic_write_text
+
+    adopted = {
+        **old,
+        "key": cell.key,
+        "cell": {**old["cell"], "extra": dict(cell.extra)},
+        "adopted_from": unpinned.key,
+    }
+    text = json.dumps(adopted, indent=1)
+    atomic_write_text(cache / f"{cell.key}.json", text + "\n")
+    stored: dict[str, Any] = json.loads(text)
+    return stored
 
 
 def _log_start(cache: Path, key: str) -> None:

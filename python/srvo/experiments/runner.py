@@ -21,7 +21,13 @@ from pathlib import Path
 from typing import Any
 
 from srvo.errors import UnsafeOutputError
-from srvo.experiments.cells import EXECUTIONS_LOG, Cell, execute_cell, load_result
+from srvo.experiments.cells import (
+    EXECUTIONS_LOG,
+    Cell,
+    adopt_unpinned_result,
+    execute_cell,
+    load_result,
+)
 from srvo.outputs import MARKER, mark_output
 
 __all__ = ["DEFAULT_WORKERS", "RunStats", "open_experiment_folder", "run_cells"]
@@ -110,8 +116,8 @@ def run_cells(
     for cell in cells:
         unique.setdefault(cell.key, cell)
     results: dict[str, dict[str, Any]] = {}
-    for key in unique:
-        cached = load_result(cache, key)
+    for key, cell in unique.items():
+        cached = load_result(cache, key) or adopt_unpinned_result(cache, cell)
         if cached is not None:
             results[key] = cached
     todo = [cell for key, cell in unique.items() if key not in results]

@@ -14,8 +14,9 @@ precision) before any cell runs:
   finished ones used; delete the file to measure afresh.
 
 The chosen name is part of each learned cell's key (``extra["sr_backend"]``), so a cached
-result is reused only for the backend that produced it. Cells cached before this module
-existed had no backend in their key and are computed again.
+result is reused only for the backend that produced it. A cell cached before the backend
+entered the key is reused when the backend it recorded is the one chosen
+(:func:`srvo.experiments.cells.adopt_unpinned_result`), computed again otherwise.
 """
 
 from __future__ import annotations
