@@ -19,6 +19,7 @@ import argparse
 import datetime as dt
 import json
 import os
+import platform
 import tempfile
 from pathlib import Path
 
@@ -60,7 +61,8 @@ def main() -> int:
     lines = [
         "# Pipeline benchmarks",
         "",
-        f"{dt.date.today().isoformat()}, {cpu_model()}, {os.cpu_count()} logical CPUs; "
+        f"{dt.date.today().isoformat()}, {cpu_model()}, {os.cpu_count()} logical CPUs, "
+        f"Linux {platform.release()}; "
         "`python bench/bench_pipeline.py "
         f"--short {args.short} --long {args.long} --speed-frames {args.speed_frames} "
         f"--sr {' '.join(args.sr)} --sr-threads {' '.join(map(str, args.sr_threads))} "
