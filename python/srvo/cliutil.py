@@ -106,3 +106,11 @@ def device(text: str) -> str:
     if not _DEVICE_RE.fullmatch(text):
         raise argparse.ArgumentTypeError(f"expected cpu, cuda or cuda:N, got {text!r}")
     return text
+
+
+def add_sr_backend_option(group: argparse._ActionsContainer, help_text: str) -> None:
+    """``--sr-backend auto|onnxruntime|openvino`` (default ``auto``), as every command that runs
+    a learned SR model takes it; ``help_text`` says what ``auto`` means there."""
+    from srvo.sr.backends import BACKENDS
+
+    group.add_argument("--sr-backend", choices=("auto", *BACKENDS), default="auto", help=help_text)

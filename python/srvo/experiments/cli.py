@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from srvo.cliutil import int_range, parse_size, positive_int
+from srvo.cliutil import add_sr_backend_option, int_range, parse_size, positive_int
 
 __all__ = ["add_experiment_subcommand"]
 
@@ -76,13 +76,9 @@ def add_experiment_subcommand(sub: argparse._SubParsersAction[argparse.ArgumentP
     t.add_argument(
         "--size", type=parse_size, action="append", default=None, help="LR size(s) to use"
     )
-    from srvo.sr.backends import BACKENDS
-
-    t.add_argument(
-        "--sr-backend",
-        choices=("auto", *BACKENDS),
-        default="auto",
-        help="SR backend of the learned rows (auto: measured once per model and LR size, "
+    add_sr_backend_option(
+        t,
+        "SR backend of the learned rows (auto: measured once per model and LR size, "
         "kept in OUT/sr_backends.json so a resumed run uses the same)",
     )
     t.set_defaults(func=_run_table2)

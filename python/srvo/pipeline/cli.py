@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from srvo.cliutil import float_range, int_range, parse_size, positive_int
+from srvo.cliutil import add_sr_backend_option, float_range, int_range, parse_size, positive_int
 
 __all__ = ["add_run_subcommand", "format_summary"]
 
@@ -15,7 +15,6 @@ __all__ = ["add_run_subcommand", "format_summary"]
 def add_run_subcommand(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Adds ``srvo run`` to the CLI's subparsers."""
     from srvo.data.camera_model import PRESETS as CAMERAS
-    from srvo.sr.backends import BACKENDS
     from srvo.sr.infer import METHODS, SR_PRECISIONS
     from srvo.vo import PRESETS, add_vignette_replay_argument
 
@@ -45,11 +44,9 @@ def add_run_subcommand(sub: argparse._SubParsersAction[argparse.ArgumentParser])
         help="frames super-resolved at once, each on its own thread and SR session (one more "
         "model in memory per worker; same output as 1)",
     )
-    sr.add_argument(
-        "--sr-backend",
-        choices=("auto", *BACKENDS),
-        default="auto",
-        help="SR backend (auto: the fastest at load time, which can differ between runs "
+    add_sr_backend_option(
+        sr,
+        "SR backend (auto: the fastest at load time, which can differ between runs "
         "when two are close; name one to repeat a run exactly)",
     )
     sr.add_argument(
