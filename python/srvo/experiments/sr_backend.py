@@ -60,6 +60,9 @@ class BackendChoices:
         self.requested = requested
         self.path = Path(out) / CHOICES_FILE
         self._records: dict[str, dict[str, Any]] = self._read()
+        # Rows that cannot load at a size: asked again for every sequence of the grid, so
+        # remembered here rather than loading the model again each time.
+        self._unservable: set[str] = set()
 
     def _read(self) -> dict[str, dict[str, Any]]:
         if not self.path.is_file():
@@ -101,6 +104,8 @@ class BackendChoices:
         key = choice_key(model_digest, lr_size, precision)
         if key in self._records:
             return str(self._records[key]["backend"])
+        if key in self._unservable:
+            return None
         from srvo.machine import cpu_model
         from srvo.sr import SuperResolver
 
@@ -111,8 +116,9 @@ class BackendChoices:
             ).model_for(lr_size)
         except (ValueError, FileNotFoundError) as error:
             logger.info("no backend chosen for %s at %s: %s", sr, lr_size, error)
-            return None
+            loaded = None
         if loaded is None:
+            self._unservable.add(key)
             return None
         self._records[key] = {
             "backend": loaded.backend,
