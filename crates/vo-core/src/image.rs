@@ -3,6 +3,8 @@
 //! Kept deliberately simple so that numpy buffers map onto it without copies at the boundary
 //! and hot loops autovectorise over rows.
 
+use rayon::prelude::*;
+
 use crate::error::{Result, VoError};
 
 /// Checks that every value of `data` is finite; the error names `what` and the first bad
@@ -10,14 +12,18 @@ use crate::error::{Result, VoError};
 ///
 /// Every frame passes through this, so it tests blocks of 256 values branch-free (the compiler
 /// vectorises the block's fold; an early-exit `position` does not vectorise and cost a third
-/// of the fast preset's frame reduction) and searches for the index only on failure.
+/// of the fast preset's frame reduction), spans of blocks in parallel, and searches for the
+/// index only on failure.
 ///
 /// # Errors
 /// [`VoError::NonFinite`] at the first NaN or infinity.
 pub fn check_finite(what: &'static str, data: &[f32]) -> Result<()> {
-    let all_finite = data
-        .chunks(256)
-        .all(|block| block.iter().fold(true, |ok, v| ok & v.is_finite()));
+    /// Values per parallel task (a 640×480 frame is 19).
+    const SPAN: usize = 16 * 1024;
+    let all_finite = data.par_chunks(SPAN).all(|span| {
+        span.chunks(256)
+            .all(|block| block.iter().fold(true, |ok, v| ok & v.is_finite()))
+    });
     if all_finite {
         return Ok(());
     }

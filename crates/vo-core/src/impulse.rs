@@ -14,6 +14,8 @@
 //! smallest, by more than a threshold (0–255 units). The outermost rows and columns are left
 //! as they are (they have no full neighbourhood, and lie outside every pattern's margin).
 
+use rayon::prelude::*;
+
 /// Replaces the isolated impulses of `src` (row-major `width × height`) by their 3×3 median,
 /// writing the result to `dst` (resized to fit; every other pixel copied unchanged).
 ///
@@ -85,25 +87,36 @@ fn rows_around(src: &[f32], width: usize, y: usize) -> [&[f32]; 3] {
     ]
 }
 
-/// The first interior row holding an impulse, if any: the flags alone, no copy.
+/// Interior rows per parallel task of the scan and the replacement: enough that a task
+/// outweighs its scheduling (a 640×480 frame is 15 tasks), few enough to split.
+const ROWS_PER_TASK: usize = 32;
+
+/// The first interior row holding an impulse, if any: the flags alone, no copy. Rows are
+/// scanned in parallel; `find_first` answers the lowest flagged row whatever the thread count.
 fn first_impulse_row(src: &[f32], width: usize, height: usize, threshold: f32) -> Option<usize> {
-    (1..height - 1).find(|&y| {
-        let rows = rows_around(src, width, y);
-        let mut x0 = 1;
-        while x0 < width - 1 {
-            let x1 = (x0 + CHUNK).min(width - 1);
-            let mut flags = [0u8; CHUNK];
-            if flag_span(rows, x0, x1, threshold, &mut flags) {
-                return true;
-            }
-            x0 = x1;
+    (1..height - 1)
+        .into_par_iter()
+        .with_min_len(ROWS_PER_TASK)
+        .find_first(|&y| row_has_impulse(rows_around(src, width, y), width, threshold))
+}
+
+/// Whether interior row `rows[1]` holds an impulse.
+fn row_has_impulse(rows: [&[f32]; 3], width: usize, threshold: f32) -> bool {
+    let mut x0 = 1;
+    while x0 < width - 1 {
+        let x1 = (x0 + CHUNK).min(width - 1);
+        let mut flags = [0u8; CHUNK];
+        if flag_span(rows, x0, x1, threshold, &mut flags) {
+            return true;
         }
-        false
-    })
+        x0 = x1;
+    }
+    false
 }
 
 /// Replaces the impulses of rows `first_row ..` of `src` in `dst` (a copy of `src`); returns
-/// how many.
+/// how many. Each row of `dst` is written from `src` alone, so the rows go in parallel and
+/// give the same pixels on any number of threads.
 fn replace_from(
     src: &[f32],
     width: usize,
@@ -112,38 +125,46 @@ fn replace_from(
     first_row: usize,
     dst: &mut [f32],
 ) -> usize {
+    dst.par_chunks_mut(width)
+        .enumerate()
+        .skip(first_row)
+        .take(height - 1 - first_row)
+        .with_min_len(ROWS_PER_TASK)
+        .map(|(y, out)| replace_row(rows_around(src, width, y), width, threshold, out))
+        .sum()
+}
+
+/// Replaces the impulses of interior row `rows[1]` in `out` (its copy); returns how many.
+fn replace_row(rows: [&[f32]; 3], width: usize, threshold: f32, out: &mut [f32]) -> usize {
+    let [above, row, below] = rows;
     let mut replaced = 0;
-    for y in first_row..height - 1 {
-        let rows = rows_around(src, width, y);
-        let [above, row, below] = rows;
-        // Columns in chunks with their flags on the stack: no allocation per frame.
-        let mut x0 = 1;
-        while x0 < width - 1 {
-            let x1 = (x0 + CHUNK).min(width - 1);
-            let mut flags = [0u8; CHUNK];
-            if !flag_span(rows, x0, x1, threshold, &mut flags) {
-                x0 = x1;
-                continue;
-            }
-            for (k, _) in flags[..x1 - x0].iter().enumerate().filter(|(_, &f)| f != 0) {
-                let x = x0 + k;
-                let mut window = [
-                    above[x - 1],
-                    above[x],
-                    above[x + 1],
-                    row[x - 1],
-                    row[x],
-                    row[x + 1],
-                    below[x - 1],
-                    below[x],
-                    below[x + 1],
-                ];
-                window.sort_unstable_by(f32::total_cmp);
-                dst[y * width + x] = window[4];
-                replaced += 1;
-            }
+    // Columns in chunks with their flags on the stack: no allocation per frame.
+    let mut x0 = 1;
+    while x0 < width - 1 {
+        let x1 = (x0 + CHUNK).min(width - 1);
+        let mut flags = [0u8; CHUNK];
+        if !flag_span(rows, x0, x1, threshold, &mut flags) {
             x0 = x1;
+            continue;
         }
+        for (k, _) in flags[..x1 - x0].iter().enumerate().filter(|(_, &f)| f != 0) {
+            let x = x0 + k;
+            let mut window = [
+                above[x - 1],
+                above[x],
+                above[x + 1],
+                row[x - 1],
+                row[x],
+                row[x + 1],
+                below[x - 1],
+                below[x],
+                below[x + 1],
+            ];
+            window.sort_unstable_by(f32::total_cmp);
+            out[x] = window[4];
+            replaced += 1;
+        }
+        x0 = x1;
     }
     replaced
 }

@@ -12,6 +12,8 @@
 //!   give fewer than [`MIN_PYRAMID_LEVELS`] are rejected. 640×480 gives 5 levels (coarsest 40×30).
 //! - Intensities are in 0–255 units.
 
+use rayon::prelude::*;
+
 use crate::camera::Pinhole;
 use crate::config::{MAX_PYRAMID_LEVELS, MIN_PIXELS_TO_HALVE, MIN_PYRAMID_LEVELS};
 use crate::error::{Result, VoError};
@@ -297,6 +299,9 @@ fn blend<const N: usize>([p00, p10, p01, p11]: [[f32; N]; 4], fx: f32, fy: f32) 
     std::array::from_fn(|c| w00 * p00[c] + w10 * p10[c] + w01 * p01[c] + w11 * p11[c])
 }
 
+/// Rows per parallel task of the pyramid's per-frame passes.
+const ROWS_PER_TASK: usize = 16;
+
 /// An image pyramid with gradients (see the module docs for the layout and rules).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Pyramid {
@@ -474,17 +479,20 @@ fn halve(src: &[f32], w: usize, h: usize) -> Vec<f32> {
     out
 }
 
-/// [`halve`] into `out` (resized, every element written).
+/// [`halve`] into `out` (resized, every element written), bands of rows in parallel.
 fn halve_into(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
     let (wh, hh) = (w / 2, h / 2);
     out.resize(wh * hh, 0.0);
-    for (y, row) in out.chunks_exact_mut(wh).enumerate() {
-        let top = &src[2 * y * w..(2 * y + 1) * w];
-        let bottom = &src[(2 * y + 1) * w..(2 * y + 2) * w];
-        for (x, o) in row.iter_mut().enumerate() {
-            *o = 0.25 * (top[2 * x] + top[2 * x + 1] + bottom[2 * x] + bottom[2 * x + 1]);
-        }
-    }
+    out.par_chunks_exact_mut(wh)
+        .enumerate()
+        .with_min_len(ROWS_PER_TASK)
+        .for_each(|(y, row)| {
+            let top = &src[2 * y * w..(2 * y + 1) * w];
+            let bottom = &src[(2 * y + 1) * w..(2 * y + 2) * w];
+            for (x, o) in row.iter_mut().enumerate() {
+                *o = 0.25 * (top[2 * x] + top[2 * x + 1] + bottom[2 * x] + bottom[2 * x + 1]);
+            }
+        });
 }
 
 /// Interleaves intensity, central-difference gradients and their squared norm.
@@ -506,37 +514,46 @@ fn gradient_at(img: &[f32], w: usize, h: usize, x: usize, y: usize) -> [f32; 3] 
 }
 
 /// [`with_gradients`] into `out` (resized, every element written).
+/// Every row on its own, bands of rows in parallel.
 fn gradients_into(img: &[f32], w: usize, h: usize, out: &mut Vec<[f32; 4]>) {
     out.resize(w * h, [0.0; 4]);
-    for y in 0..h {
-        let row = &img[y * w..(y + 1) * w];
-        let up = &img[y.saturating_sub(1) * w..(y.saturating_sub(1) + 1) * w];
-        let yd = (y + 1).min(h - 1);
-        let down = &img[yd * w..(yd + 1) * w];
-        let out_row = &mut out[y * w..(y + 1) * w];
-        let pixel = |x: usize| {
-            let [i, gx, gy] = gradient_at(img, w, h, x, y);
-            [i, gx, gy, gx * gx + gy * gy]
-        };
-        if w < 3 {
-            for (x, o) in out_row.iter_mut().enumerate() {
-                *o = pixel(x);
-            }
-            continue;
+    if w == 0 {
+        return;
+    }
+    out.par_chunks_exact_mut(w)
+        .enumerate()
+        .with_min_len(ROWS_PER_TASK)
+        .for_each(|(y, out_row)| gradient_row(img, w, h, y, out_row));
+}
+
+/// Row `y` of [`gradients_into`].
+fn gradient_row(img: &[f32], w: usize, h: usize, y: usize, out_row: &mut [[f32; 4]]) {
+    let row = &img[y * w..(y + 1) * w];
+    let up = &img[y.saturating_sub(1) * w..(y.saturating_sub(1) + 1) * w];
+    let yd = (y + 1).min(h - 1);
+    let down = &img[yd * w..(yd + 1) * w];
+    let pixel = |x: usize| {
+        let [i, gx, gy] = gradient_at(img, w, h, x, y);
+        [i, gx, gy, gx * gx + gy * gy]
+    };
+    if w < 3 {
+        for (x, o) in out_row.iter_mut().enumerate() {
+            *o = pixel(x);
         }
-        out_row[0] = pixel(0);
-        out_row[w - 1] = pixel(w - 1);
-        // The interior without index clamping or bounds checks, so it vectorises: the same
-        // operations per pixel as `pixel`.
-        let interior = out_row[1..w - 1]
-            .iter_mut()
-            .zip(row.windows(3))
-            .zip(up[1..].iter().zip(&down[1..]));
-        for ((o, r), (&u, &d)) in interior {
-            let gx = 0.5 * (r[2] - r[0]);
-            let gy = 0.5 * (d - u);
-            *o = [r[1], gx, gy, gx * gx + gy * gy];
-        }
+        return;
+    }
+    out_row[0] = pixel(0);
+    out_row[w - 1] = pixel(w - 1);
+    // The interior without index clamping or bounds checks, so it vectorises: the same
+    // operations per pixel as `pixel`.
+    let interior = out_row[1..w - 1]
+        .iter_mut()
+        .zip(row.windows(3))
+        .zip(up[1..].iter().zip(&down[1..]));
+    for ((o, r), (&u, &d)) in interior {
+        let gx = 0.5 * (r[2] - r[0]);
+        let gy = 0.5 * (d - u);
+        *o = [r[1], gx, gy, gx * gx + gy * gy];
     }
 }
 

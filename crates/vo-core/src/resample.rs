@@ -14,8 +14,13 @@
 //! constant image stays constant. The camera of the output follows [`Pinhole::scaled`] with the
 //! per-axis ratios `n_out/n_in` (pixel centres at `(i + 0.5)·s − 0.5`), the same rule.
 
+use rayon::prelude::*;
+
 use crate::camera::Pinhole;
 use crate::error::{Result, VoError};
+
+/// Output rows per parallel task of either pass.
+const ROWS_PER_TASK: usize = 16;
 
 /// Sides of a working frame are multiples of this (the pyramid halves them three times).
 const SIDE_MULTIPLE: usize = 8;
@@ -145,40 +150,57 @@ impl AreaDownsampler {
         // element is written. A reduced row's first tap is stored as `0 + w·v`, the very sum
         // the zeroed buffer gave (`+0` is not dropped: it turns a `−0` into `+0`).
         self.scratch.resize(ho * wi, 0.0);
-        let rows = &self.rows;
-        for (j, out) in self.scratch.chunks_exact_mut(wi).enumerate() {
-            let w = &rows.weights[j * rows.taps..(j + 1) * rows.taps];
-            let mut written = false;
-            for (k, &wk) in w.iter().enumerate() {
-                if wk == 0.0 {
-                    continue;
-                }
-                let row = &src[(rows.start[j] + k) * wi..(rows.start[j] + k + 1) * wi];
-                if written {
-                    for (o, v) in out.iter_mut().zip(row) {
-                        *o += wk * v;
-                    }
-                } else {
-                    for (o, v) in out.iter_mut().zip(row) {
-                        *o = 0.0 + wk * v;
-                    }
-                    written = true;
-                }
-            }
-            if !written {
-                out.fill(0.0);
-            }
-        }
         dst.resize(ho * wo, 0.0);
-        let columns = &self.columns;
-        match columns.taps {
-            1 => reduce_rows::<1>(&self.scratch, wi, columns, dst),
-            2 => reduce_rows::<2>(&self.scratch, wi, columns, dst),
-            3 => reduce_rows::<3>(&self.scratch, wi, columns, dst),
-            4 => reduce_rows::<4>(&self.scratch, wi, columns, dst),
-            _ => reduce_rows_any(&self.scratch, wi, columns, dst),
-        }
+        let (rows, columns) = (&self.rows, &self.columns);
+        // Bands of output rows in parallel, both passes per band: every output row is summed
+        // on its own, in the same order on any number of threads.
+        self.scratch
+            .par_chunks_mut(wi * ROWS_PER_TASK)
+            .zip(dst.par_chunks_mut(wo * ROWS_PER_TASK))
+            .enumerate()
+            .for_each(|(band, (scratch, dst))| {
+                for (k, out) in scratch.chunks_exact_mut(wi).enumerate() {
+                    reduce_vertically(src, wi, rows, band * ROWS_PER_TASK + k, out);
+                }
+                reduce_horizontally(scratch, wi, columns, dst);
+            });
         Ok(())
+    }
+}
+
+/// The vertical pass: reduced row `j` (`wi` long) into `out`.
+fn reduce_vertically(src: &[f32], wi: usize, rows: &AxisTaps, j: usize, out: &mut [f32]) {
+    let w = &rows.weights[j * rows.taps..(j + 1) * rows.taps];
+    let mut written = false;
+    for (k, &wk) in w.iter().enumerate() {
+        if wk == 0.0 {
+            continue;
+        }
+        let row = &src[(rows.start[j] + k) * wi..(rows.start[j] + k + 1) * wi];
+        if written {
+            for (o, v) in out.iter_mut().zip(row) {
+                *o += wk * v;
+            }
+        } else {
+            for (o, v) in out.iter_mut().zip(row) {
+                *o = 0.0 + wk * v;
+            }
+            written = true;
+        }
+    }
+    if !written {
+        out.fill(0.0);
+    }
+}
+
+/// The horizontal pass of whole rows `src` (each `wi` long) into `dst`.
+fn reduce_horizontally(src: &[f32], wi: usize, columns: &AxisTaps, dst: &mut [f32]) {
+    match columns.taps {
+        1 => reduce_rows::<1>(src, wi, columns, dst),
+        2 => reduce_rows::<2>(src, wi, columns, dst),
+        3 => reduce_rows::<3>(src, wi, columns, dst),
+        4 => reduce_rows::<4>(src, wi, columns, dst),
+        _ => reduce_rows_any(src, wi, columns, dst),
     }
 }
 

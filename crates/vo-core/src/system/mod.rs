@@ -344,7 +344,14 @@ impl System {
         // Then the reduction to the working size, when there is one.
         let mut despiked = std::mem::take(&mut self.despiked);
         let mut reduced = std::mem::take(&mut self.reduced);
-        let result = self.ingest(image, &mut despiked, &mut reduced, (timestamp, exposure));
+        // The whole frame runs on one of rayon's worker threads: its dozen parallel loops are
+        // then forked from inside the pool. Forked from this (outside) thread, every loop was
+        // handed to the pool and waited on across threads: 12 % of the fast preset's frame
+        // rate on one thread, 20 % on two (`bench/results/vo_speed.md`). Results do not
+        // depend on where the loops are forked from.
+        let result = rayon::scope(|_| {
+            self.ingest(image, &mut despiked, &mut reduced, (timestamp, exposure))
+        });
         self.despiked = despiked;
         self.reduced = reduced;
         let mut result = result?;
