@@ -6,11 +6,15 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
 use nalgebra::Point2;
+use rayon::prelude::*;
+
+use crate::camera::Pinhole;
+use crate::frame::FrameState;
 
 use crate::frame::KeyframeId;
 use crate::points::{ActivePoint, ImmaturePoint, PointResidual, ResidualState};
 use crate::window::linearize::linearize_residual;
-use crate::window::schur::PairModels;
+use crate::window::schur::{PairModels, ProblemFrame};
 
 use super::{problem_frames, System};
 
@@ -81,21 +85,14 @@ impl System {
             (self.camera.width as f64 / cell).ceil() as usize + 1,
             (self.camera.height as f64 / cell).ceil() as usize + 1,
         );
+        let grid = Grid { cell, gw, gh };
         let mut occupied = vec![false; gw * gh];
         let newest_state = newest.state;
-        let cell_of = |u: f64, v: f64| -> Option<usize> {
-            if !(u >= 0.0 && v >= 0.0) {
-                return None;
-            }
-            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-            let (cx, cy) = ((u / cell) as usize, (v / cell) as usize);
-            (cx < gw && cy < gh).then_some(cy * gw + cx)
-        };
         for p in &self.active {
             if let Some((u, v, _)) =
                 self.project_into(p.host, p.patch.u, p.patch.v, p.idepth, &newest_state)
             {
-                if let Some(c) = cell_of(u, v) {
+                if let Some(c) = grid.cell_of(u, v) {
                     occupied[c] = true;
                 }
             }
@@ -104,104 +101,205 @@ impl System {
         let states = self.window_states();
         let frames = problem_frames(&self.window);
         let models = PairModels::new(&frames, &states, None);
-        let min_q = self.config.min_trace_quality;
-        let max_i = self.config.max_activation_interval;
+        let context = Context {
+            ids: &ids,
+            states: &states,
+            frames: &frames,
+            models: &models,
+            camera: &self.camera,
+            newest: &newest_state,
+            grid,
+            huber: self.config.huber,
+            energy_limit: 8.0 * f64::from(self.config.trace_outlier_energy) * 1.2,
+            idepth_floor: self.config.idepth_floor(),
+            min_hessian: self.config.min_idepth_hessian_activate,
+        };
+        let (min_q, max_i) = (
+            self.config.min_trace_quality,
+            self.config.max_activation_interval,
+        );
+        let prune = self.config.prune_immature;
+        let cap = wanted + wanted / 4;
         let mut keep = Vec::with_capacity(self.immature.len());
         let mut activated = Vec::new();
+        let mut prepared = Vec::new();
         let immature = std::mem::take(&mut self.immature);
-        let energy_limit = 8.0 * f64::from(self.config.trace_outlier_energy) * 1.2;
-        for p in immature {
-            if p.host == newest_id
-                || !p.is_activatable(min_q, max_i)
-                || activated.len() + have >= wanted + wanted / 4
-            {
-                if !p.is_hopeless(self.config.prune_immature, p.host == newest_id) {
-                    keep.push(p);
-                }
-                continue;
-            }
-            let Some(h) = ids.iter().position(|&i| i == p.host) else {
-                continue;
-            };
-            let proj = {
-                let t_nh = newest_state.cam_from_world * states[h].cam_from_world.inverse();
-                let x = self.camera.unproject(
-                    Point2::new(f64::from(p.patch.u), f64::from(p.patch.v)),
-                    1.0 / p.idepth_best,
-                );
-                let y = t_nh * nalgebra::Point3::from(x);
-                self.camera.project(&y.coords)
-            };
-            let Some(uv) = proj else {
-                continue; // behind the newest camera: drop
-            };
-            let Some(c) = cell_of(uv.x, uv.y) else {
-                continue; // outside the newest image: it left the view
-            };
-            if occupied[c] {
-                keep.push(p);
-                continue;
-            }
-            // Optimise the inverse depth against every other window keyframe.
-            let mut d = p.idepth_best;
-            let mut h_dd = 0.0;
-            let mut inliers = 0;
-            for _ in 0..ACTIVATION_ITERATIONS {
-                let (mut hs, mut gs, mut n_in) = (0.0, 0.0, 0);
-                for (t, _) in ids.iter().enumerate() {
-                    if t == h {
-                        continue;
-                    }
-                    #[allow(clippy::cast_possible_truncation)]
-                    let Some(lin) = linearize_residual(
-                        &p.patch,
-                        d as f32,
-                        frames[t].level,
-                        models.warp(h, t),
-                        states[h].affine.b as f32,
-                        self.config.huber,
-                    ) else {
-                        continue;
-                    };
-                    if lin.energy > energy_limit {
-                        continue;
-                    }
-                    hs += lin.h_dd;
-                    gs += lin.g_d;
-                    n_in += 1;
-                }
-                h_dd = hs;
-                inliers = n_in;
-                if !(hs > 1e-9) {
-                    break;
-                }
-                d = (d - gs / hs).max(self.config.idepth_floor());
-            }
-            if inliers == 0 || h_dd < self.config.min_idepth_hessian_activate || !d.is_finite() {
-                continue; // drop: not constrained or not seen
-            }
-            occupied[c] = true;
-            let residuals = ids
-                .iter()
-                .filter(|&&t| t != p.host)
-                .map(|&t| PointResidual {
-                    target: t,
-                    state: ResidualState::Inlier,
-                    energy: 0.0,
+        // Segment by segment: first, in parallel, every candidate's cell and optimised inverse
+        // depth (a pure function of the point and the window); then, in point order, the
+        // decisions that depend on the points before it (the cap, the occupied cells), as one
+        // serial pass makes them. A candidate whose cell an earlier one of its segment takes
+        // was optimised for nothing; the result is the serial pass's whatever the threads.
+        for segment in immature.chunks(ACTIVATION_SEGMENT) {
+            let full = activated.len() + have >= cap;
+            segment
+                .par_iter()
+                .map(|p| {
+                    let candidate = !full && p.host != newest_id && p.is_activatable(min_q, max_i);
+                    candidate.then(|| context.prepare(p, &occupied))
                 })
-                .collect();
-            activated.push(ActivePoint {
-                id: p.id,
-                host: p.host,
-                patch: p.patch,
-                idepth: d,
-                idepth_hessian: h_dd,
-                idepth_prior: 0.0,
-                idepth_prior_mean: d,
-                residuals,
-            });
+                .collect_into_vec(&mut prepared);
+            for (p, prep) in segment.iter().zip(&prepared) {
+                if p.host == newest_id
+                    || !p.is_activatable(min_q, max_i)
+                    || activated.len() + have >= cap
+                {
+                    if !p.is_hopeless(prune, p.host == newest_id) {
+                        keep.push(p.clone());
+                    }
+                    continue;
+                }
+                let prep = prep.unwrap_or_else(|| context.prepare(p, &occupied));
+                let Some(Target { host, cell, fit }) = prep else {
+                    continue; // host gone, behind the newest camera or outside it: drop
+                };
+                if occupied[cell] {
+                    keep.push(p.clone());
+                    continue;
+                }
+                let fit = fit.unwrap_or_else(|| context.optimise(p, host));
+                let Some(Fit { idepth, hessian }) = fit else {
+                    continue; // drop: not constrained or not seen
+                };
+                occupied[cell] = true;
+                let residuals = ids
+                    .iter()
+                    .filter(|&&t| t != p.host)
+                    .map(|&t| PointResidual {
+                        target: t,
+                        state: ResidualState::Inlier,
+                        energy: 0.0,
+                    })
+                    .collect();
+                activated.push(ActivePoint {
+                    id: p.id,
+                    host: p.host,
+                    patch: p.patch,
+                    idepth,
+                    idepth_hessian: hessian,
+                    idepth_prior: 0.0,
+                    idepth_prior_mean: idepth,
+                    residuals,
+                });
+            }
         }
         self.immature = keep;
         self.active.extend(activated);
+    }
+}
+
+/// Immature points per segment of [`System::activate_points`]' parallel pass.
+const ACTIVATION_SEGMENT: usize = 256;
+
+/// The newest keyframe's activation grid: cells of `cell` pixels, `gw × gh` of them.
+#[derive(Debug, Clone, Copy)]
+struct Grid {
+    cell: f64,
+    gw: usize,
+    gh: usize,
+}
+
+impl Grid {
+    /// The cell of pixel `(u, v)`; `None` outside the grid (or NaN).
+    fn cell_of(&self, u: f64, v: f64) -> Option<usize> {
+        if !(u >= 0.0 && v >= 0.0) {
+            return None;
+        }
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let (cx, cy) = ((u / self.cell) as usize, (v / self.cell) as usize);
+        (cx < self.gw && cy < self.gh).then_some(cy * self.gw + cx)
+    }
+}
+
+/// A candidate's inverse depth optimised against the window, with its Hessian.
+#[derive(Debug, Clone, Copy)]
+struct Fit {
+    idepth: f64,
+    hessian: f64,
+}
+
+/// Where a candidate lands: its host's window index, its cell in the newest keyframe and,
+/// when that cell was free as its segment began, its fit (`Some(None)`: dropped).
+#[derive(Debug, Clone, Copy)]
+struct Target {
+    host: usize,
+    cell: usize,
+    fit: Option<Option<Fit>>,
+}
+
+/// Everything an activation reads of the window (shared by the parallel pass).
+struct Context<'a> {
+    ids: &'a [KeyframeId],
+    states: &'a [FrameState],
+    frames: &'a [ProblemFrame<'a>],
+    models: &'a PairModels,
+    camera: &'a Pinhole,
+    newest: &'a FrameState,
+    grid: Grid,
+    huber: f32,
+    /// Residuals above this energy are left out of the fit.
+    energy_limit: f64,
+    idepth_floor: f64,
+    /// A fit with less inverse-depth Hessian is dropped.
+    min_hessian: f64,
+}
+
+impl Context<'_> {
+    /// The candidate's [`Target`], fitted when its cell is free in `occupied`; `None` when its
+    /// host left the window or it projects behind or outside the newest keyframe.
+    fn prepare(&self, p: &ImmaturePoint, occupied: &[bool]) -> Option<Target> {
+        let host = self.ids.iter().position(|&i| i == p.host)?;
+        let t_nh = self.newest.cam_from_world * self.states[host].cam_from_world.inverse();
+        let x = self.camera.unproject(
+            Point2::new(f64::from(p.patch.u), f64::from(p.patch.v)),
+            1.0 / p.idepth_best,
+        );
+        let y = t_nh * nalgebra::Point3::from(x);
+        let uv = self.camera.project(&y.coords)?;
+        let cell = self.grid.cell_of(uv.x, uv.y)?;
+        let fit = (!occupied[cell]).then(|| self.optimise(p, host));
+        Some(Target { host, cell, fit })
+    }
+
+    /// Gauss–Newton on the candidate's inverse depth against every other window keyframe;
+    /// `None` when it ends unconstrained, unseen or not finite.
+    fn optimise(&self, p: &ImmaturePoint, h: usize) -> Option<Fit> {
+        let mut d = p.idepth_best;
+        let mut h_dd = 0.0;
+        let mut inliers = 0;
+        for _ in 0..ACTIVATION_ITERATIONS {
+            let (mut hs, mut gs, mut n_in) = (0.0, 0.0, 0);
+            for t in 0..self.ids.len() {
+                if t == h {
+                    continue;
+                }
+                #[allow(clippy::cast_possible_truncation)]
+                let Some(lin) = linearize_residual(
+                    &p.patch,
+                    d as f32,
+                    self.frames[t].level,
+                    self.models.warp(h, t),
+                    self.states[h].affine.b as f32,
+                    self.huber,
+                ) else {
+                    continue;
+                };
+                if lin.energy > self.energy_limit {
+                    continue;
+                }
+                hs += lin.h_dd;
+                gs += lin.g_d;
+                n_in += 1;
+            }
+            h_dd = hs;
+            inliers = n_in;
+            if !(hs > 1e-9) {
+                break;
+            }
+            d = (d - gs / hs).max(self.idepth_floor);
+        }
+        (inliers > 0 && !(h_dd < self.min_hessian) && d.is_finite()).then_some(Fit {
+            idepth: d,
+            hessian: h_dd,
+        })
     }
 }
