@@ -16,13 +16,18 @@
 //!    seeded subsample keeps exactly `n_target` points when there are more.
 //!
 //! Everything is deterministic: the directions and the subsample come from a seeded xorshift.
+//! The three passes (histograms, candidates, blocks) go by rows in parallel; the directions
+//! are drawn ahead in the serial order, so the points do not depend on the thread count.
 //!
 //! # Cost
 //! Level 0 is read twice per call, whatever the number of block-size adaptations: once for
 //! the histograms, once to write the *candidates* (the gradient of each pixel above its
 //! threshold, NaN below it) into two compact `f32` planes. Every adaptation then scans those
-//! planes only. A [`PixelSelector`] keeps all buffers between calls; [`select_pixels`]
-//! allocates a fresh one.
+//! planes only. A [`PixelSelector`] keeps the frame-sized buffers between calls (the parallel
+//! tasks allocate their small ones: a block row's histograms, a row of blocks' points);
+//! [`select_pixels`] allocates a fresh one.
+
+use rayon::prelude::*;
 
 use crate::config::SelectionConfig;
 use crate::error::{Result, VoError};
@@ -94,18 +99,13 @@ struct ThresholdMap {
     raw: Vec<f32>,
     /// Squared, smoothed thresholds, row-major over blocks.
     squared: Vec<f32>,
-    /// Block histograms of one block row, `HISTOGRAM_COPIES` interleaved copies each.
-    histograms: Vec<u32>,
-    /// Histogram bins of one chunk of a pixel row.
-    bins: Vec<u32>,
-    /// One block's histogram, its copies summed.
-    merged: Vec<u32>,
-    /// Per column, the offset of its histogram copy in `histograms`.
+    /// Per column, the offset of its histogram copy in a block row's histograms.
     column_offset: Vec<u32>,
 }
 
 impl ThresholdMap {
-    /// Computes the thresholds of `level0` in place (the buffers are reused).
+    /// Computes the thresholds of `level0` in place (the buffers are reused; each task of
+    /// the parallel pass over block rows has its own histograms).
     #[allow(clippy::cast_precision_loss)]
     fn compute(&mut self, level0: &PyramidLevel, config: &SelectionConfig) {
         let (w, h, b) = (level0.width(), level0.height(), config.threshold_block);
@@ -115,45 +115,52 @@ impl ThresholdMap {
         self.block = b;
         self.raw.clear();
         self.raw.resize(bx * by, 0.0);
-        self.histograms.resize(bx * bins * HISTOGRAM_COPIES, 0);
-        self.bins.resize(BIN_CHUNK, 0);
         let pixels = level0.pixels();
         let clamp = config.histogram_max as f32;
-        self.merged.resize(bins, 0);
         self.column_offset.clear();
         #[allow(clippy::cast_possible_truncation)]
         self.column_offset.extend(
             (0..w).map(|x| (((x / b) * HISTOGRAM_COPIES + x % HISTOGRAM_COPIES) * bins) as u32),
         );
-        for j in 0..by {
-            self.histograms.fill(0);
-            for y in j * b..((j + 1) * b).min(h) {
-                let row = &pixels[y * w..(y + 1) * w];
-                for (c, chunk) in row.chunks(BIN_CHUNK).enumerate() {
-                    let out = &mut self.bins[..chunk.len()];
-                    // Vectorised: `⌊min(|∇I|, clamp)⌋` (truncation is the binning).
-                    for (o, p) in out.iter_mut().zip(chunk) {
-                        *o = floor_index(p[GRAD_SQUARED].sqrt().min(clamp));
-                    }
-                    let offsets = &self.column_offset[c * BIN_CHUNK..];
-                    for (&bin, &offset) in out.iter().zip(offsets) {
-                        if let Some(count) = self.histograms.get_mut((offset + bin) as usize) {
-                            *count += 1;
+        let column_offset = &self.column_offset;
+        // The rows of blocks in parallel, each with its own histograms.
+        self.raw.par_chunks_mut(bx).enumerate().for_each_init(
+            || {
+                (
+                    vec![0u32; bx * bins * HISTOGRAM_COPIES],
+                    vec![0u32; BIN_CHUNK],
+                    vec![0u32; bins],
+                )
+            },
+            |(histograms, bin_chunk, merged), (j, raw)| {
+                histograms.fill(0);
+                for y in j * b..((j + 1) * b).min(h) {
+                    let row = &pixels[y * w..(y + 1) * w];
+                    for (c, chunk) in row.chunks(BIN_CHUNK).enumerate() {
+                        let out = &mut bin_chunk[..chunk.len()];
+                        // Vectorised: `⌊min(|∇I|, clamp)⌋` (truncation is the binning).
+                        for (o, p) in out.iter_mut().zip(chunk) {
+                            *o = floor_index(p[GRAD_SQUARED].sqrt().min(clamp));
+                        }
+                        let offsets = &column_offset[c * BIN_CHUNK..];
+                        for (&bin, &offset) in out.iter().zip(offsets) {
+                            if let Some(count) = histograms.get_mut((offset + bin) as usize) {
+                                *count += 1;
+                            }
                         }
                     }
                 }
-            }
-            for i in 0..bx {
-                let base = i * HISTOGRAM_COPIES * bins;
-                for (k, m) in self.merged.iter_mut().enumerate() {
-                    *m = (0..HISTOGRAM_COPIES)
-                        .map(|copy| self.histograms[base + copy * bins + k])
-                        .sum();
+                for (i, r) in raw.iter_mut().enumerate() {
+                    let base = i * HISTOGRAM_COPIES * bins;
+                    for (k, m) in merged.iter_mut().enumerate() {
+                        *m = (0..HISTOGRAM_COPIES)
+                            .map(|copy| histograms[base + copy * bins + k])
+                            .sum();
+                    }
+                    *r = quantile_bin(merged, config.histogram_quantile) + config.threshold_offset;
                 }
-                self.raw[j * bx + i] =
-                    quantile_bin(&self.merged, config.histogram_quantile) + config.threshold_offset;
-            }
-        }
+            },
+        );
         self.squared.clear();
         self.squared.resize(bx * by, 0.0);
         for j in 0..by {
@@ -200,39 +207,45 @@ struct Candidates {
     width: usize,
     gx: Vec<f32>,
     gy: Vec<f32>,
-    /// One block row of thresholds expanded to the columns.
-    row_threshold: Vec<f32>,
 }
 
 impl Candidates {
-    /// Fills the planes from `level0` and `thresholds` (the buffers are reused).
+    /// Fills the planes from `level0` and `thresholds` (the buffers are reused); the rows of
+    /// threshold blocks in parallel, every pixel written on its own.
     fn compute(&mut self, level0: &PyramidLevel, thresholds: &ThresholdMap) {
         let (w, h) = (level0.width(), level0.height());
         self.width = w;
         self.gx.resize(w * h, f32::NAN);
         self.gy.resize(w * h, f32::NAN);
-        self.row_threshold.resize(w, 0.0);
         let pixels = level0.pixels();
-        for y in 0..h {
-            if y % thresholds.block == 0 {
-                for (x, t) in self.row_threshold.iter_mut().enumerate() {
-                    *t = thresholds.at(x, y);
-                }
-            }
-            let range = y * w..(y + 1) * w;
-            let (gx, gy) = (&mut self.gx[range.clone()], &mut self.gy[range.clone()]);
-            for (((p, t), ox), oy) in pixels[range]
-                .iter()
-                .zip(&self.row_threshold)
-                .zip(gx)
-                .zip(gy)
-            {
-                // Branch-free: OR-ing a quiet-NaN pattern into the bits makes any float NaN.
-                let nan = u32::from(p[GRAD_SQUARED] <= *t).wrapping_neg() & QUIET_NAN_BITS;
-                *ox = f32::from_bits(p[GRAD_X].to_bits() | nan);
-                *oy = f32::from_bits(p[GRAD_Y].to_bits() | nan);
-            }
+        let band = thresholds.block.max(1) * w;
+        if band == 0 {
+            return;
         }
+        self.gx
+            .par_chunks_mut(band)
+            .zip(self.gy.par_chunks_mut(band))
+            .enumerate()
+            .for_each(|(j, (gx, gy))| {
+                let y0 = j * thresholds.block.max(1);
+                // This band's thresholds expanded to the columns.
+                let row_threshold: Vec<f32> = (0..w).map(|x| thresholds.at(x, y0)).collect();
+                for (k, (gx, gy)) in gx
+                    .chunks_exact_mut(w)
+                    .zip(gy.chunks_exact_mut(w))
+                    .enumerate()
+                {
+                    let y = y0 + k;
+                    let row = &pixels[y * w..(y + 1) * w];
+                    for (((p, t), ox), oy) in row.iter().zip(&row_threshold).zip(gx).zip(gy) {
+                        // Branch-free: OR-ing a quiet-NaN pattern into the bits makes any
+                        // float NaN.
+                        let nan = u32::from(p[GRAD_SQUARED] <= *t).wrapping_neg() & QUIET_NAN_BITS;
+                        *ox = f32::from_bits(p[GRAD_X].to_bits() | nan);
+                        *oy = f32::from_bits(p[GRAD_Y].to_bits() | nan);
+                    }
+                }
+            });
     }
 
     /// Best candidate of the level-0 rectangle `(x0, x1, y0, y1)` by `|∇I · d|`, the first in
@@ -324,16 +337,15 @@ pub fn select_pixels(pyramid: &Pyramid, config: &SelectionConfig) -> Result<Vec<
     selector.select(pyramid).map(<[SelectedPixel]>::to_vec)
 }
 
-/// The pixel selection of [`select_pixels`] with buffers kept between calls: after the first
-/// call at a resolution, [`PixelSelector::select`] allocates nothing.
+/// The pixel selection of [`select_pixels`] with its frame-sized buffers kept between calls.
 #[derive(Debug, Clone)]
 pub struct PixelSelector {
     config: SelectionConfig,
     thresholds: ThresholdMap,
     candidates: Candidates,
     selected: Vec<SelectedPixel>,
-    /// Score keys of one block.
-    keys: Vec<i32>,
+    /// The random directions of one pass, drawn ahead.
+    draws: Vec<u8>,
 }
 
 impl PixelSelector {
@@ -348,7 +360,7 @@ impl PixelSelector {
             thresholds: ThresholdMap::default(),
             candidates: Candidates::default(),
             selected: Vec::new(),
-            keys: Vec::new(),
+            draws: Vec::new(),
         })
     }
 
@@ -396,7 +408,7 @@ impl PixelSelector {
                 &self.candidates,
                 pot,
                 &config,
-                (&mut self.selected, &mut self.keys),
+                (&mut self.selected, &mut self.draws),
             );
             #[allow(clippy::cast_precision_loss)]
             let have = self.selected.len() as f64;
@@ -467,42 +479,139 @@ fn best_in(
 }
 
 /// One selection pass with block size `pot` into `out` (cleared first).
+///
+/// The rows of `4p` blocks go in parallel. Each block draws its random directions from one
+/// seeded stream in raster order, and how many it draws depends only on the block geometry,
+/// so the stream is drawn first and every row reads its own stretch of it: the same
+/// directions, and so the same points, as one pass in raster order, on any number of threads.
 fn select_with_block(
     (l0, l1, l2): (&PyramidLevel, &PyramidLevel, &PyramidLevel),
     thresholds: &ThresholdMap,
     candidates: &Candidates,
     pot: usize,
     config: &SelectionConfig,
-    (out, keys): (&mut Vec<SelectedPixel>, &mut Vec<i32>),
+    (out, draws): (&mut Vec<SelectedPixel>, &mut Vec<u8>),
 ) {
-    let directions: [(f32, f32); DIRECTIONS] = std::array::from_fn(|k| {
-        #[allow(clippy::cast_precision_loss)]
-        let angle = std::f32::consts::TAU * k as f32 / DIRECTIONS as f32;
-        (angle.cos(), angle.sin())
-    });
-    let mut rng = XorShift::new(config.seed);
     let (w, h) = (l0.width(), l0.height());
     let (lo, hi_x, hi_y) = (SELECTION_BORDER, w - SELECTION_BORDER, h - SELECTION_BORDER);
-    let dw1 = config.downweight_per_level;
-    let dw2 = dw1 * dw1;
+    let p4 = 4 * pot;
+    let blocks = Blocks {
+        pot,
+        x_range: (lo, hi_x),
+    };
+    let rows: Vec<usize> = (lo..hi_y).step_by(p4).collect();
+    let mut offsets = Vec::with_capacity(rows.len() + 1);
+    offsets.push(0);
+    for &y4 in &rows {
+        let y4e = (y4 + p4).min(hi_y);
+        let last = offsets.last().copied().unwrap_or(0);
+        offsets.push(last + blocks.row_draws(y4, y4e));
+    }
+    let mut rng = XorShift::new(config.seed);
+    draws.clear();
+    #[allow(clippy::cast_possible_truncation)]
+    draws.extend((0..offsets.last().copied().unwrap_or(0)).map(|_| rng.below(DIRECTIONS) as u8));
+    let context = BlockPass {
+        levels: (l1, l2),
+        thresholds,
+        candidates,
+        blocks,
+        dw1: config.downweight_per_level,
+    };
+    let draws = &*draws;
+    let found: Vec<Vec<SelectedPixel>> = rows
+        .par_iter()
+        .enumerate()
+        .map_init(Vec::new, |keys, (r, &y4)| {
+            let mut row_out = Vec::new();
+            let y4e = (y4 + p4).min(hi_y);
+            let stream = &mut draws[offsets[r]..offsets[r + 1]].iter();
+            context.row(y4, y4e, stream, keys, &mut row_out);
+            row_out
+        })
+        .collect();
     out.clear();
-    let (p1, p2, p4) = (pot, 2 * pot, 4 * pot);
-    let to_u32 = |v: usize| u32::try_from(v).unwrap_or(u32::MAX);
-    for y4 in (lo..hi_y).step_by(p4) {
+    for row in found {
+        out.extend(row);
+    }
+    out.sort_unstable_by_key(|p| (p.y, p.x));
+}
+
+/// The block grid of one pass: side `pot` and its doubles, columns `x_range`.
+#[derive(Debug, Clone, Copy)]
+struct Blocks {
+    pot: usize,
+    x_range: (usize, usize),
+}
+
+impl Blocks {
+    /// How many directions the row of `4p` blocks spanning rows `y4 .. y4e` draws: one per
+    /// `4p`, `2p` and `p` block.
+    fn row_draws(&self, y4: usize, y4e: usize) -> usize {
+        let (p1, p2, p4) = (self.pot, 2 * self.pot, 4 * self.pot);
+        let (lo, hi_x) = self.x_range;
+        let mut n = 0;
+        for x4 in (lo..hi_x).step_by(p4) {
+            n += 1;
+            let x4e = (x4 + p4).min(hi_x);
+            for y2 in (y4..y4e).step_by(p2) {
+                for x2 in (x4..x4e).step_by(p2) {
+                    let (x2e, y2e) = ((x2 + p2).min(x4e), (y2 + p2).min(y4e));
+                    n += 1 + (y2..y2e).step_by(p1).len() * (x2..x2e).step_by(p1).len();
+                }
+            }
+        }
+        n
+    }
+}
+
+/// What one row of `4p` blocks reads.
+struct BlockPass<'a> {
+    levels: (&'a PyramidLevel, &'a PyramidLevel),
+    thresholds: &'a ThresholdMap,
+    candidates: &'a Candidates,
+    blocks: Blocks,
+    dw1: f32,
+}
+
+impl BlockPass<'_> {
+    /// The points of the row of `4p` blocks spanning rows `y4 .. y4e` into `out`, its
+    /// directions read from `stream` in raster order of the blocks.
+    fn row(
+        &self,
+        y4: usize,
+        y4e: usize,
+        stream: &mut std::slice::Iter<'_, u8>,
+        keys: &mut Vec<i32>,
+        out: &mut Vec<SelectedPixel>,
+    ) {
+        let directions: [(f32, f32); DIRECTIONS] = std::array::from_fn(|k| {
+            #[allow(clippy::cast_precision_loss)]
+            let angle = std::f32::consts::TAU * k as f32 / DIRECTIONS as f32;
+            (angle.cos(), angle.sin())
+        });
+        let mut next = || directions[usize::from(stream.next().copied().unwrap_or(0))];
+        let (l1, l2) = self.levels;
+        let (dw1, thresholds) = (self.dw1, self.thresholds);
+        let dw2 = dw1 * dw1;
+        let pot = self.blocks.pot;
+        let (p1, p2, p4) = (pot, 2 * pot, 4 * pot);
+        let (lo, hi_x) = self.blocks.x_range;
+        let to_u32 = |v: usize| u32::try_from(v).unwrap_or(u32::MAX);
         for x4 in (lo..hi_x).step_by(p4) {
             let mut found4 = false;
-            let dir4 = directions[rng.below(DIRECTIONS)];
-            let (x4e, y4e) = ((x4 + p4).min(hi_x), (y4 + p4).min(hi_y));
+            let dir4 = next();
+            let x4e = (x4 + p4).min(hi_x);
             for y2 in (y4..y4e).step_by(p2) {
                 for x2 in (x4..x4e).step_by(p2) {
                     let mut found2 = false;
-                    let dir2 = directions[rng.below(DIRECTIONS)];
+                    let dir2 = next();
                     let (x2e, y2e) = ((x2 + p2).min(x4e), (y2 + p2).min(y4e));
                     for y1 in (y2..y2e).step_by(p1) {
                         for x1 in (x2..x2e).step_by(p1) {
-                            let dir1 = directions[rng.below(DIRECTIONS)];
+                            let dir1 = next();
                             let rect = (x1, (x1 + p1).min(x2e), y1, (y1 + p1).min(y2e));
-                            if let Some((x, y)) = candidates.best_in(rect, dir1, keys) {
+                            if let Some((x, y)) = self.candidates.best_in(rect, dir1, keys) {
                                 out.push(SelectedPixel {
                                     x: to_u32(x),
                                     y: to_u32(y),
@@ -538,7 +647,6 @@ fn select_with_block(
             }
         }
     }
-    out.sort_unstable_by_key(|p| (p.y, p.x));
 }
 
 #[cfg(test)]
@@ -637,5 +745,122 @@ mod tests {
             ..SelectionConfig::default()
         };
         assert!(select_pixels(&p, &bad).is_err());
+    }
+
+    /// One pass in raster order with the directions drawn as the blocks are visited: the
+    /// plain form of [`select_with_block`] (test-only), every block scanned pixel by pixel.
+    fn serial_pass(
+        (l0, l1, l2): (&PyramidLevel, &PyramidLevel, &PyramidLevel),
+        thresholds: &ThresholdMap,
+        pot: usize,
+        config: &SelectionConfig,
+    ) -> Vec<SelectedPixel> {
+        let directions: [(f32, f32); DIRECTIONS] = std::array::from_fn(|k| {
+            let angle = std::f32::consts::TAU * k as f32 / DIRECTIONS as f32;
+            (angle.cos(), angle.sin())
+        });
+        let mut rng = XorShift::new(config.seed);
+        let (w, h) = (l0.width(), l0.height());
+        let (lo, hi_x, hi_y) = (SELECTION_BORDER, w - SELECTION_BORDER, h - SELECTION_BORDER);
+        let dw1 = config.downweight_per_level;
+        let (p1, p2, p4) = (pot, 2 * pot, 4 * pot);
+        let mut out = Vec::new();
+        let mut push = |(x, y): (usize, usize), f: u8| {
+            out.push(SelectedPixel {
+                x: x as u32,
+                y: y as u32,
+                block_factor: f,
+            });
+        };
+        for y4 in (lo..hi_y).step_by(p4) {
+            for x4 in (lo..hi_x).step_by(p4) {
+                let mut found4 = false;
+                let dir4 = directions[rng.below(DIRECTIONS)];
+                let (x4e, y4e) = ((x4 + p4).min(hi_x), (y4 + p4).min(hi_y));
+                for y2 in (y4..y4e).step_by(p2) {
+                    for x2 in (x4..x4e).step_by(p2) {
+                        let mut found2 = false;
+                        let dir2 = directions[rng.below(DIRECTIONS)];
+                        let (x2e, y2e) = ((x2 + p2).min(x4e), (y2 + p2).min(y4e));
+                        for y1 in (y2..y2e).step_by(p1) {
+                            for x1 in (x2..x2e).step_by(p1) {
+                                let dir1 = directions[rng.below(DIRECTIONS)];
+                                let rect = (x1, (x1 + p1).min(x2e), y1, (y1 + p1).min(y2e));
+                                if let Some((_, x, y)) = best_in(l0, thresholds, 0, 1.0, rect, dir1)
+                                {
+                                    push((x, y), 1);
+                                    found2 = true;
+                                }
+                            }
+                        }
+                        if !found2 {
+                            let rect = (x2.div_ceil(2), x2e / 2, y2.div_ceil(2), y2e / 2);
+                            if let Some((_, x, y)) = best_in(l1, thresholds, 1, dw1, rect, dir2) {
+                                push((x, y), 2);
+                                found2 = true;
+                            }
+                        }
+                        found4 |= found2;
+                    }
+                }
+                if !found4 {
+                    let rect = (x4.div_ceil(4), x4e / 4, y4.div_ceil(4), y4e / 4);
+                    if let Some((_, x, y)) = best_in(l2, thresholds, 2, dw1 * dw1, rect, dir4) {
+                        push((x, y), 4);
+                    }
+                }
+            }
+        }
+        out.sort_unstable_by_key(|p| (p.y, p.x));
+        out
+    }
+
+    #[test]
+    fn the_parallel_pass_selects_what_the_serial_pass_does_on_any_thread_count() {
+        // Textured left half, gentle ramp on the right: every block factor occurs.
+        let img: Vec<f32> = noise_image(3)
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| {
+                if i % 640 < 320 {
+                    v
+                } else {
+                    (i % 640) as f32 * 0.05
+                }
+            })
+            .collect();
+        let p = Pyramid::from_f32(&camera(), &img).unwrap();
+        let config = SelectionConfig::default();
+        let [l0, l1, l2, ..] = p.levels() else {
+            panic!("three levels")
+        };
+        let mut thresholds = ThresholdMap::default();
+        thresholds.compute(l0, &config);
+        let mut candidates = Candidates::default();
+        candidates.compute(l0, &thresholds);
+        let mut factors = std::collections::BTreeSet::new();
+        for pot in [1, 3, 7, 12] {
+            let want = serial_pass((l0, l1, l2), &thresholds, pot, &config);
+            factors.extend(want.iter().map(|s| s.block_factor));
+            for threads in [1, 3] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                let (mut got, mut draws) = (Vec::new(), Vec::new());
+                pool.install(|| {
+                    select_with_block(
+                        (l0, l1, l2),
+                        &thresholds,
+                        &candidates,
+                        pot,
+                        &config,
+                        (&mut got, &mut draws),
+                    );
+                });
+                assert_eq!(got, want, "pot {pot}, {threads} threads");
+            }
+        }
+        assert_eq!(factors.into_iter().collect::<Vec<_>>(), [1, 2, 4]);
     }
 }
