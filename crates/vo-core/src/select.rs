@@ -512,6 +512,7 @@ fn select_with_block(
     #[allow(clippy::cast_possible_truncation)]
     draws.extend((0..offsets.last().copied().unwrap_or(0)).map(|_| rng.below(DIRECTIONS) as u8));
     let context = BlockPass {
+        directions: direction_table(),
         levels: (l1, l2),
         thresholds,
         candidates,
@@ -565,8 +566,18 @@ impl Blocks {
     }
 }
 
+/// The unit vectors of the [`DIRECTIONS`] gradient directions, evenly spaced.
+fn direction_table() -> [(f32, f32); DIRECTIONS] {
+    std::array::from_fn(|k| {
+        #[allow(clippy::cast_precision_loss)]
+        let angle = std::f32::consts::TAU * k as f32 / DIRECTIONS as f32;
+        (angle.cos(), angle.sin())
+    })
+}
+
 /// What one row of `4p` blocks reads.
 struct BlockPass<'a> {
+    directions: [(f32, f32); DIRECTIONS],
     levels: (&'a PyramidLevel, &'a PyramidLevel),
     thresholds: &'a ThresholdMap,
     candidates: &'a Candidates,
@@ -585,12 +596,7 @@ impl BlockPass<'_> {
         keys: &mut Vec<i32>,
         out: &mut Vec<SelectedPixel>,
     ) {
-        let directions: [(f32, f32); DIRECTIONS] = std::array::from_fn(|k| {
-            #[allow(clippy::cast_precision_loss)]
-            let angle = std::f32::consts::TAU * k as f32 / DIRECTIONS as f32;
-            (angle.cos(), angle.sin())
-        });
-        let mut next = || directions[usize::from(stream.next().copied().unwrap_or(0))];
+        let mut next = || self.directions[usize::from(stream.next().copied().unwrap_or(0))];
         let (l1, l2) = self.levels;
         let (dw1, thresholds) = (self.dw1, self.thresholds);
         let dw2 = dw1 * dw1;
@@ -755,10 +761,7 @@ mod tests {
         pot: usize,
         config: &SelectionConfig,
     ) -> Vec<SelectedPixel> {
-        let directions: [(f32, f32); DIRECTIONS] = std::array::from_fn(|k| {
-            let angle = std::f32::consts::TAU * k as f32 / DIRECTIONS as f32;
-            (angle.cos(), angle.sin())
-        });
+        let directions = direction_table();
         let mut rng = XorShift::new(config.seed);
         let (w, h) = (l0.width(), l0.height());
         let (lo, hi_x, hi_y) = (SELECTION_BORDER, w - SELECTION_BORDER, h - SELECTION_BORDER);
