@@ -35,7 +35,7 @@ import numpy as np
 from srvo.machine import cpu_model
 from srvo.outputs import atomic_write_text
 from srvo.sr.backends import available_backends, cpu_flags, native_bf16
-from srvo.sr.infer import WEIGHTS_DIR, OnnxModel, SuperResolver, files_for_sizes
+from srvo.sr.infer import OnnxModel, SuperResolver, files_for_sizes, shipped_files
 from srvo.sr.metrics import default_shave, psnr, ssim
 from srvo.sr.pairs import (
     HR_SIZE,
@@ -77,17 +77,12 @@ class Row:
 
 
 def shipped_entries() -> list[Entry]:
-    """The shipped models, fp32 and int8 where present."""
-    stems = {
-        "paper": {(320, 240): "paper", (192, 144): "paper_x11-3"},
-        "fast": {(320, 240): "fast_x11-5", (192, 144): "fast_x11-3"},
-        "rt": {(320, 240): "rt_x11-5", (192, 144): "rt_x11-3"},
-    }
+    """The shipped models, fp32 and int8 where present, each size served by the file
+    :func:`srvo.sr.infer.shipped_model` picks."""
     out = []
-    for label, files in stems.items():
-        for precision, suffix in (("fp32", ".onnx"), ("int8", ".int8.onnx")):
-            found = {s: WEIGHTS_DIR / f"{st}{suffix}" for s, st in files.items()}
-            found = {s: p for s, p in found.items() if p.is_file()}
+    for label in ("paper", "fast", "rt"):
+        for precision in ("fp32", "int8"):
+            found = shipped_files(label, LR_SIZES, HR_SIZE, precision=precision)
             if found:
                 out.append(Entry(label, precision, found))
     return out

@@ -40,7 +40,7 @@ import numpy as np
 from srvo.machine import cpu_model
 from srvo.outputs import atomic_write_text
 from srvo.sr.augment import HELD_OUT_PHOTOS, KERNELS
-from srvo.sr.infer import WEIGHTS_DIR, SuperResolver, files_for_sizes
+from srvo.sr.infer import SuperResolver, files_for_sizes, shipped_files
 from srvo.sr.metrics import default_shave, psnr, ssim
 from srvo.sr.pairs import (
     HR_SIZE,
@@ -66,11 +66,7 @@ CLASSICAL = (
     ("median_bicubic", BASELINE),
     ("median_lanczos", "switching median + Lanczos"),
 )
-SHIPPED = {
-    "paper": {(320, 240): "paper", (192, 144): "paper_x11-3"},
-    "fast": {(320, 240): "fast_x11-5", (192, 144): "fast_x11-3"},
-    "rt": {(320, 240): "rt_x11-5", (192, 144): "rt_x11-3"},
-}
+SHIPPED = ("paper", "fast", "rt")
 
 
 @dataclass(frozen=True)
@@ -98,9 +94,8 @@ class Row:
 def shipped_candidates() -> list[Candidate]:
     """The shipped fp32 models."""
     out = []
-    for label, stems in SHIPPED.items():
-        files = {s: WEIGHTS_DIR / f"{stem}.onnx" for s, stem in stems.items()}
-        out.append(Candidate(label, label, {s: p for s, p in files.items() if p.is_file()}))
+    for label in SHIPPED:
+        out.append(Candidate(label, label, shipped_files(label, LR_SIZES, HR_SIZE)))
     return out
 
 

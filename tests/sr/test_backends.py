@@ -133,7 +133,7 @@ def test_fast_uses_the_gated_int8_file_by_default() -> None:
     fp32 = SuperResolver("fast", precision="fp32").model_for((192, 144))
     assert fp32 is not None and fp32.path.name == "fast_x11-3.onnx"
     paper = SuperResolver("paper", precision="auto").model_for((320, 240))
-    assert paper is not None and paper.path.name == "paper.onnx"  # its int8 failed the gate
+    assert paper is not None and paper.path.name == "paper_x11-5.onnx"  # no int8 passed the gate
     with pytest.raises(ValueError, match="no int8 'paper' model passed"):
         infer.shipped_model("paper", None, (704, 528), precision="int8")
 

@@ -14,6 +14,7 @@ from srvo.sr.infer import (
     OnnxModel,
     SuperResolver,
     files_for_sizes,
+    shipped_files,
     shipped_model,
 )
 from srvo.sr.pairs import iter_test_pairs
@@ -101,10 +102,33 @@ def test_shipped_weights() -> None:
     assert paper(np.full((144, 192), 90, np.uint8)).shape == (528, 704)
     chosen = {s: paper.model_for(s) for s in ((320, 240), (192, 144), (352, 264))}
     assert {s: m.path.name for s, m in chosen.items() if m is not None} == {
-        (320, 240): "paper.onnx",
+        (320, 240): "paper_x11-5.onnx",  # fine-tuned for 11/5
         (192, 144): "paper_x11-3.onnx",  # fine-tuned for 11/3
         (352, 264): "paper.onnx",  # any other scale: the mixed-scale model
     }
+
+
+def test_shipped_files_follow_the_files_a_weights_folder_holds(tmp_path: Path) -> None:
+    sizes, hr = ((320, 240), (192, 144)), (704, 528)
+    shipped = shipped_files("paper", sizes, hr)
+    assert {s: p.name for s, p in shipped.items()} == {
+        sizes[0]: "paper_x11-5.onnx",
+        sizes[1]: "paper_x11-3.onnx",
+    }
+    models = {s: SuperResolver("paper").model_for(s) for s in sizes}
+    assert shipped == {s: m.path for s, m in models.items() if m is not None}  # what runs
+    # A folder with the mixed-scale file only: it serves both sizes.
+    (tmp_path / "paper.onnx").write_bytes((WEIGHTS_DIR / "paper.onnx").read_bytes())
+    assert shipped_files("paper", sizes, hr, weights=tmp_path) == dict.fromkeys(
+        sizes, tmp_path / "paper.onnx"
+    )
+    # Fixed-scale methods: a size without its file, and int8 where none passed the gate.
+    (tmp_path / "fast_x11-3.onnx").write_bytes((WEIGHTS_DIR / "fast_x11-3.onnx").read_bytes())
+    assert shipped_files("fast", sizes, hr, weights=tmp_path) == {
+        sizes[1]: tmp_path / "fast_x11-3.onnx"
+    }
+    assert shipped_files("fast", sizes, hr, precision="int8", weights=tmp_path) == {}
+    assert shipped_files("paper", sizes, hr, precision="int8") == {}  # no int8 paper shipped
 
 
 def test_files_for_sizes_assigns_each_size_one_file(exported: dict[str, Path]) -> None:

@@ -11,7 +11,8 @@ Models of input kind ``"hr"`` get the frame upsampled by :func:`srvo.sr.baseline
 bicubic_upsample` (the bicubic of training) and serve any size; ``"lr"`` models get the frame
 itself and serve one rational scale, with input sides multiples of its denominator. ``fast`` and
 ``rt`` name one ``"lr"`` model per scale and pick by input size; ``paper`` is one model for every
-scale, or a per-scale fine-tuned copy where one is shipped (``paper_x11-3.onnx``).
+scale, or a per-scale fine-tuned copy where one is shipped (``paper_x11-5.onnx``,
+``paper_x11-3.onnx``).
 :func:`list_models` (``srvo sr --list``) says which sizes each serves.
 
 Precision: ``"fp32"``; ``"int8"`` = the shipped ``*.int8.onnx`` QDQ file, which exists only
@@ -57,6 +58,7 @@ __all__ = [
     "check_output_size",
     "list_models",
     "served_sizes",
+    "shipped_files",
     "shipped_model",
 ]
 
@@ -65,7 +67,11 @@ logger = logging.getLogger(__name__)
 WEIGHTS_DIR = Path(__file__).with_name("weights")
 """Where the shipped ONNX models live."""
 _SHIPPED: dict[str, dict[Fraction | None, str]] = {
-    "paper": {None: "paper.onnx", Fraction(11, 3): "paper_x11-3.onnx"},
+    "paper": {
+        None: "paper.onnx",
+        Fraction(11, 5): "paper_x11-5.onnx",
+        Fraction(11, 3): "paper_x11-3.onnx",
+    },
     "fast": {Fraction(11, 5): "fast_x11-5.onnx", Fraction(11, 3): "fast_x11-3.onnx"},
     "rt": {Fraction(11, 5): "rt_x11-5.onnx", Fraction(11, 3): "rt_x11-3.onnx"},
 }
@@ -172,6 +178,7 @@ def shipped_model(
     size: tuple[int, int],
     *,
     precision: str = "fp32",
+    weights: Path = WEIGHTS_DIR,
 ) -> Path:
     """The shipped ONNX file for ``method`` at ``lr_size → size``.
 
@@ -181,6 +188,7 @@ def shipped_model(
         size: Output ``(width, height)``.
         precision: ``"fp32"``, ``"int8"`` (the gated QDQ file; an error if none was shipped)
             or ``"auto"`` (int8 where shipped, else fp32).
+        weights: The folder holding the files (default: the installed weights).
 
     Raises:
         ValueError: Not a shipped method, no shipped model for that scale, no int8 file.
@@ -200,7 +208,7 @@ def shipped_model(
             f"it serves {served_sizes(method)}"
         )
     specific = table.get(scale) if scale is not None else None
-    if specific is not None and (WEIGHTS_DIR / specific).is_file():
+    if specific is not None and (weights / specific).is_file():
         name = specific  # a model fine-tuned for this scale
     elif None in table:
         name = table[None]
@@ -212,15 +220,40 @@ def shipped_model(
             f"{size[0]}x{size[1]}: it serves {served_sizes(method)}"
         )
     if precision in ("int8", "auto"):
-        quantised = WEIGHTS_DIR / _int8_name(name)
+        quantised = weights / _int8_name(name)
         if quantised.is_file():
             return quantised
         if precision == "int8":
             raise ValueError(f"no int8 {method!r} model passed the 0.05 dB gate for {name}")
-    path = WEIGHTS_DIR / name
+    path = weights / name
     if not path.is_file():
         raise FileNotFoundError(f"shipped model missing: {path}")
     return path
+
+
+def shipped_files(
+    method: str,
+    lr_sizes: Sequence[tuple[int, int]],
+    size: tuple[int, int],
+    *,
+    precision: str = "fp32",
+    weights: Path = WEIGHTS_DIR,
+) -> dict[tuple[int, int], Path]:
+    """The file :func:`shipped_model` picks for each of ``lr_sizes`` (for tables and benches).
+
+    Sizes with no file in ``weights`` (or, for ``precision="int8"``, no gated int8 file) are
+    left out, so the one rule of :data:`_SHIPPED` decides which copy serves which size
+    everywhere.
+    """
+    out: dict[tuple[int, int], Path] = {}
+    for lr_size in lr_sizes:
+        try:
+            out[lr_size] = shipped_model(
+                method, lr_size, size, precision=precision, weights=weights
+            )
+        except (ValueError, FileNotFoundError):
+            continue
+    return out
 
 
 @dataclass(frozen=True)

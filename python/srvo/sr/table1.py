@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from srvo.outputs import atomic_write_text
-from srvo.sr.infer import WEIGHTS_DIR, SuperResolver
+from srvo.sr.infer import WEIGHTS_DIR, SuperResolver, shipped_files
 from srvo.sr.metrics import default_shave, psnr, ssim
 from srvo.sr.pairs import HR_SIZE, LR_SIZES, FramePair, iter_test_pairs, scale_of
 
@@ -65,30 +65,25 @@ class Row:
     frames: int
 
 
-def _paper_11_3(weights: Path) -> str:
-    return "paper_x11-3" if (weights / "paper_x11-3.onnx").is_file() else "paper"
-
-
 def default_methods(weights: Path = WEIGHTS_DIR) -> list[MethodSpec]:
-    """Classical baselines plus the shipped models (and their int8 versions when present)."""
+    """Classical baselines plus the shipped models (and their int8 versions when present),
+    each size served by the file :func:`srvo.sr.infer.shipped_model` picks."""
     specs = [
         MethodSpec("bicubic (noisy)", "bicubic", precision="-"),
         MethodSpec("switching median + bicubic", "median_bicubic", precision="-"),
         MethodSpec("switching median + Lanczos", "median_lanczos", precision="-"),
     ]
-    for name, label, files in (
-        ("paper", "paper (Eq. 5-6)", {(320, 240): "paper", (192, 144): _paper_11_3(weights)}),
-        ("fast", "fast (ours: LR body)", {(320, 240): "fast_x11-5", (192, 144): "fast_x11-3"}),
-        ("rt", "rt (ours: block-grid body)", {(320, 240): "rt_x11-5", (192, 144): "rt_x11-3"}),
+    for name, label in (
+        ("paper", "paper (Eq. 5-6)"),
+        ("fast", "fast (ours: LR body)"),
+        ("rt", "rt (ours: block-grid body)"),
     ):
-        fp32 = tuple((s, weights / f"{stem}.onnx") for s, stem in files.items())
-        if all(p.is_file() for _, p in fp32):
-            specs.append(MethodSpec(label, "onnx", fp32, "fp32"))
-        int8 = tuple((s, weights / f"{stem}.int8.onnx") for s, stem in files.items())
-        present = tuple((s, p) for s, p in int8 if p.is_file())
-        if present:
-            specs.append(MethodSpec(label, "onnx", present, "int8"))
-        del name
+        fp32 = shipped_files(name, LR_SIZES, HR_SIZE, weights=weights)
+        if len(fp32) == len(LR_SIZES):
+            specs.append(MethodSpec(label, "onnx", tuple(fp32.items()), "fp32"))
+        int8 = shipped_files(name, LR_SIZES, HR_SIZE, precision="int8", weights=weights)
+        if int8:
+            specs.append(MethodSpec(label, "onnx", tuple(int8.items()), "int8"))
     return specs
 
 
