@@ -35,7 +35,13 @@ import numpy as np
 from srvo.machine import cpu_model
 from srvo.outputs import atomic_write_text
 from srvo.sr.backends import available_backends, cpu_flags, native_bf16
-from srvo.sr.infer import OnnxModel, SuperResolver, files_for_sizes, shipped_files
+from srvo.sr.infer import (
+    LEARNED_METHODS,
+    OnnxModel,
+    SuperResolver,
+    files_for_sizes,
+    shipped_files,
+)
 from srvo.sr.metrics import default_shave, psnr, ssim
 from srvo.sr.pairs import (
     HR_SIZE,
@@ -80,7 +86,7 @@ def shipped_entries() -> list[Entry]:
     """The shipped models, fp32 and int8 where present, each size served by the file
     :func:`srvo.sr.infer.shipped_model` picks."""
     out = []
-    for label in ("paper", "fast", "rt"):
+    for label in LEARNED_METHODS:
         for precision in ("fp32", "int8"):
             found = shipped_files(label, LR_SIZES, HR_SIZE, precision=precision)
             if found:

@@ -40,7 +40,7 @@ import numpy as np
 from srvo.machine import cpu_model
 from srvo.outputs import atomic_write_text
 from srvo.sr.augment import HELD_OUT_PHOTOS, KERNELS
-from srvo.sr.infer import SuperResolver, files_for_sizes, shipped_files
+from srvo.sr.infer import LEARNED_METHODS, SuperResolver, files_for_sizes, shipped_files
 from srvo.sr.metrics import default_shave, psnr, ssim
 from srvo.sr.pairs import (
     HR_SIZE,
@@ -66,7 +66,6 @@ CLASSICAL = (
     ("median_bicubic", BASELINE),
     ("median_lanczos", "switching median + Lanczos"),
 )
-SHIPPED = ("paper", "fast", "rt")
 
 
 @dataclass(frozen=True)
@@ -94,7 +93,7 @@ class Row:
 def shipped_candidates() -> list[Candidate]:
     """The shipped fp32 models."""
     out = []
-    for label in SHIPPED:
+    for label in LEARNED_METHODS:
         out.append(Candidate(label, label, shipped_files(label, LR_SIZES, HR_SIZE)))
     return out
 
