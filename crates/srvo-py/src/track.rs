@@ -204,12 +204,12 @@ impl TrackingResult {
     /// Final robust RMSE per pyramid level, finest first.
     #[getter]
     fn rmse_per_level(&self) -> Vec<f64> {
-        self.inner.rmse_per_level.clone()
+        self.inner.rmse_per_level.to_vec()
     }
     /// LM iterations per pyramid level, finest first.
     #[getter]
     fn iterations_per_level(&self) -> Vec<usize> {
-        self.inner.iterations_per_level.clone()
+        self.inner.iterations_per_level.to_vec()
     }
     /// RMS optical flow of the translation alone, level-0 pixels.
     #[getter]

@@ -50,6 +50,6 @@ pub use rectify::Rectifier;
 pub use select::{select_pixels, PixelSelector, SelectedPixel};
 pub use system::{FrameResult, KeyframePose, System, TrajectoryPose};
 pub use track::{
-    motion_hypotheses, FlowIndicators, LossReason, Tracker, TrackerScratch, TrackingPrior,
-    TrackingQuality, TrackingReference, TrackingResult,
+    motion_hypotheses, FlowIndicators, LossReason, PerLevel, Tracker, TrackerScratch,
+    TrackingPrior, TrackingQuality, TrackingReference, TrackingResult,
 };

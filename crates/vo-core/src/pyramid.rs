@@ -432,6 +432,47 @@ impl Pyramid {
         }
     }
 
+    /// [`Pyramid::compact`], keeping the dropped pixel buffers in `pool` for
+    /// [`Pyramid::refill_f32_pooled`] (the odometry compacts one keyframe and refills one
+    /// marginalised keyframe's pyramid per new keyframe: without a pool, 6.5 MB at 640×480
+    /// allocated and faulted in again each time).
+    pub fn compact_into(&mut self, pool: &mut Vec<Vec<[f32; 4]>>) {
+        for level in &mut self.levels {
+            if level.data.capacity() > 0 {
+                pool.push(std::mem::take(&mut level.data));
+            }
+        }
+    }
+
+    /// [`Pyramid::refill_f32`], giving compacted levels a buffer from `pool` first (the
+    /// smallest one large enough), so that refilling a compact pyramid does not allocate.
+    ///
+    /// # Errors
+    /// As [`Pyramid::refill_f32`].
+    pub fn refill_f32_pooled(
+        &mut self,
+        camera: &Pinhole,
+        image: &[f32],
+        pool: &mut Vec<Vec<[f32; 4]>>,
+    ) -> Result<()> {
+        for level in &mut self.levels {
+            let need = level.camera.width * level.camera.height;
+            if level.data.capacity() >= need {
+                continue;
+            }
+            let best = pool
+                .iter()
+                .enumerate()
+                .filter(|(_, b)| b.capacity() >= need)
+                .min_by_key(|(_, b)| b.capacity())
+                .map(|(i, _)| i);
+            if let Some(i) = best {
+                level.data = pool.swap_remove(i);
+            }
+        }
+        self.refill_f32(camera, image)
+    }
+
     /// Whether [`Pyramid::compact`] dropped the interleaved pixels.
     #[must_use]
     pub fn is_compact(&self) -> bool {
@@ -586,6 +627,36 @@ mod tests {
             assert!(checked > 0);
         }
         assert_eq!(small.expanded(), full);
+    }
+
+    #[test]
+    fn a_compacted_pyramid_refilled_from_the_pool_equals_a_new_one_without_allocating_levels() {
+        let cam = camera(160, 120);
+        let image = |seed: usize| -> Vec<f32> {
+            (0..160 * 120)
+                .map(|i| ((i * 7919 + seed) % 251) as f32 * 0.9 + ((i / 160) as f32).sin() * 20.0)
+                .collect()
+        };
+        let (first, second) = (image(1), image(77));
+        // One keyframe compacted into the pool, another (compact, marginalised) refilled.
+        let mut pool = Vec::new();
+        let mut older = Pyramid::from_f32(&cam, &first).unwrap();
+        older.compact_into(&mut pool);
+        assert!(older.is_compact());
+        assert_eq!(pool.len(), older.num_levels());
+        let pooled: Vec<*const [f32; 4]> = pool.iter().map(|b| b.as_ptr()).collect();
+        let mut spare = Pyramid::from_f32(&cam, &first).unwrap();
+        spare.compact();
+        spare.refill_f32_pooled(&cam, &second, &mut pool).unwrap();
+        assert_eq!(spare, Pyramid::from_f32(&cam, &second).unwrap());
+        assert!(pool.is_empty(), "every level took a pooled buffer");
+        // The levels' pixels are the pooled buffers themselves (no new allocation).
+        for level in spare.levels() {
+            assert!(pooled.contains(&level.pixels().as_ptr()));
+        }
+        // An empty pool still refills (allocating).
+        older.refill_f32_pooled(&cam, &first, &mut pool).unwrap();
+        assert_eq!(older, Pyramid::from_f32(&cam, &first).unwrap());
     }
 
     fn camera(w: usize, h: usize) -> Pinhole {

@@ -23,9 +23,9 @@
 //! Level 0 is read twice per call, whatever the number of block-size adaptations: once for
 //! the histograms, once to write the *candidates* (the gradient of each pixel above its
 //! threshold, NaN below it) into two compact `f32` planes. Every adaptation then scans those
-//! planes only. A [`PixelSelector`] keeps the frame-sized buffers between calls (the parallel
-//! tasks allocate their small ones: a block row's histograms, a row of blocks' points);
-//! [`select_pixels`] allocates a fresh one.
+//! planes only. A [`PixelSelector`] keeps every buffer between calls, the parallel passes'
+//! too (each block row's histograms, each band's thresholds, each row of blocks' points), so
+//! a call allocates nothing once warm; [`select_pixels`] allocates a fresh one.
 
 use rayon::prelude::*;
 
@@ -101,6 +101,16 @@ struct ThresholdMap {
     squared: Vec<f32>,
     /// Per column, the offset of its histogram copy in a block row's histograms.
     column_offset: Vec<u32>,
+    /// Per row of blocks, its histograms (kept between calls, so no call allocates).
+    rows: Vec<HistogramRow>,
+}
+
+/// The histograms of one row of threshold blocks and their merge buffers.
+#[derive(Debug, Clone, Default)]
+struct HistogramRow {
+    histograms: Vec<u32>,
+    bin_chunk: Vec<u32>,
+    merged: Vec<u32>,
 }
 
 impl ThresholdMap {
@@ -123,17 +133,24 @@ impl ThresholdMap {
             (0..w).map(|x| (((x / b) * HISTOGRAM_COPIES + x % HISTOGRAM_COPIES) * bins) as u32),
         );
         let column_offset = &self.column_offset;
+        if self.rows.len() < by {
+            self.rows.resize_with(by, HistogramRow::default);
+        }
         // The rows of blocks in parallel, each with its own histograms.
-        self.raw.par_chunks_mut(bx).enumerate().for_each_init(
-            || {
-                (
-                    vec![0u32; bx * bins * HISTOGRAM_COPIES],
-                    vec![0u32; BIN_CHUNK],
-                    vec![0u32; bins],
-                )
-            },
-            |(histograms, bin_chunk, merged), (j, raw)| {
-                histograms.fill(0);
+        self.raw
+            .par_chunks_mut(bx)
+            .zip(self.rows[..by].par_iter_mut())
+            .enumerate()
+            .for_each(|(j, (raw, scratch))| {
+                let HistogramRow {
+                    histograms,
+                    bin_chunk,
+                    merged,
+                } = scratch;
+                histograms.clear();
+                histograms.resize(bx * bins * HISTOGRAM_COPIES, 0);
+                bin_chunk.resize(BIN_CHUNK, 0);
+                merged.resize(bins, 0);
                 for y in j * b..((j + 1) * b).min(h) {
                     let row = &pixels[y * w..(y + 1) * w];
                     for (c, chunk) in row.chunks(BIN_CHUNK).enumerate() {
@@ -159,8 +176,7 @@ impl ThresholdMap {
                     }
                     *r = quantile_bin(merged, config.histogram_quantile) + config.threshold_offset;
                 }
-            },
-        );
+            });
         self.squared.clear();
         self.squared.resize(bx * by, 0.0);
         for j in 0..by {
@@ -207,6 +223,9 @@ struct Candidates {
     width: usize,
     gx: Vec<f32>,
     gy: Vec<f32>,
+    /// Per band of threshold blocks, its thresholds expanded to the columns (kept between
+    /// calls).
+    band_thresholds: Vec<f32>,
 }
 
 impl Candidates {
@@ -222,14 +241,20 @@ impl Candidates {
         if band == 0 {
             return;
         }
+        let bands = h.div_ceil(thresholds.block.max(1));
+        self.band_thresholds.resize(bands * w, 0.0);
         self.gx
             .par_chunks_mut(band)
             .zip(self.gy.par_chunks_mut(band))
+            .zip(self.band_thresholds.par_chunks_mut(w))
             .enumerate()
-            .for_each(|(j, (gx, gy))| {
+            .for_each(|(j, ((gx, gy), row_threshold))| {
                 let y0 = j * thresholds.block.max(1);
                 // This band's thresholds expanded to the columns.
-                let row_threshold: Vec<f32> = (0..w).map(|x| thresholds.at(x, y0)).collect();
+                for (x, t) in row_threshold.iter_mut().enumerate() {
+                    *t = thresholds.at(x, y0);
+                }
+                let row_threshold = &*row_threshold;
                 for (k, (gx, gy)) in gx
                     .chunks_exact_mut(w)
                     .zip(gy.chunks_exact_mut(w))
@@ -237,7 +262,7 @@ impl Candidates {
                 {
                     let y = y0 + k;
                     let row = &pixels[y * w..(y + 1) * w];
-                    for (((p, t), ox), oy) in row.iter().zip(&row_threshold).zip(gx).zip(gy) {
+                    for (((p, t), ox), oy) in row.iter().zip(row_threshold).zip(gx).zip(gy) {
                         // Branch-free: OR-ing a quiet-NaN pattern into the bits makes any
                         // float NaN.
                         let nan = u32::from(p[GRAD_SQUARED] <= *t).wrapping_neg() & QUIET_NAN_BITS;
@@ -343,9 +368,8 @@ pub struct PixelSelector {
     config: SelectionConfig,
     thresholds: ThresholdMap,
     candidates: Candidates,
-    selected: Vec<SelectedPixel>,
-    /// The random directions of one pass, drawn ahead.
-    draws: Vec<u8>,
+    /// The points of a pass and the pass's buffers.
+    pass: PassBuffers,
 }
 
 impl PixelSelector {
@@ -359,8 +383,7 @@ impl PixelSelector {
             config,
             thresholds: ThresholdMap::default(),
             candidates: Candidates::default(),
-            selected: Vec::new(),
-            draws: Vec::new(),
+            pass: PassBuffers::default(),
         })
     }
 
@@ -408,10 +431,10 @@ impl PixelSelector {
                 &self.candidates,
                 pot,
                 &config,
-                (&mut self.selected, &mut self.draws),
+                &mut self.pass,
             );
             #[allow(clippy::cast_precision_loss)]
-            let have = self.selected.len() as f64;
+            let have = self.pass.selected.len() as f64;
             if rounds >= config.max_adaptations || have == 0.0 {
                 break;
             }
@@ -427,7 +450,7 @@ impl PixelSelector {
             }
             rounds += 1;
         }
-        let selected = &mut self.selected;
+        let selected = &mut self.pass.selected;
         if selected.len() < MIN_SELECTED_POINTS {
             return Err(VoError::NotEnoughTexture {
                 found: selected.len(),
@@ -490,7 +513,7 @@ fn select_with_block(
     candidates: &Candidates,
     pot: usize,
     config: &SelectionConfig,
-    (out, draws): (&mut Vec<SelectedPixel>, &mut Vec<u8>),
+    bufs: &mut PassBuffers,
 ) {
     let (w, h) = (l0.width(), l0.height());
     let (lo, hi_x, hi_y) = (SELECTION_BORDER, w - SELECTION_BORDER, h - SELECTION_BORDER);
@@ -499,10 +522,19 @@ fn select_with_block(
         pot,
         x_range: (lo, hi_x),
     };
-    let rows: Vec<usize> = (lo..hi_y).step_by(p4).collect();
-    let mut offsets = Vec::with_capacity(rows.len() + 1);
+    let PassBuffers {
+        selected: out,
+        draws,
+        rows,
+        offsets,
+        row_points,
+        row_keys,
+    } = bufs;
+    rows.clear();
+    rows.extend((lo..hi_y).step_by(p4));
+    offsets.clear();
     offsets.push(0);
-    for &y4 in &rows {
+    for &y4 in rows.iter() {
         let y4e = (y4 + p4).min(hi_y);
         let last = offsets.last().copied().unwrap_or(0);
         offsets.push(last + blocks.row_draws(y4, y4e));
@@ -519,23 +551,41 @@ fn select_with_block(
         blocks,
         dw1: config.downweight_per_level,
     };
-    let draws = &*draws;
-    let found: Vec<Vec<SelectedPixel>> = rows
-        .par_iter()
+    let (draws, rows, offsets) = (&*draws, &*rows, &*offsets);
+    let n = rows.len();
+    if row_points.len() < n {
+        row_points.resize_with(n, Vec::new);
+        row_keys.resize_with(n, Vec::new);
+    }
+    row_points[..n]
+        .par_iter_mut()
+        .zip(row_keys[..n].par_iter_mut())
         .enumerate()
-        .map_init(Vec::new, |keys, (r, &y4)| {
-            let mut row_out = Vec::new();
+        .for_each(|(r, (row_out, keys))| {
+            row_out.clear();
+            let y4 = rows[r];
             let y4e = (y4 + p4).min(hi_y);
             let stream = &mut draws[offsets[r]..offsets[r + 1]].iter();
-            context.row(y4, y4e, stream, keys, &mut row_out);
-            row_out
-        })
-        .collect();
+            context.row(y4, y4e, stream, keys, row_out);
+        });
     out.clear();
-    for row in found {
-        out.extend(row);
+    for row in &row_points[..n] {
+        out.extend_from_slice(row);
     }
     out.sort_unstable_by_key(|p| (p.y, p.x));
+}
+
+/// The buffers of [`select_with_block`], kept between passes and calls: the selected points,
+/// the drawn directions, the rows of `4p` blocks with their stretches of the draws, and each
+/// row's points and score keys (rows fill them in parallel).
+#[derive(Debug, Clone, Default)]
+struct PassBuffers {
+    selected: Vec<SelectedPixel>,
+    draws: Vec<u8>,
+    rows: Vec<usize>,
+    offsets: Vec<usize>,
+    row_points: Vec<Vec<SelectedPixel>>,
+    row_keys: Vec<Vec<i32>>,
 }
 
 /// The block grid of one pass: side `pot` and its doubles, columns `x_range`.
@@ -850,7 +900,7 @@ mod tests {
                     .num_threads(threads)
                     .build()
                     .unwrap();
-                let (mut got, mut draws) = (Vec::new(), Vec::new());
+                let mut bufs = PassBuffers::default();
                 pool.install(|| {
                     select_with_block(
                         (l0, l1, l2),
@@ -858,10 +908,10 @@ mod tests {
                         &candidates,
                         pot,
                         &config,
-                        (&mut got, &mut draws),
+                        &mut bufs,
                     );
                 });
-                assert_eq!(got, want, "pot {pot}, {threads} threads");
+                assert_eq!(bufs.selected, want, "pot {pot}, {threads} threads");
             }
         }
         assert_eq!(factors.into_iter().collect::<Vec<_>>(), [1, 2, 4]);

@@ -24,6 +24,14 @@ impl<C> PointSet<C> {
         }
     }
 
+    /// Removes every point, keeping the buffers.
+    pub(crate) fn clear(&mut self) {
+        self.u.clear();
+        self.v.clear();
+        self.inverse_depth.clear();
+        self.colors.clear();
+    }
+
     /// Appends one point.
     pub(crate) fn push(&mut self, u: f32, v: f32, inverse_depth: f32, colors: C) {
         self.u.push(u);

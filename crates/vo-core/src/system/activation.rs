@@ -86,7 +86,15 @@ impl System {
             (self.camera.height as f64 / cell).ceil() as usize + 1,
         );
         let grid = Grid { cell, gw, gh };
-        let mut occupied = vec![false; gw * gh];
+        let mut scratch = std::mem::take(&mut self.activation_scratch);
+        let ActivationScratch {
+            occupied,
+            keep,
+            activated,
+            prepared,
+        } = &mut scratch;
+        occupied.clear();
+        occupied.resize(gw * gh, false);
         let newest_state = newest.state;
         for p in &self.active {
             if let Some((u, v, _)) =
@@ -120,9 +128,9 @@ impl System {
         );
         let prune = self.config.prune_immature;
         let cap = wanted + wanted / 4;
-        let mut keep = Vec::with_capacity(self.immature.len());
-        let mut activated = Vec::new();
-        let mut prepared = Vec::new();
+        let max_residuals = self.config.max_keyframes + 1;
+        keep.clear();
+        activated.clear();
         let immature = std::mem::take(&mut self.immature);
         // Segment by segment: first, in parallel, every candidate's cell and optimised inverse
         // depth (a pure function of the point and the window); then, in point order, the
@@ -135,10 +143,10 @@ impl System {
                 .par_iter()
                 .map(|p| {
                     let candidate = !full && p.host != newest_id && p.is_activatable(min_q, max_i);
-                    candidate.then(|| context.prepare(p, &occupied))
+                    candidate.then(|| context.prepare(p, occupied))
                 })
-                .collect_into_vec(&mut prepared);
-            for (p, prep) in segment.iter().zip(&prepared) {
+                .collect_into_vec(prepared);
+            for (p, prep) in segment.iter().zip(prepared.iter()) {
                 if p.host == newest_id
                     || !p.is_activatable(min_q, max_i)
                     || activated.len() + have >= cap
@@ -148,7 +156,7 @@ impl System {
                     }
                     continue;
                 }
-                let prep = prep.unwrap_or_else(|| context.prepare(p, &occupied));
+                let prep = prep.unwrap_or_else(|| context.prepare(p, occupied));
                 let Some(Target { host, cell, fit }) = prep else {
                     continue; // host gone, behind the newest camera or outside it: drop
                 };
@@ -161,15 +169,18 @@ impl System {
                     continue; // drop: not constrained or not seen
                 };
                 occupied[cell] = true;
-                let residuals = ids
-                    .iter()
-                    .filter(|&&t| t != p.host)
-                    .map(|&t| PointResidual {
-                        target: t,
-                        state: ResidualState::Inlier,
-                        energy: 0.0,
-                    })
-                    .collect();
+                // Room for a residual into every other keyframe the window can hold (one
+                // joins per keyframe): the list never grows again.
+                let mut residuals = Vec::with_capacity(max_residuals);
+                residuals.extend(
+                    ids.iter()
+                        .filter(|&&t| t != p.host)
+                        .map(|&t| PointResidual {
+                            target: t,
+                            state: ResidualState::Inlier,
+                            energy: 0.0,
+                        }),
+                );
                 activated.push(ActivePoint {
                     id: p.id,
                     host: p.host,
@@ -182,9 +193,24 @@ impl System {
                 });
             }
         }
-        self.immature = keep;
-        self.active.extend(activated);
+        // The kept points become the immature list; the old list's buffer is the next call's
+        // `keep`.
+        let mut old = immature;
+        old.clear();
+        self.immature = std::mem::replace(keep, old);
+        self.active.append(activated);
+        self.activation_scratch = scratch;
     }
+}
+
+/// The buffers of [`System::activate_points`], kept between keyframes: the activation grid,
+/// the immature points kept, the points activated and the parallel pass's candidates.
+#[derive(Debug, Default)]
+pub(super) struct ActivationScratch {
+    occupied: Vec<bool>,
+    keep: Vec<ImmaturePoint>,
+    activated: Vec<ActivePoint>,
+    prepared: Vec<Option<Option<Target>>>,
 }
 
 /// Immature points per segment of [`System::activate_points`]' parallel pass.

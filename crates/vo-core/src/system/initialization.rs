@@ -276,7 +276,9 @@ impl System {
                 idepth_hessian: 0.0,
                 idepth_prior: 0.0,
                 idepth_prior_mean: *idepth,
-                residuals: Vec::new(),
+                // Room for a residual into every other keyframe the window can hold (one
+                // joins per keyframe): the list never grows again.
+                residuals: Vec::with_capacity(self.config.max_keyframes + 1),
             });
         }
         if let Some(k) = self.window.first_mut() {

@@ -15,7 +15,7 @@ use crate::pyramid::Pyramid;
 use crate::window::schur::{linearize_window, StatePolicy};
 use crate::window::{optimize, BaParams};
 
-use super::{problem_frames, FrameResult, System};
+use super::{problem_frames, FrameResult, System, MAX_SPARE_PYRAMIDS};
 
 impl System {
     /// Inserts a keyframe and runs the mapping: activation, BA, marginalisation, new points.
@@ -90,9 +90,16 @@ impl System {
         self.make_immature_points(new_id);
         self.build_reference();
         // Only the bundle adjustment reads the older keyframes now (see `Pyramid::compact`).
-        if let Some((_, older)) = self.window.split_last_mut() {
+        if let Some((newest, older)) = self.window.split_last_mut() {
             for kf in older {
-                kf.pyramid.compact();
+                kf.pyramid.compact_into(&mut self.pixel_pool);
+            }
+            // Keep at most one pyramid's buffers.
+            let levels = newest.pyramid.num_levels();
+            if self.pixel_pool.len() > levels {
+                self.pixel_pool
+                    .sort_unstable_by_key(|b| std::cmp::Reverse(b.capacity()));
+                self.pixel_pool.truncate(levels);
             }
         }
         self.frames_since_keyframe = 0;
@@ -163,26 +170,31 @@ impl System {
     /// Marginalises (or drops) the points that leave: those hosted in a flagged keyframe and
     /// those whose residual into the newest keyframe left the image.
     pub(super) fn marginalize_points(&mut self, newest: KeyframeId, flagged: &[KeyframeId]) {
-        let mut leaving = Vec::new();
-        let mut staying = Vec::with_capacity(self.active.len());
+        // The leaving points that are marginalised (the others are dropped) and the staying
+        // ones, in order, in buffers kept between keyframes.
+        let mut good = std::mem::take(&mut self.leaving_points);
+        good.clear();
+        let min_h = self.config.min_idepth_hessian_marginalize;
+        let mut staying = std::mem::take(&mut self.staying_points);
+        staying.clear();
+        let mut any_leaving = false;
         for p in self.active.drain(..) {
             let host_goes = flagged.contains(&p.host);
             let left_view = p.host != newest && !p.residuals.iter().any(|r| r.target == newest);
             if host_goes || left_view {
-                leaving.push(p);
+                any_leaving = true;
+                if p.inliers() >= 2 && p.idepth_hessian > min_h {
+                    good.push(p);
+                }
             } else {
                 staying.push(p);
             }
         }
-        self.active = staying;
-        if leaving.is_empty() {
+        self.staying_points = std::mem::replace(&mut self.active, staying);
+        if !any_leaving {
+            self.leaving_points = good;
             return;
         }
-        let min_h = self.config.min_idepth_hessian_marginalize;
-        let (good, _dropped): (Vec<ActivePoint>, Vec<ActivePoint>) = leaving
-            .into_iter()
-            .partition(|p| p.inliers() >= 2 && p.idepth_hessian > min_h);
-        let mut good = good;
         if self.config.keep_map_points {
             for p in &good {
                 if let Some(w) = self.world_point(p) {
@@ -191,6 +203,7 @@ impl System {
             }
         }
         if good.is_empty() {
+            self.leaving_points = good;
             return;
         }
         let ids = self.window_ids();
@@ -229,6 +242,7 @@ impl System {
             self.prior.add(&h, &g, &states);
         }
         self.scratch.put_spare(reduced);
+        self.leaving_points = good;
     }
 
     pub(super) fn marginalize_keyframe(&mut self, id: KeyframeId) {
@@ -236,7 +250,9 @@ impl System {
         self.prior.marginalize_frame(id, &states);
         if let Some(pos) = self.window.iter().position(|k| k.id == id) {
             let gone = self.window.remove(pos);
-            self.spare_pyramid.get_or_insert(gone.pyramid);
+            if self.spare_pyramids.len() < MAX_SPARE_PYRAMIDS {
+                self.spare_pyramids.push(gone.pyramid);
+            }
         }
         for p in &mut self.active {
             p.residuals.retain(|r| r.target != id);

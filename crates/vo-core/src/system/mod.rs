@@ -23,6 +23,15 @@
 //! initialisation starts a new trajectory *segment* at the last good pose. Every frame says
 //! its segment; a monocular map fixes its scale at initialisation, so segments share no scale
 //! and are evaluated (Sim(3)-aligned) separately.
+//!
+//! Memory: once the window is full, a frame that does not become a keyframe allocates nothing
+//! (`tests/allocations.rs` counts): its pyramid is a spare one refilled (with the pixel
+//! buffers of compacted keyframes where the spare is compact), the tracker's hypotheses and
+//! per-level results live on the stack, and the tracing geometry is reused. A keyframe
+//! rebuilds the tracking reference, the pixel selection and the activation in kept buffers;
+//! what it still allocates is the map itself (each new point's residual list, sized once for
+//! the largest window) and the window's dense algebra (`nalgebra` matrices of a few tens of
+//! kB, `PairModels`); none of it is a frame-sized buffer.
 
 // `!(x > t)` is the NaN-safe test (a NaN fails it) used on every input-derived value;
 // index loops mirror the maths over fixed 8-pixel patterns and 8-DoF blocks.
@@ -34,6 +43,7 @@ use nalgebra::Isometry3;
 
 use crate::backlog::InitBacklog;
 use crate::camera::Pinhole;
+use crate::depth::TraceGeometry;
 use crate::error::{Result, VoError};
 use crate::frame::{FrameRecord, FrameState, FrameStatus, Keyframe, KeyframeId};
 use crate::geometry::renormalized;
@@ -44,7 +54,7 @@ use crate::points::{ActivePoint, ImmaturePoint, PointId};
 use crate::pyramid::Pyramid;
 use crate::resample::{working_size, AreaDownsampler};
 use crate::select::PixelSelector;
-use crate::track::{LossReason, Tracker, TrackingReference};
+use crate::track::{LossReason, ReferenceScratch, Tracker, TrackingReference};
 use crate::window::{MarginalPrior, ProblemFrame, Reduced};
 
 mod activation;
@@ -59,6 +69,8 @@ mod tracking;
 const INITIAL_ACTIVATION_DISTANCE: f64 = 6.0;
 /// Frames of the initialisation kept for their poses (640×480: 0.6 MB each).
 const INIT_BACKLOG_FRAMES: usize = 30;
+/// Most unused pyramids kept for reuse ([`System`]'s `spare_pyramids`).
+const MAX_SPARE_PYRAMIDS: usize = 3;
 
 /// What [`System::track`] returns for a frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -138,6 +150,10 @@ pub struct System {
     marginalized_points: Vec<[f32; 3]>,
     prior: MarginalPrior,
     reference: Option<TrackingReference>,
+    /// [`TrackingReference::rebuild`]'s grids and the points it is given, reused per keyframe.
+    reference_scratch: ReferenceScratch,
+    reference_points: Vec<[f64; 2]>,
+    reference_depths: Vec<f64>,
     last_frame_from_kf: Isometry3<f64>,
     last_motion: Isometry3<f64>,
     last_affine: AffineBrightness,
@@ -151,11 +167,23 @@ pub struct System {
     index_offset: usize,
     init_first_time: (f64, f64),
     backlog: InitBacklog,
-    /// A pyramid no longer in use (a frame that did not become a keyframe, or a marginalised
-    /// keyframe), refilled for the next frame instead of allocating one.
-    spare_pyramid: Option<Pyramid>,
+    /// Pyramids no longer in use (a frame that did not become a keyframe, marginalised
+    /// keyframes), refilled for the next frames instead of allocating new ones; at most
+    /// [`MAX_SPARE_PYRAMIDS`] (two keyframes can leave the window at once, and none on the
+    /// next keyframe).
+    spare_pyramids: Vec<Pyramid>,
+    /// The pixel buffers of compacted keyframes ([`Pyramid::compact_into`]), for refilling a
+    /// marginalised keyframe's compact pyramid; at most one pyramid's worth.
+    pixel_pool: Vec<Vec<[f32; 4]>>,
     /// The incoming frame with its impulses suppressed ([`crate::impulse`]), reused per frame.
     despiked: Vec<f32>,
+    /// The points marginalised on a keyframe and those staying, buffers reused per keyframe.
+    leaving_points: Vec<ActivePoint>,
+    staying_points: Vec<ActivePoint>,
+    /// The buffers of the activation of points, reused per keyframe.
+    activation_scratch: activation::ActivationScratch,
+    /// Each window keyframe's epipolar geometry into the frame being traced, reused per frame.
+    trace_geometries: Vec<(KeyframeId, TraceGeometry)>,
     scratch: Reduced,
     /// The current trajectory segment.
     segment: usize,
@@ -218,6 +246,9 @@ impl System {
             marginalized_points: Vec::new(),
             prior: MarginalPrior::new(),
             reference: None,
+            reference_scratch: ReferenceScratch::default(),
+            reference_points: Vec::new(),
+            reference_depths: Vec::new(),
             last_frame_from_kf: Isometry3::identity(),
             last_motion: Isometry3::identity(),
             last_affine: AffineBrightness::default(),
@@ -231,8 +262,13 @@ impl System {
             index_offset: 0,
             init_first_time: (0.0, 1.0),
             backlog: InitBacklog::new(INIT_BACKLOG_FRAMES),
-            spare_pyramid: None,
+            spare_pyramids: Vec::new(),
+            pixel_pool: Vec::new(),
             despiked: Vec::new(),
+            trace_geometries: Vec::new(),
+            activation_scratch: activation::ActivationScratch::default(),
+            leaving_points: Vec::new(),
+            staying_points: Vec::new(),
             scratch: Reduced::default(),
             segment: 0,
             segment_origin: Isometry3::identity(),
@@ -407,9 +443,9 @@ impl System {
         image: &[f32],
         (timestamp, exposure): (f64, f64),
     ) -> Result<FrameResult> {
-        let pyramid = match self.spare_pyramid.take() {
+        let pyramid = match self.spare_pyramids.pop() {
             Some(mut p) => {
-                p.refill_f32(&self.camera, image)?;
+                p.refill_f32_pooled(&self.camera, image, &mut self.pixel_pool)?;
                 p
             }
             None => Pyramid::from_f32(&self.camera, image)?,

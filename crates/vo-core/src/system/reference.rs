@@ -32,14 +32,32 @@ impl System {
         Some((uv.x, uv.y, 1.0 / y.z))
     }
 
-    /// The coarse tracker's reference: every active point projected into the newest keyframe.
+    /// The coarse tracker's reference: every active point projected into the newest keyframe,
+    /// rebuilt in the previous reference's buffers.
     pub(super) fn build_reference(&mut self) {
-        self.reference = self
-            .window
-            .len()
-            .checked_sub(1)
-            .and_then(|newest| self.reference_for(newest));
-        if self.reference.is_none() {
+        let mut reference = self.reference.take();
+        let (mut pts, mut depths) = (
+            std::mem::take(&mut self.reference_points),
+            std::mem::take(&mut self.reference_depths),
+        );
+        let built = self.window.len().checked_sub(1).is_some_and(|newest| {
+            self.seen_points(newest, &mut pts, &mut depths);
+            let kf = &self.window[newest];
+            match reference.as_mut() {
+                Some(r) => r
+                    .rebuild(&kf.pyramid, &pts, &depths, &mut self.reference_scratch)
+                    .is_ok(),
+                None => {
+                    reference = TrackingReference::new(&kf.pyramid, &pts, &depths).ok();
+                    reference.is_some()
+                }
+            }
+        });
+        self.reference_points = pts;
+        self.reference_depths = depths;
+        if built {
+            self.reference = reference;
+        } else {
             // Nothing to track against: start over (a new initialisation).
             self.reset_map();
         }
@@ -49,9 +67,21 @@ impl System {
     /// (hosted there or with an inlier residual into it), projected into it.
     pub(super) fn reference_for(&self, pos: usize) -> Option<TrackingReference> {
         let kf = self.window.get(pos)?;
+        let (mut pts, mut depths) = (Vec::new(), Vec::new());
+        self.seen_points(pos, &mut pts, &mut depths);
+        TrackingReference::new(&kf.pyramid, &pts, &depths).ok()
+    }
+
+    /// The active points seen in the window's keyframe at `pos` (hosted there or with an
+    /// inlier residual into it), projected into it: pixels into `pts`, inverse depths into
+    /// `depths` (both cleared first).
+    fn seen_points(&self, pos: usize, pts: &mut Vec<[f64; 2]>, depths: &mut Vec<f64>) {
+        pts.clear();
+        depths.clear();
+        let Some(kf) = self.window.get(pos) else {
+            return;
+        };
         let state = kf.state;
-        let mut pts = Vec::with_capacity(self.active.len());
-        let mut depths = Vec::with_capacity(self.active.len());
         let kf_id = kf.id;
         for p in &self.active {
             // DSO's rule: only points seen (an inlier residual) in the keyframe; an occluded
@@ -72,6 +102,5 @@ impl System {
                 }
             }
         }
-        TrackingReference::new(&kf.pyramid, &pts, &depths).ok()
     }
 }

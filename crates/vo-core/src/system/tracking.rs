@@ -9,7 +9,7 @@ use nalgebra::Isometry3;
 use rayon::prelude::*;
 
 use crate::depth::{trace, TraceGeometry, TraceParams};
-use crate::frame::{FrameRecord, FrameState, FrameStatus, KeyframeId};
+use crate::frame::{FrameRecord, FrameState, FrameStatus};
 use crate::geometry::{renormalized, scale_pose};
 use crate::keyframe::keyframe_decision;
 use crate::photometric::AffineBrightness;
@@ -181,7 +181,7 @@ impl System {
             r.tracking_rmse = rmse;
             return r;
         }
-        self.spare_pyramid = Some(pyramid);
+        self.spare_pyramids.push(pyramid);
         let rec = FrameRecord {
             index,
             timestamp,
@@ -215,16 +215,13 @@ impl System {
                 * (self.camera.width + self.camera.height) as f64,
             slack_interval: f64::from(self.config.trace_slack_interval),
         };
-        let geos: Vec<(KeyframeId, TraceGeometry)> = self
-            .window
-            .iter()
-            .map(|kf| {
-                let t_th = cam_from_world * kf.state.cam_from_world.inverse();
-                let (a, b) =
-                    AffineBrightness::transfer(kf.state.affine, affine, kf.exposure, exposure);
-                (kf.id, TraceGeometry::new(&k, &t_th, a, b))
-            })
-            .collect();
+        let mut geos = std::mem::take(&mut self.trace_geometries);
+        geos.clear();
+        geos.extend(self.window.iter().map(|kf| {
+            let t_th = cam_from_world * kf.state.cam_from_world.inverse();
+            let (a, b) = AffineBrightness::transfer(kf.state.affine, affine, kf.exposure, exposure);
+            (kf.id, TraceGeometry::new(&k, &t_th, a, b))
+        }));
         // Every point on its own: the parallel trace gives the same result on any number of
         // threads.
         self.immature.par_iter_mut().for_each(|p| {
@@ -232,5 +229,6 @@ impl System {
                 trace(p, level, geo, &params);
             }
         });
+        self.trace_geometries = geos;
     }
 }

@@ -7,6 +7,9 @@ use crate::geometry::{renormalized, scale_pose};
 /// Rotation perturbation of the last-resort hypotheses, radians (DSO: 0.02).
 pub const ROTATION_PERTURBATION: f64 = 0.02;
 
+/// Number of [`motion_hypotheses`]: 5 motions and 26 rotations.
+pub const MOTION_HYPOTHESES: usize = 5 + 26;
+
 /// DSO's motion hypotheses for a new frame, in the order they are tried.
 ///
 /// `last_from_reference` is the previous frame's pose relative to the reference keyframe and
@@ -14,19 +17,20 @@ pub const ROTATION_PERTURBATION: f64 = 0.02;
 /// `target_from_reference`: constant velocity, double motion, half motion, zero motion
 /// (target = last frame), zero motion relative to the keyframe, then the 26 rotations by
 /// ±[`ROTATION_PERTURBATION`] around each axis combination applied to constant velocity.
+/// An array, not a `Vec`: every tracked frame makes one.
 #[must_use]
 pub fn motion_hypotheses(
     last_from_reference: &Isometry3<f64>,
     last_from_previous: &Isometry3<f64>,
-) -> Vec<Isometry3<f64>> {
+) -> [Isometry3<f64>; MOTION_HYPOTHESES] {
     let constant = renormalized(last_from_previous * last_from_reference);
-    let mut out = vec![
-        constant,
-        renormalized(last_from_previous * last_from_previous * last_from_reference),
-        renormalized(scale_pose(last_from_previous, 0.5) * last_from_reference),
-        renormalized(*last_from_reference),
-        Isometry3::identity(),
-    ];
+    let mut out = [Isometry3::identity(); MOTION_HYPOTHESES];
+    out[0] = constant;
+    out[1] = renormalized(last_from_previous * last_from_previous * last_from_reference);
+    out[2] = renormalized(scale_pose(last_from_previous, 0.5) * last_from_reference);
+    out[3] = renormalized(*last_from_reference);
+    // out[4]: zero motion relative to the keyframe, the identity.
+    let mut next = 5;
     for i in -1i32..=1 {
         for j in -1i32..=1 {
             for k in -1i32..=1 {
@@ -39,7 +43,8 @@ pub fn motion_hypotheses(
                     Translation3::identity(),
                     UnitQuaternion::from_scaled_axis(omega),
                 );
-                out.push(renormalized(rotation * constant));
+                out[next] = renormalized(rotation * constant);
+                next += 1;
             }
         }
     }
@@ -66,14 +71,15 @@ pub fn gap_hypotheses(
     let mut out = motion_hypotheses(
         last_from_reference,
         &renormalized(scale_pose(per_frame, gap)),
-    );
+    )
+    .to_vec();
     for s in GAP_SCALES {
         let motion = renormalized(scale_pose(per_frame, gap * s));
-        let mut more = motion_hypotheses(last_from_reference, &motion);
+        let more = motion_hypotheses(last_from_reference, &motion);
         // Keep constant velocity and its rotations; the double, half and zero motions of the
         // scaled set repeat what the first set covers.
-        more.drain(1..5);
-        out.extend(more);
+        out.push(more[0]);
+        out.extend_from_slice(&more[5..]);
     }
     out
 }

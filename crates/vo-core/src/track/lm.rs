@@ -41,7 +41,7 @@ use crate::photometric::{AffineBrightness, Matrix8, ResidualParams, Vector8, War
 use crate::pyramid::{Pyramid, GRAD_SQUARED};
 
 use super::reference::TrackingReference;
-use super::result::{FlowIndicators, TrackingPrior, TrackingQuality, TrackingResult};
+use super::result::{FlowIndicators, PerLevel, TrackingPrior, TrackingQuality, TrackingResult};
 use super::MIN_TRACK_POINTS;
 
 /// Intensity scale of `b` in the step norm.
@@ -197,11 +197,11 @@ fn track_hypotheses(
 ) -> Result<TrackingResult> {
     check_inputs(reference, target, hypotheses, prior)?;
     let levels = reference.levels.len().min(MAX_PYRAMID_LEVELS);
-    let mut best_rmse = vec![f64::INFINITY; levels];
+    let mut best_rmse = PerLevel::filled(f64::INFINITY, levels);
     let mut best: Option<TrackingResult> = None;
     let mut fallback: Option<TrackingResult> = None;
     for (tried, hypothesis) in hypotheses.iter().enumerate() {
-        let abort = best.is_some().then_some(best_rmse.as_slice());
+        let abort = best.is_some().then_some(&*best_rmse);
         let attempt = track_one(
             config,
             &mut scratch.samples,
@@ -341,8 +341,8 @@ fn track_one(
         a: prior.affine.a,
         b: prior.affine.b,
     };
-    let mut rmse_per_level = vec![f64::NAN; levels];
-    let mut iterations_per_level = vec![0; levels];
+    let mut rmse_per_level = PerLevel::filled(f64::NAN, levels);
+    let mut iterations_per_level = PerLevel::filled(0, levels);
     let mut quality = TrackingQuality::Good;
     let mut last_energy: Option<Energy> = None;
     let log_ratio = prior.exposure_ratio.ln();

@@ -95,7 +95,7 @@ pub fn loss_reason(result: &TrackingResult, test: &LossTest) -> Option<LossReaso
 mod tests {
     use super::*;
     use crate::photometric::AffineBrightness;
-    use crate::track::FlowIndicators;
+    use crate::track::{FlowIndicators, PerLevel};
     use nalgebra::Isometry3;
 
     fn result(rmse: f64, inliers: f64) -> TrackingResult {
@@ -103,8 +103,8 @@ mod tests {
             target_from_reference: Isometry3::identity(),
             affine: AffineBrightness::default(),
             log_affine: 0.0,
-            rmse_per_level: vec![rmse, rmse],
-            iterations_per_level: vec![1, 1],
+            rmse_per_level: PerLevel::filled(rmse, 2),
+            iterations_per_level: PerLevel::filled(1, 2),
             flow: FlowIndicators::default(),
             valid_fraction: 1.0,
             saturated_fraction: 0.0,

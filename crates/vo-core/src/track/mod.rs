@@ -20,12 +20,14 @@ pub mod loss;
 pub mod reference;
 pub mod result;
 
-pub use hypotheses::{gap_hypotheses, motion_hypotheses, GAP_SCALES, ROTATION_PERTURBATION};
+pub use hypotheses::{
+    gap_hypotheses, motion_hypotheses, GAP_SCALES, MOTION_HYPOTHESES, ROTATION_PERTURBATION,
+};
 pub use lm::{Tracker, TrackerScratch};
 pub use loss::{loss_reason, LossReason, LossTest};
-pub use reference::TrackingReference;
+pub use reference::{ReferenceScratch, TrackingReference};
 pub use result::{
-    FlowIndicators, TrackingPrior, TrackingQuality, TrackingResult, KF_AFFINE_WEIGHT,
+    FlowIndicators, PerLevel, TrackingPrior, TrackingQuality, TrackingResult, KF_AFFINE_WEIGHT,
     KF_SHIFT_WEIGHT_RT, KF_SHIFT_WEIGHT_T,
 };
 

@@ -14,6 +14,14 @@ use crate::pyramid::Pyramid;
 
 use super::MIN_TRACK_POINTS;
 
+/// The pooled inverse-depth grids [`TrackingReference::rebuild`] fills per coarse level, kept
+/// between rebuilds.
+#[derive(Debug, Clone, Default)]
+pub struct ReferenceScratch {
+    cells: Vec<(f64, u32)>,
+    dilated: Vec<(f64, u32)>,
+}
+
 /// The reference (keyframe) side: its points per pyramid level.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrackingReference {
@@ -38,6 +46,35 @@ impl TrackingReference {
     /// [`VoError::NonFinite`] for NaN/inf coordinates or a non-finite or non-positive inverse
     /// depth, [`VoError::TooFewPoints`] when fewer than [`MIN_TRACK_POINTS`] remain.
     pub fn new(reference: &Pyramid, points: &[[f64; 2]], inverse_depths: &[f64]) -> Result<Self> {
+        let mut out = Self {
+            cameras: Vec::new(),
+            levels: Vec::new(),
+            mean_inverse_depth: 1.0,
+            num_given: 0,
+        };
+        out.rebuild(
+            reference,
+            points,
+            inverse_depths,
+            &mut ReferenceScratch::default(),
+        )?;
+        Ok(out)
+    }
+
+    /// Makes this the reference [`TrackingReference::new`] would make, in this reference's
+    /// buffers and `scratch`'s (the odometry rebuilds its reference on every keyframe: the
+    /// pooled depth maps alone are 1.6 MB at 640×480).
+    ///
+    /// # Errors
+    /// As [`TrackingReference::new`]; the reference is then left unspecified (but valid to
+    /// rebuild).
+    pub fn rebuild(
+        &mut self,
+        reference: &Pyramid,
+        points: &[[f64; 2]],
+        inverse_depths: &[f64],
+        scratch: &mut ReferenceScratch,
+    ) -> Result<()> {
         if points.len() != inverse_depths.len() {
             return Err(VoError::InvalidArgument(format!(
                 "{} points but {} inverse depths",
@@ -85,10 +122,13 @@ impl TrackingReference {
                 points[index][0], points[index][1], camera.width, camera.height
             )));
         }
-        let mut levels = Vec::with_capacity(reference.num_levels());
-        let mut cameras = Vec::with_capacity(reference.num_levels());
+        let num_levels = reference.num_levels();
+        self.levels.truncate(num_levels);
+        self.levels.resize_with(num_levels, CoarsePoints::default);
+        self.cameras.clear();
         for (l, level) in reference.levels().iter().enumerate() {
-            let mut set = CoarsePoints::with_capacity(points.len());
+            let set = &mut self.levels[l];
+            set.clear();
             #[allow(clippy::cast_possible_truncation)]
             if l == 0 {
                 for (p, &d) in points.iter().zip(inverse_depths) {
@@ -96,7 +136,9 @@ impl TrackingReference {
                 }
             } else {
                 let (w, h) = (level.width(), level.height());
-                let mut cells = vec![(0.0f64, 0u32); w * h];
+                let cells = &mut scratch.cells;
+                cells.clear();
+                cells.resize(w * h, (0.0f64, 0u32));
                 let s = 0.5f64.powi(i32::try_from(l).unwrap_or(i32::MAX));
                 for (p, &d) in points.iter().zip(inverse_depths) {
                     #[allow(
@@ -113,8 +155,9 @@ impl TrackingReference {
                     cell.1 += 1;
                 }
                 // Denser coarsest level(s): the pose-only warm-up starts there.
-                let cells = if l + DILATED_LEVELS >= reference.num_levels() {
-                    dilate(&cells, w, h, l)
+                let cells: &[(f64, u32)] = if l + DILATED_LEVELS >= num_levels {
+                    dilate_into(cells, w, h, l, &mut scratch.dilated);
+                    &scratch.dilated
                 } else {
                     cells
                 };
@@ -130,10 +173,9 @@ impl TrackingReference {
                     }
                 }
             }
-            levels.push(set);
-            cameras.push(*level.camera());
+            self.cameras.push(*level.camera());
         }
-        let usable = levels.first().map_or(0, CoarsePoints::len);
+        let usable = self.levels.first().map_or(0, CoarsePoints::len);
         if usable < MIN_TRACK_POINTS {
             return Err(VoError::TooFewPoints {
                 valid: usable,
@@ -141,13 +183,12 @@ impl TrackingReference {
                 needed: MIN_TRACK_POINTS,
             });
         }
-        let mean_inverse_depth = levels.first().map_or(1.0, CoarsePoints::mean_inverse_depth);
-        Ok(Self {
-            cameras,
-            levels,
-            mean_inverse_depth,
-            num_given: points.len(),
-        })
+        self.mean_inverse_depth = self
+            .levels
+            .first()
+            .map_or(1.0, CoarsePoints::mean_inverse_depth);
+        self.num_given = points.len();
+        Ok(())
     }
 
     /// Number of points used at level 0.
@@ -188,13 +229,14 @@ const AXIAL_NEIGHBOURS: [(isize, isize); 4] = [(0, -1), (-1, 0), (1, 0), (0, 1)]
 /// One dilation of a pooled inverse-depth grid of level `l` (`w × h` cells of `(sum, count)`),
 /// DSO's `makeCoarseDepthL0`: every empty cell with occupied neighbours (diagonal on level 1,
 /// 4-neighbours coarser) gets their mean inverse depth. Reads the undilated grid only.
-fn dilate(cells: &[(f64, u32)], w: usize, h: usize, l: usize) -> Vec<(f64, u32)> {
+fn dilate_into(cells: &[(f64, u32)], w: usize, h: usize, l: usize, out: &mut Vec<(f64, u32)>) {
     let offsets = if l <= 1 {
         &DIAGONAL_NEIGHBOURS
     } else {
         &AXIAL_NEIGHBOURS
     };
-    let mut out = cells.to_vec();
+    out.clear();
+    out.extend_from_slice(cells);
     for (i, cell) in out.iter_mut().enumerate() {
         if cell.1 > 0 {
             continue;
@@ -218,6 +260,13 @@ fn dilate(cells: &[(f64, u32)], w: usize, h: usize, l: usize) -> Vec<(f64, u32)>
             *cell = (sum, n);
         }
     }
+}
+
+/// [`dilate_into`] into a new grid.
+#[cfg(test)]
+fn dilate(cells: &[(f64, u32)], w: usize, h: usize, l: usize) -> Vec<(f64, u32)> {
+    let mut out = Vec::new();
+    dilate_into(cells, w, h, l, &mut out);
     out
 }
 
@@ -250,6 +299,45 @@ mod tests {
         let b = TrackingReference::new(&small, &points, &depths).unwrap();
         assert_eq!(a, b);
         assert!(small.is_compact(), "the keyframe stays compact");
+    }
+
+    #[test]
+    fn a_rebuilt_reference_equals_a_new_one() {
+        let cam = Pinhole::new(300.0, 300.0, 159.5, 119.5, 320, 240).unwrap();
+        let img: Vec<f32> = (0..320 * 240)
+            .map(|i| ((i * 7919 % 251) as f32) * 0.8 + ((i % 320) as f32 * 0.05).sin() * 30.0)
+            .collect();
+        let pyramid = Pyramid::from_f32(&cam, &img).unwrap();
+        let points = |n: u32, dx: f64| -> Vec<[f64; 2]> {
+            (0..n)
+                .map(|k| {
+                    [
+                        5.0 + dx + f64::from(k % 20) * 15.3,
+                        4.0 + f64::from(k / 20) * 11.1,
+                    ]
+                })
+                .collect()
+        };
+        let depths = |n: u32| -> Vec<f64> { (0..n).map(|k| 0.2 + 0.001 * f64::from(k)).collect() };
+        let mut scratch = ReferenceScratch::default();
+        // Rebuilt over a larger and then a smaller reference: each time the new one's.
+        let mut r = TrackingReference::new(&pyramid, &points(400, 0.0), &depths(400)).unwrap();
+        for (n, dx) in [(300, 1.7), (120, 3.1)] {
+            r.rebuild(&pyramid, &points(n, dx), &depths(n), &mut scratch)
+                .unwrap();
+            let fresh = TrackingReference::new(&pyramid, &points(n, dx), &depths(n)).unwrap();
+            assert_eq!(r, fresh, "{n} points");
+        }
+        // A failed rebuild is an error, and the reference can be rebuilt again afterwards.
+        assert!(r
+            .rebuild(&pyramid, &points(5, 0.0), &depths(5), &mut scratch)
+            .is_err());
+        r.rebuild(&pyramid, &points(200, 0.5), &depths(200), &mut scratch)
+            .unwrap();
+        assert_eq!(
+            r,
+            TrackingReference::new(&pyramid, &points(200, 0.5), &depths(200)).unwrap()
+        );
     }
 
     #[test]

@@ -2,8 +2,11 @@
 //! ([`TrackingResult`]) with how the call ended ([`TrackingQuality`]) and DSO's keyframe
 //! indicators ([`FlowIndicators`]).
 
+use std::ops::{Deref, DerefMut};
+
 use nalgebra::Isometry3;
 
+use crate::config::MAX_PYRAMID_LEVELS;
 use crate::photometric::AffineBrightness;
 
 /// Keyframe rule: weight of the translational RMS flow (DSO `0.04 · (640 + 480)`).
@@ -64,6 +67,70 @@ impl FlowIndicators {
     }
 }
 
+/// One value per pyramid level, finest first, held inline (at most [`MAX_PYRAMID_LEVELS`]):
+/// a [`TrackingResult`] is made for every motion hypothesis tried, and with `Vec`s each would
+/// allocate twice per hypothesis on every frame. Reads as a slice (and compares as one: the
+/// unused slots do not count).
+#[derive(Clone, Copy)]
+pub struct PerLevel<T> {
+    values: [T; MAX_PYRAMID_LEVELS],
+    len: usize,
+}
+
+impl<T: Copy> PerLevel<T> {
+    /// `levels` copies of `value` (`levels` is clamped to [`MAX_PYRAMID_LEVELS`]).
+    #[must_use]
+    pub fn filled(value: T, levels: usize) -> Self {
+        Self {
+            values: [value; MAX_PYRAMID_LEVELS],
+            len: levels.min(MAX_PYRAMID_LEVELS),
+        }
+    }
+
+    /// The values of `slice` (the first [`MAX_PYRAMID_LEVELS`]; `fill` pads the unused rest).
+    #[must_use]
+    pub fn from_slice(slice: &[T], fill: T) -> Self {
+        let mut out = Self::filled(fill, slice.len());
+        out.values[..out.len].copy_from_slice(&slice[..out.len]);
+        out
+    }
+}
+
+impl<T> Deref for PerLevel<T> {
+    type Target = [T];
+    fn deref(&self) -> &[T] {
+        &self.values[..self.len]
+    }
+}
+
+impl<T> DerefMut for PerLevel<T> {
+    fn deref_mut(&mut self) -> &mut [T] {
+        &mut self.values[..self.len]
+    }
+}
+
+impl<T: PartialEq> PartialEq for PerLevel<T> {
+    fn eq(&self, other: &Self) -> bool {
+        **self == **other
+    }
+}
+
+impl<T: Eq> Eq for PerLevel<T> {}
+
+impl<'a, T> IntoIterator for &'a PerLevel<T> {
+    type Item = &'a T;
+    type IntoIter = std::slice::Iter<'a, T>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.iter()
+    }
+}
+
+impl<T: std::fmt::Debug> std::fmt::Debug for PerLevel<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_list().entries(self.iter()).finish()
+    }
+}
+
 /// What the tracker returns.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrackingResult {
@@ -74,9 +141,9 @@ pub struct TrackingResult {
     /// `log a_rel = a + log(exposure_ratio)`.
     pub log_affine: f64,
     /// Final robust RMSE per pyramid level, finest first (intensity units).
-    pub rmse_per_level: Vec<f64>,
+    pub rmse_per_level: PerLevel<f64>,
     /// LM iterations spent per level, finest first.
-    pub iterations_per_level: Vec<usize>,
+    pub iterations_per_level: PerLevel<usize>,
     /// Flow indicators for a keyframe rule.
     pub flow: FlowIndicators,
     /// Fraction of level-0 reference points inside the target at the end.
@@ -142,5 +209,16 @@ mod tests {
         };
         assert!((g.keyframe_score(640, 480, 0.0) - 1.0).abs() < 1e-12);
         assert!((FlowIndicators::default().keyframe_score(640, 480, 0.5) - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn per_level_values_read_and_compare_as_their_slice() {
+        let a = PerLevel::from_slice(&[1.0, 2.0, 3.0], f64::NAN);
+        let b = PerLevel::from_slice(&[1.0, 2.0, 3.0], 0.0);
+        assert_eq!(&*a, &[1.0, 2.0, 3.0]);
+        assert_eq!(a, b, "the padding does not count");
+        assert_ne!(a, PerLevel::from_slice(&[1.0, 2.0], 0.0));
+        assert_eq!(PerLevel::filled(7, 99).len(), MAX_PYRAMID_LEVELS);
+        assert_eq!(format!("{a:?}"), "[1.0, 2.0, 3.0]");
     }
 }

@@ -157,13 +157,23 @@ impl MarginalPrior {
         let gs = DVector::from_fn(n, |i, _| self.g[i] * s[i]);
         let eig = scaled.symmetric_eigen();
         let max = eig.eigenvalues.iter().fold(0.0f64, |a, &b| a.max(b));
-        let mut h = DMatrix::zeros(n, n);
-        let mut g = DVector::zeros(n);
+        let mut h = DMatrix::<f64>::zeros(n, n);
+        let mut g = DVector::<f64>::zeros(n);
         for (k, &l) in eig.eigenvalues.iter().enumerate() {
             if l > max * NULL_EIGENVALUE {
-                let v = eig.eigenvectors.column(k);
-                h += v * v.transpose() * l;
-                g += v * v.dot(&gs);
+                // `h += l v vᵀ`, `g += (v · gs) v`, element by element (no n×n temporaries).
+                // Column-major storage: column k of the eigenvectors and column j of `h` are
+                // contiguous slices (the loops vectorise).
+                let v = &eig.eigenvectors.as_slice()[k * n..(k + 1) * n];
+                for (column, &vj) in h.as_mut_slice().chunks_exact_mut(n).zip(v) {
+                    for (hij, &vi) in column.iter_mut().zip(v) {
+                        *hij += vi * vj * l;
+                    }
+                }
+                let vg = eig.eigenvectors.column(k).dot(&gs);
+                for (gi, &vi) in g.as_mut_slice().iter_mut().zip(v) {
+                    *gi += vi * vg;
+                }
             }
         }
         self.h = DMatrix::from_fn(n, n, |i, j| h[(i, j)] / (s[i] * s[j]));

@@ -477,8 +477,11 @@ pub fn linearize_window(
         };
         let slots = &slots;
         let num_chunks = num_points.div_ceil(POINTS_PER_CHUNK);
-        out.chunks.resize_with(num_chunks, ChunkSums::default);
-        out.chunks
+        // Grown, never shrunk: a chunk dropped would drop its buffers with it.
+        if out.chunks.len() < num_chunks {
+            out.chunks.resize_with(num_chunks, ChunkSums::default);
+        }
+        out.chunks[..num_chunks]
             .par_iter_mut()
             .zip(points.par_chunks_mut(POINTS_PER_CHUNK))
             .enumerate()
@@ -491,7 +494,7 @@ pub fn linearize_window(
                 }
             });
     }
-    for sums in &out.chunks {
+    for sums in &out.chunks[..num_points.div_ceil(POINTS_PER_CHUNK)] {
         out.energy += sums.energy;
         out.num_inliers += sums.num_inliers;
         #[allow(clippy::cast_possible_truncation)]
