@@ -275,15 +275,20 @@ mod tests {
     use super::*;
     use crate::camera::Pinhole;
 
-    #[test]
-    fn a_compacted_keyframe_gives_the_full_keyframes_reference() {
-        // The backfill of initialisation frames builds its reference on the first keyframe
-        // after the hand-over compacted it (`Pyramid::compact`): it must be the same reference.
+    /// The pyramid of a textured 320×240 test image.
+    fn textured_pyramid() -> Pyramid {
         let cam = Pinhole::new(300.0, 300.0, 159.5, 119.5, 320, 240).unwrap();
         let img: Vec<f32> = (0..320 * 240)
             .map(|i| ((i * 7919 % 251) as f32) * 0.8 + ((i % 320) as f32 * 0.05).sin() * 30.0)
             .collect();
-        let full = Pyramid::from_f32(&cam, &img).unwrap();
+        Pyramid::from_f32(&cam, &img).unwrap()
+    }
+
+    #[test]
+    fn a_compacted_keyframe_gives_the_full_keyframes_reference() {
+        // The backfill of initialisation frames builds its reference on the first keyframe
+        // after the hand-over compacted it (`Pyramid::compact`): it must be the same reference.
+        let full = textured_pyramid();
         let mut small = full.clone();
         small.compact();
         let points: Vec<[f64; 2]> = (0..400)
@@ -303,11 +308,7 @@ mod tests {
 
     #[test]
     fn a_rebuilt_reference_equals_a_new_one() {
-        let cam = Pinhole::new(300.0, 300.0, 159.5, 119.5, 320, 240).unwrap();
-        let img: Vec<f32> = (0..320 * 240)
-            .map(|i| ((i * 7919 % 251) as f32) * 0.8 + ((i % 320) as f32 * 0.05).sin() * 30.0)
-            .collect();
-        let pyramid = Pyramid::from_f32(&cam, &img).unwrap();
+        let pyramid = textured_pyramid();
         let points = |n: u32, dx: f64| -> Vec<[f64; 2]> {
             (0..n)
                 .map(|k| {
