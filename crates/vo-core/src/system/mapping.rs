@@ -15,7 +15,7 @@ use crate::pyramid::Pyramid;
 use crate::window::schur::{linearize_window, StatePolicy};
 use crate::window::{optimize, BaParams};
 
-use super::{problem_frames, FrameResult, System, MAX_SPARE_PYRAMIDS};
+use super::{problem_frames, FrameResult, System};
 
 impl System {
     /// Inserts a keyframe and runs the mapping: activation, BA, marginalisation, new points.
@@ -90,16 +90,9 @@ impl System {
         self.make_immature_points(new_id);
         self.build_reference();
         // Only the bundle adjustment reads the older keyframes now (see `Pyramid::compact`).
-        if let Some((newest, older)) = self.window.split_last_mut() {
+        if let Some((_, older)) = self.window.split_last_mut() {
             for kf in older {
-                kf.pyramid.compact_into(&mut self.pixel_pool);
-            }
-            // Keep at most one pyramid's buffers.
-            let levels = newest.pyramid.num_levels();
-            if self.pixel_pool.len() > levels {
-                self.pixel_pool
-                    .sort_unstable_by_key(|b| std::cmp::Reverse(b.capacity()));
-                self.pixel_pool.truncate(levels);
+                self.pyramids.compact(&mut kf.pyramid);
             }
         }
         self.frames_since_keyframe = 0;
@@ -173,37 +166,34 @@ impl System {
         // The leaving points that are marginalised (the others are dropped) and the staying
         // ones, in order, in buffers kept between keyframes.
         let mut good = std::mem::take(&mut self.leaving_points);
-        good.clear();
-        let min_h = self.config.min_idepth_hessian_marginalize;
         let mut staying = std::mem::take(&mut self.staying_points);
-        staying.clear();
-        let mut any_leaving = false;
+        let min_h = self.config.min_idepth_hessian_marginalize;
         for p in self.active.drain(..) {
             let host_goes = flagged.contains(&p.host);
             let left_view = p.host != newest && !p.residuals.iter().any(|r| r.target == newest);
-            if host_goes || left_view {
-                any_leaving = true;
-                if p.inliers() >= 2 && p.idepth_hessian > min_h {
-                    good.push(p);
-                }
-            } else {
+            if !(host_goes || left_view) {
                 staying.push(p);
+            } else if p.inliers() >= 2 && p.idepth_hessian > min_h {
+                good.push(p);
             }
         }
         self.staying_points = std::mem::replace(&mut self.active, staying);
-        if !any_leaving {
-            self.leaving_points = good;
-            return;
-        }
+        self.marginalize_into_prior(&mut good);
+        good.clear();
+        self.leaving_points = good;
+    }
+
+    /// Adds the marginal information of the leaving points `good` to the prior (and their
+    /// positions to the map, when it keeps them).
+    fn marginalize_into_prior(&mut self, good: &mut [ActivePoint]) {
         if self.config.keep_map_points {
-            for p in &good {
+            for p in good.iter() {
                 if let Some(w) = self.world_point(p) {
                     self.marginalized_points.push(w);
                 }
             }
         }
         if good.is_empty() {
-            self.leaving_points = good;
             return;
         }
         let ids = self.window_ids();
@@ -220,7 +210,7 @@ impl System {
             &frames,
             &states,
             first_estimates.as_deref(),
-            &mut good,
+            good,
             self.config.huber,
             StatePolicy::Keep { penalty: 0.0 },
             &mut reduced,
@@ -242,7 +232,6 @@ impl System {
             self.prior.add(&h, &g, &states);
         }
         self.scratch.put_spare(reduced);
-        self.leaving_points = good;
     }
 
     pub(super) fn marginalize_keyframe(&mut self, id: KeyframeId) {
@@ -250,9 +239,7 @@ impl System {
         self.prior.marginalize_frame(id, &states);
         if let Some(pos) = self.window.iter().position(|k| k.id == id) {
             let gone = self.window.remove(pos);
-            if self.spare_pyramids.len() < MAX_SPARE_PYRAMIDS {
-                self.spare_pyramids.push(gone.pyramid);
-            }
+            self.pyramids.give_back(gone.pyramid);
         }
         for p in &mut self.active {
             p.residuals.retain(|r| r.target != id);

@@ -13,7 +13,8 @@
 //! `tracking` (coarse tracking, the lost test, the keyframe rule, tracing), `mapping`
 //! (a new keyframe's BA and marginalisation), `activation` (new immature points and their
 //! activation), `reference` (the coarse tracker's reference), `recovery` (re-tracking
-//! after a loss) and `output` (trajectory, keyframes, points).
+//! after a loss), `output` (trajectory, keyframes, points) and `pyramids` (the pyramids no
+//! longer in use, kept for the next frames).
 //!
 //! Loss and recovery: a frame is lost when the tracker fails or its result fails the tests of
 //! [`crate::track::loss`] (non-finite, an energy jump against the last good frame, too few
@@ -61,6 +62,7 @@ mod activation;
 mod initialization;
 mod mapping;
 mod output;
+mod pyramids;
 mod recovery;
 mod reference;
 mod tracking;
@@ -69,8 +71,6 @@ mod tracking;
 const INITIAL_ACTIVATION_DISTANCE: f64 = 6.0;
 /// Frames of the initialisation kept for their poses (640×480: 0.6 MB each).
 const INIT_BACKLOG_FRAMES: usize = 30;
-/// Most unused pyramids kept for reuse ([`System`]'s `spare_pyramids`).
-const MAX_SPARE_PYRAMIDS: usize = 3;
 
 /// What [`System::track`] returns for a frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -167,14 +167,8 @@ pub struct System {
     index_offset: usize,
     init_first_time: (f64, f64),
     backlog: InitBacklog,
-    /// Pyramids no longer in use (a frame that did not become a keyframe, marginalised
-    /// keyframes), refilled for the next frames instead of allocating new ones; at most
-    /// [`MAX_SPARE_PYRAMIDS`] (two keyframes can leave the window at once, and none on the
-    /// next keyframe).
-    spare_pyramids: Vec<Pyramid>,
-    /// The pixel buffers of compacted keyframes ([`Pyramid::compact_into`]), for refilling a
-    /// marginalised keyframe's compact pyramid; at most one pyramid's worth.
-    pixel_pool: Vec<Vec<[f32; 4]>>,
+    /// Pyramids no longer in use, refilled for the next frames instead of new ones.
+    pyramids: pyramids::PyramidRecycler,
     /// The incoming frame with its impulses suppressed ([`crate::impulse`]), reused per frame.
     despiked: Vec<f32>,
     /// The points marginalised on a keyframe and those staying, buffers reused per keyframe.
@@ -262,8 +256,7 @@ impl System {
             index_offset: 0,
             init_first_time: (0.0, 1.0),
             backlog: InitBacklog::new(INIT_BACKLOG_FRAMES),
-            spare_pyramids: Vec::new(),
-            pixel_pool: Vec::new(),
+            pyramids: pyramids::PyramidRecycler::default(),
             despiked: Vec::new(),
             trace_geometries: Vec::new(),
             activation_scratch: activation::ActivationScratch::default(),
@@ -443,13 +436,7 @@ impl System {
         image: &[f32],
         (timestamp, exposure): (f64, f64),
     ) -> Result<FrameResult> {
-        let pyramid = match self.spare_pyramids.pop() {
-            Some(mut p) => {
-                p.refill_f32_pooled(&self.camera, image, &mut self.pixel_pool)?;
-                p
-            }
-            None => Pyramid::from_f32(&self.camera, image)?,
-        };
+        let pyramid = self.pyramids.pyramid_of(&self.camera, image)?;
         let index = self.index_offset + self.frames.len();
         let result = if self.initialized {
             self.track_initialized(pyramid, index, timestamp, exposure)

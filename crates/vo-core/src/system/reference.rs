@@ -35,28 +35,25 @@ impl System {
     /// The coarse tracker's reference: every active point projected into the newest keyframe,
     /// rebuilt in the previous reference's buffers.
     pub(super) fn build_reference(&mut self) {
-        let mut reference = self.reference.take();
+        let mut reference = self
+            .reference
+            .take()
+            .unwrap_or_else(TrackingReference::empty);
         let (mut pts, mut depths) = (
             std::mem::take(&mut self.reference_points),
             std::mem::take(&mut self.reference_depths),
         );
         let built = self.window.len().checked_sub(1).is_some_and(|newest| {
             self.seen_points(newest, &mut pts, &mut depths);
-            let kf = &self.window[newest];
-            match reference.as_mut() {
-                Some(r) => r
-                    .rebuild(&kf.pyramid, &pts, &depths, &mut self.reference_scratch)
-                    .is_ok(),
-                None => {
-                    reference = TrackingReference::new(&kf.pyramid, &pts, &depths).ok();
-                    reference.is_some()
-                }
-            }
+            let pyramid = &self.window[newest].pyramid;
+            reference
+                .rebuild(pyramid, &pts, &depths, &mut self.reference_scratch)
+                .is_ok()
         });
         self.reference_points = pts;
         self.reference_depths = depths;
         if built {
-            self.reference = reference;
+            self.reference = Some(reference);
         } else {
             // Nothing to track against: start over (a new initialisation).
             self.reset_map();

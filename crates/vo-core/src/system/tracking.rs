@@ -18,7 +18,7 @@ use crate::track::{
     loss_reason, motion_hypotheses, LossReason, LossTest, TrackingPrior, TrackingResult,
 };
 
-use super::{FrameResult, System, MAX_SPARE_PYRAMIDS};
+use super::{FrameResult, System};
 
 impl System {
     /// Records a lost frame (at the last good pose); the map is not touched.
@@ -60,9 +60,7 @@ impl System {
         self.lost_streak += 1;
         if self.lost_streak <= self.config.recovery_frames {
             // The frame is not kept: its pyramid serves the next one.
-            if self.spare_pyramids.len() < MAX_SPARE_PYRAMIDS {
-                self.spare_pyramids.push(pyramid);
-            }
+            self.pyramids.give_back(pyramid);
             return self.lost(index, timestamp, reason);
         }
         self.reset_map();
@@ -185,7 +183,7 @@ impl System {
             r.tracking_rmse = rmse;
             return r;
         }
-        self.spare_pyramids.push(pyramid);
+        self.pyramids.give_back(pyramid);
         let rec = FrameRecord {
             index,
             timestamp,

@@ -46,12 +46,7 @@ impl TrackingReference {
     /// [`VoError::NonFinite`] for NaN/inf coordinates or a non-finite or non-positive inverse
     /// depth, [`VoError::TooFewPoints`] when fewer than [`MIN_TRACK_POINTS`] remain.
     pub fn new(reference: &Pyramid, points: &[[f64; 2]], inverse_depths: &[f64]) -> Result<Self> {
-        let mut out = Self {
-            cameras: Vec::new(),
-            levels: Vec::new(),
-            mean_inverse_depth: 1.0,
-            num_given: 0,
-        };
+        let mut out = Self::empty();
         out.rebuild(
             reference,
             points,
@@ -59,6 +54,18 @@ impl TrackingReference {
             &mut ReferenceScratch::default(),
         )?;
         Ok(out)
+    }
+
+    /// A reference without points or levels, to [`TrackingReference::rebuild`] (tracking
+    /// against it is an error).
+    #[must_use]
+    pub fn empty() -> Self {
+        Self {
+            cameras: Vec::new(),
+            levels: Vec::new(),
+            mean_inverse_depth: 1.0,
+            num_given: 0,
+        }
     }
 
     /// Makes this the reference [`TrackingReference::new`] would make, in this reference's
