@@ -465,6 +465,7 @@ pub fn linearize_window(
     // Phase 2, per chunk of points in parallel: residual states and the per-point terms. The
     // chunk size is fixed and the chunks are joined in order, so the result does not depend
     // on the thread count.
+    let num_chunks = num_points.div_ceil(POINTS_PER_CHUNK);
     {
         let thresholds: Option<&[f64]> = match policy {
             StatePolicy::Assign { thresholds } => Some(thresholds),
@@ -476,7 +477,6 @@ pub fn linearize_window(
             _ => None,
         };
         let slots = &slots;
-        let num_chunks = num_points.div_ceil(POINTS_PER_CHUNK);
         // Grown, never shrunk: a chunk dropped would drop its buffers with it.
         if out.chunks.len() < num_chunks {
             out.chunks.resize_with(num_chunks, ChunkSums::default);
@@ -494,7 +494,7 @@ pub fn linearize_window(
                 }
             });
     }
-    for sums in &out.chunks[..num_points.div_ceil(POINTS_PER_CHUNK)] {
+    for sums in &out.chunks[..num_chunks] {
         out.energy += sums.energy;
         out.num_inliers += sums.num_inliers;
         #[allow(clippy::cast_possible_truncation)]
