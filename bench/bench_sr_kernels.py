@@ -61,6 +61,10 @@ KERNEL_TEXT = {
     "area": "pixel area (what a low-resolution sensor integrates)",
     "decimate": "plain cubic decimation (no prefilter, aliased)",
 }
+CONTENTS = ("renders", "photos", "texture photos")
+"""What a table scores: the held-out renders, the held-out photographs, and (``--texture-photos``,
+no targets) the photos that were the held-out set until 2026-12-25 and texture every render."""
+TEXTURE_PHOTOS = ("camera", "coffee", "gravel")
 CLASSICAL = (
     ("bicubic", "bicubic (noisy)"),
     ("median_bicubic", BASELINE),
@@ -81,7 +85,7 @@ class Candidate:
 class Row:
     """Mean quality of one method on one set of inputs."""
 
-    content: str  # "renders" or "photos"
+    content: str  # one of CONTENTS
     kernel: str
     size: tuple[int, int]  # the renders' LR size (photos: the same scale)
     label: str
@@ -166,7 +170,7 @@ def checks(rows: list[Row], candidates: list[Candidate]) -> list[str]:
         key = (content, kernel, size)
         block = {r.label: r for r in rows if (r.content, r.kernel, r.size) == key}
         base = block.get(BASELINE)
-        if base is None:
+        if base is None or content == "texture photos":
             continue
         for cand in candidates:
             target = TARGET_DB.get(cand.role)
@@ -183,7 +187,7 @@ def checks(rows: list[Row], candidates: list[Candidate]) -> list[str]:
 
 def _group_order(g: tuple[str, str, tuple[int, int]]) -> tuple[int, int, int]:
     content, kernel, size = g
-    return (LR_SIZES.index(size), ("renders", "photos").index(content), KERNELS.index(kernel))
+    return (LR_SIZES.index(size), CONTENTS.index(content), KERNELS.index(kernel))
 
 
 def _size_text(content: str, size: tuple[int, int]) -> str:
@@ -197,7 +201,7 @@ def markdown(rows: list[Row]) -> str:
     lines = []
     labels = list(dict.fromkeys(r.label for r in rows))
     for size in LR_SIZES:
-        for content in ("renders", "photos"):
+        for content in CONTENTS:
             block = [r for r in rows if r.size == size and r.content == content]
             if not block:
                 continue
@@ -226,6 +230,12 @@ def main() -> int:
     parser.add_argument("--frames-per-sequence", type=int, default=3)
     parser.add_argument("--kernels", default=",".join(KERNELS), help="comma-separated")
     parser.add_argument("--no-photos", action="store_true", help="renders only")
+    parser.add_argument(
+        "--texture-photos",
+        action="store_true",
+        help=f"also score {', '.join(TEXTURE_PHOTOS)} (the held-out photos until 2026-12-25; "
+        "they texture every render, so no target is checked on them)",
+    )
     parser.add_argument("--no-shipped", action="store_true", help="only --model candidates")
     parser.add_argument(
         "--model", action="append", default=[], metavar="LABEL=FILE.onnx[,FILE.onnx]"
@@ -267,6 +277,9 @@ def main() -> int:
                 photos = list(iter_photo_pairs(scale_of(size), kernel=kernel))
                 if photos:
                     rows += evaluate("photos", kernel, size, photos, candidates)
+            if args.texture_photos:
+                pairs = list(iter_photo_pairs(scale_of(size), kernel=kernel, names=TEXTURE_PHOTOS))
+                rows += evaluate("texture photos", kernel, size, pairs, candidates)
     minutes = (time.perf_counter() - t0) / 60
     photo_names = ", ".join(HELD_OUT_PHOTOS)
     head = [
@@ -279,8 +292,15 @@ def main() -> int:
         "at the start (quality only; no timings here).",
         f"- Held-out renders: {', '.join(p.name for p in split.test)} (the test split, "
         f"{args.frames_per_sequence} frames each, 704×528 ground truth). Held-out photographs "
-        f"(scikit-image, never trained on): {photo_names}, centre-cropped to multiples of 11 "
-        "px, at the renders' scales 11/5 and 11/3.",
+        f"(shipped in scikit-image and matplotlib; never trained on, and none of them a texture "
+        f"of the renders): {photo_names}, centre-cropped to multiples of 11 px, at the renders' "
+        "scales 11/5 and 11/3."
+        + (
+            f" Texture photos: {', '.join(TEXTURE_PHOTOS)}, cropped and degraded the same way "
+            "(the held-out photos until 2026-12-25; they texture every render, training ones too)."
+            if args.texture_photos
+            else ""
+        ),
         "- Degradation: the kernel named in each column to the LR grid, 8-bit rounding, 0.4 % "
         "salt-and-pepper (`default_rng([0, frame])`). Kernels: "
         + "; ".join(f"`{k}` {KERNEL_TEXT[k]}" for k in kernels)

@@ -9,9 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from srvo.data import textures
 from srvo.sr.augment import (
     HELD_OUT_PHOTOS,
     KERNELS,
+    PHOTOS,
+    UNTRAINED_PHOTOS,
     AugmentConfig,
     Degradation,
     degrade_patch,
@@ -145,8 +148,19 @@ def test_package_photos_keep_the_held_out_ones_out() -> None:
     assert len(train) >= 8
     assert set(held) == set(HELD_OUT_PHOTOS)
     assert not set(train) & set(held)
+    assert not set(train) & set(UNTRAINED_PHOTOS)
     for image in (*train.values(), *held.values()):
         assert image.dtype == np.uint8 and image.ndim == 2 and min(image.shape) >= 150
+
+
+def test_held_out_photos_are_neither_training_photos_nor_render_textures() -> None:
+    # A photo that textures the rendered training sequences has been trained on.
+    held = set(HELD_OUT_PHOTOS)
+    assert held <= set(PHOTOS)
+    assert not held & set(textures.PHOTOS)
+    assert set(package_photos(held_out=True)) == held  # each loads from an installed package
+    train = package_photos()
+    assert len(train) == len(PHOTOS) - len(HELD_OUT_PHOTOS) - len(UNTRAINED_PHOTOS)
 
 
 def test_test_pairs_per_kernel() -> None:

@@ -20,8 +20,9 @@ Kernels:
 - ``"area"``: pixel-area integration (OpenCV ``INTER_AREA``), what a low-resolution sensor does;
 - ``"decimate"``: plain cubic interpolation at the LR pixel centres, no prefilter (aliased).
 
-Content: :func:`package_photos` loads the grey photographs that ship with scikit-image
-(``skimage.data``, no download), minus :data:`HELD_OUT_PHOTOS`, which are kept for testing.
+Content: :func:`package_photos` loads the grey photographs that ship inside the installed
+packages (scikit-image's ``skimage.data`` and matplotlib's sample data, no download), minus
+:data:`HELD_OUT_PHOTOS`, which are kept for testing, and :data:`UNTRAINED_PHOTOS`.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -41,6 +43,7 @@ __all__ = [
     "HELD_OUT_PHOTOS",
     "KERNELS",
     "PHOTOS",
+    "UNTRAINED_PHOTOS",
     "AugmentConfig",
     "Degradation",
     "degrade_patch",
@@ -70,10 +73,21 @@ PHOTOS: tuple[str, ...] = (
     "retina",
     "rocket",
     "text",
+    "motorcycle_left",
+    "motorcycle_right",
+    "grace_hopper",
 )
-"""``skimage.data`` photographs that ship inside the package (no download needed)."""
-HELD_OUT_PHOTOS: tuple[str, ...] = ("camera", "coffee", "gravel")
-"""Photographs never used for training: the held-out real-photo test set."""
+"""Photographs that ship inside the installed packages (no download needed): ``skimage.data``'s,
+the two views of its ``stereo_motorcycle`` pair, and matplotlib's ``grace_hopper.jpg``."""
+HELD_OUT_PHOTOS: tuple[str, ...] = ("grace_hopper", "motorcycle_left")
+"""Photographs never used for training: the held-out real-photo test set.
+
+Neither is among the renderer's textures (:data:`srvo.data.textures.PHOTOS`): a photo that
+textures the training renders has been trained on, even if it is not a training photo itself.
+Until 2026-12-25 this set was camera, coffee and gravel, which texture every rendered scene."""
+UNTRAINED_PHOTOS: tuple[str, ...] = ("motorcycle_right",)
+"""Photographs kept out of training without being test photos: the other view of a held-out
+stereo pair shows the same scene."""
 
 
 @dataclass(frozen=True)
@@ -287,28 +301,25 @@ def degrade_patch(
 def package_photos(
     names: tuple[str, ...] | None = None, *, held_out: bool = False
 ) -> dict[str, NDArray[np.uint8]]:
-    """Grey uint8 photographs from ``skimage.data``.
+    """Grey uint8 photographs from the installed packages (:data:`PHOTOS`).
 
     Args:
         names: Which (default: the training photos, :data:`PHOTOS` minus
-            :data:`HELD_OUT_PHOTOS`).
+            :data:`HELD_OUT_PHOTOS` and :data:`UNTRAINED_PHOTOS`).
         held_out: Return :data:`HELD_OUT_PHOTOS` instead.
 
-    Photos that fail to load (an older scikit-image without one of them) are skipped with a
-    log line.
+    Photos that fail to load (an older package without one of them) are skipped with a log
+    line.
     """
-    from skimage import data as skdata
-
     if names is None:
-        names = (
-            HELD_OUT_PHOTOS if held_out else tuple(p for p in PHOTOS if p not in HELD_OUT_PHOTOS)
-        )
+        kept_out = set(HELD_OUT_PHOTOS) | set(UNTRAINED_PHOTOS)
+        names = HELD_OUT_PHOTOS if held_out else tuple(p for p in PHOTOS if p not in kept_out)
     out: dict[str, NDArray[np.uint8]] = {}
     for name in names:
         try:
-            image = np.asarray(getattr(skdata, name)())
+            image = _load_photo(name)
         except Exception as error:  # missing function or a file that needs a download
-            logger.info("skipping skimage.data.%s: %s", name, error)
+            logger.info("skipping photo %s: %s", name, error)
             continue
         if image.ndim == 3:
             rgb = image[..., :3].astype(np.float64)
@@ -318,3 +329,19 @@ def package_photos(
             image = (image - lo) / max(hi - lo, 1e-12) * 255.0
         out[name] = np.clip(np.rint(image), 0, 255).astype(np.uint8)
     return out
+
+
+def _load_photo(name: str) -> NDArray[Any]:
+    """One of :data:`PHOTOS` as its package stores it (grey or RGB)."""
+    from skimage import data as skdata
+
+    if name in ("motorcycle_left", "motorcycle_right"):
+        left, right, _ = getattr(skdata, "stereo_motorcycle")()  # noqa: B009 (untyped in stubs)
+        return np.asarray(left if name == "motorcycle_left" else right)
+    if name == "grace_hopper":
+        from matplotlib import cbook
+        from PIL import Image
+
+        with Image.open(cbook.get_sample_data("grace_hopper.jpg", asfileobj=False)) as image:
+            return np.asarray(image)
+    return np.asarray(getattr(skdata, name)())

@@ -66,7 +66,15 @@ def _add_train(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     d.add_argument(
         "--photos",
         action="store_true",
-        help="also train on scikit-image's photographs (held-out ones excluded; needs camera)",
+        help="also train on the photographs that ship in the installed packages (held-out "
+        "ones excluded; needs camera)",
+    )
+    d.add_argument(
+        "--photo-repeat",
+        type=int,
+        default=4,
+        metavar="N",
+        help="visits of each training photograph per epoch (default 4)",
     )
     d.add_argument(
         "--augment",
@@ -152,6 +160,7 @@ def _run_train(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         degradations=args.degradations,
         photos=args.photos,
+        photo_repeat=args.photo_repeat,
         augment=parse_model_args(args.augment),
     )
     result = train(config, resume=args.resume, init=args.init, overwrite=args.overwrite)

@@ -253,9 +253,9 @@ def iter_photo_pairs(
 ) -> Iterator[FramePair]:
     """LR/HR pairs from real photographs no shipped model trains on (the held-out set).
 
-    Each photo (default :data:`srvo.sr.augment.HELD_OUT_PHOTOS`, from scikit-image) is centre
-    cropped to whole multiples of ``scale.numerator`` on both sides, so the LR size is exact at
-    ``scale``, and degraded like the test renders (:func:`degrade_lr`; noise from
+    Each photo (default :data:`srvo.sr.augment.HELD_OUT_PHOTOS`, from the installed packages) is
+    centre cropped to whole multiples of ``scale.numerator`` on both sides, so the LR size is
+    exact at ``scale``, and degraded like the test renders (:func:`degrade_lr`; noise from
     ``default_rng([seed, k])`` for the k-th photo).
     """
     from srvo.sr.augment import package_photos
