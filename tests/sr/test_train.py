@@ -210,7 +210,7 @@ def test_camera_degradations_with_photos_train_reproducibly(sr_data: Path, tmp_p
     assert a.history[-1]["val_psnr"] == pytest.approx(np.mean(list(per_kernel.values())))
     assert per_kernel["decimate"] != pytest.approx(per_kernel["bicubic_aa"])
     plain = train(replace(base, out=str(tmp_path / "p"), degradations="paper", photos=False))
-    # 12 training photos × 1 visit × 2 patches join the render's 6 frames × 2 patches
+    # 15 training photos × 1 visit × 2 patches join the render's 6 frames × 2 patches
     assert a.history[0]["steps"] > plain.history[0]["steps"]
 
 
