@@ -61,7 +61,8 @@ KERNEL_TEXT = {
     "area": "pixel area (what a low-resolution sensor integrates)",
     "decimate": "plain cubic decimation (no prefilter, aliased)",
 }
-CONTENTS = ("renders", "photos", "texture photos")
+TEXTURED = "texture photos"
+CONTENTS = ("renders", "photos", TEXTURED)
 """What a table scores: the held-out renders, the held-out photographs, and (``--texture-photos``,
 no targets) the photos that were the held-out set until 2026-12-25 and texture every render."""
 TEXTURE_PHOTOS = ("camera", "coffee", "gravel")
@@ -170,7 +171,7 @@ def checks(rows: list[Row], candidates: list[Candidate]) -> list[str]:
         key = (content, kernel, size)
         block = {r.label: r for r in rows if (r.content, r.kernel, r.size) == key}
         base = block.get(BASELINE)
-        if base is None or content == "texture photos":
+        if base is None or content == TEXTURED:
             continue
         for cand in candidates:
             target = TARGET_DB.get(cand.role)
@@ -279,7 +280,7 @@ def main() -> int:
                     rows += evaluate("photos", kernel, size, photos, candidates)
             if args.texture_photos:
                 pairs = list(iter_photo_pairs(scale_of(size), kernel=kernel, names=TEXTURE_PHOTOS))
-                rows += evaluate("texture photos", kernel, size, pairs, candidates)
+                rows += evaluate(TEXTURED, kernel, size, pairs, candidates)
     minutes = (time.perf_counter() - t0) / 60
     photo_names = ", ".join(HELD_OUT_PHOTOS)
     head = [

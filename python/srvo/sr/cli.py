@@ -71,7 +71,7 @@ def _add_train(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     )
     d.add_argument(
         "--photo-repeat",
-        type=int,
+        type=positive_int,
         default=4,
         metavar="N",
         help="visits of each training photograph per epoch (default 4)",
