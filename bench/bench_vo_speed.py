@@ -24,7 +24,11 @@ reports the median.
 
 ``--long SEQ`` also tracks a long sequence (e.g. 3000 frames) with the default preset and
 compares the engine's mean time per frame over its first and last 300 frames (the odometry
-issue: per-frame time must not grow with sequence length).
+issue: per-frame time must not grow with sequence length), ``--rounds`` times, with every bin
+of 300 frames in between. Wall clock on our hosts moves by ±20 % within minutes, more than any
+growth it is meant to show, so ``--long-instructions`` also counts the engine's instructions
+over those two bins under callgrind (``valgrind`` installed; about half an hour for 3000
+frames), keyframes and other frames apart.
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ import re
 import statistics
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 from bench_data import report_header  # type: ignore[import-not-found]
@@ -69,13 +74,44 @@ from srvo._srvo import Odometry
 seq = Sequence(sys.argv[1])
 odo = Odometry(seq.rectifier.output, "default")
 stamps, exposures = seq.timestamps_secs, seq.exposures_ms
-ms = []
+ms, keyframe = [], []
 for i in range(len(seq)):
     e = None if exposures is None else float(exposures[i])
     r = odo.track(seq.rectified(i), float(stamps[i]), e)
     ms.append(r.milliseconds)
-print(json.dumps({"ms": ms, "tracked": sum(s == "tracking" for s in odo.statuses()),
+    keyframe.append(r.is_keyframe)
+print(json.dumps({"ms": ms, "keyframe": keyframe,
+                  "tracked": sum(s == "tracking" for s in odo.statuses()),
                   "segments": len(set(odo.trajectory_segments()))}))
+"""
+
+
+LONG_IR_CHILD = r"""
+import json, os, subprocess, sys
+from srvo.data import Sequence
+from srvo._srvo import Odometry
+seq = Sequence(sys.argv[1])
+n, B = len(seq), int(sys.argv[2])
+pid = str(os.getpid())
+def callgrind(*args):
+    subprocess.run(["callgrind_control", *args, pid], check=True, capture_output=True)
+bins = set(range(B)) | set(range(n - B, n))
+frames = {i: seq.rectified(i) for i in sorted(bins)}
+odo = Odometry(seq.rectifier.output, "default")
+stamps = seq.timestamps_secs
+keyframe = []
+for i in range(n):
+    if i in (0, n - B):
+        callgrind("-z")
+        callgrind("-i", "on")
+    r = odo.track(frames[i] if i in frames else seq.rectified(i), float(stamps[i]), None)
+    keyframe.append(r.is_keyframe)
+    if i in bins:
+        callgrind("-d")
+    if i in (B - 1, n - 1):
+        callgrind("-i", "off")
+print(json.dumps({"keyframe": keyframe, "frames": n,
+                  "tracked": sum(s == "tracking" for s in odo.statuses())}))
 """
 
 
@@ -130,6 +166,143 @@ def tracking_bench_ms() -> float:
     return value * scale
 
 
+LONG_BIN = 300
+
+
+def long_sequence_lines(seq: Path, rounds: int) -> list[str]:
+    """The long-sequence check: ``rounds`` runs of ``seq`` (default preset, 2 threads), the
+    engine's mean time per frame in every bin of ``LONG_BIN`` frames, and the verdict on the
+    median over rounds of last bin / first bin.
+
+    One run's ratio is the host's noise as much as the engine's (±20 % within minutes here), so
+    the bins in between are shown too: growth would be a trend through them, noise is not. A
+    keyframe costs several tracked frames, so the keyframes per bin and the mean of each kind
+    of frame are given beside the mean."""
+    runs = []
+    for _ in range(rounds):
+        proc = subprocess.run(
+            [sys.executable, "-c", LONG_CHILD, str(seq)],
+            env=dict(os.environ, RAYON_NUM_THREADS="2"),
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        runs.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+    n = len(runs[0]["ms"])
+    starts = list(range(0, n - LONG_BIN + 1, LONG_BIN))
+    lines = [
+        "",
+        f"Long sequence `{seq}` ({n} frames, default preset, 2 threads, {rounds} run(s); "
+        f"{runs[0]['tracked']} tracked, {runs[0]['segments']} segment(s)). Engine time per "
+        f"frame in bins of {LONG_BIN} frames, median over the runs:",
+        "",
+        "| frames | keyframes | mean ms | keyframe ms | other frame ms |",
+        "|---|---|---|---|---|",
+    ]
+    ratios = []
+    for run_ in runs:
+        ms = run_["ms"]
+        ratios.append((sum(ms[-LONG_BIN:]) / LONG_BIN) / (sum(ms[:LONG_BIN]) / LONG_BIN))
+    for b in starts:
+        cells: list[list[float]] = [[], [], []]
+        keyframes = sum(runs[0]["keyframe"][b : b + LONG_BIN])
+        for run_ in runs:
+            ms, kf = run_["ms"][b : b + LONG_BIN], run_["keyframe"][b : b + LONG_BIN]
+            kf_ms = [m for m, k in zip(ms, kf, strict=True) if k]
+            other = [m for m, k in zip(ms, kf, strict=True) if not k]
+            cells[0].append(sum(ms) / len(ms))
+            cells[1].append(sum(kf_ms) / max(len(kf_ms), 1))
+            cells[2].append(sum(other) / max(len(other), 1))
+        mean, kf_mean, other_mean = (statistics.median(c) for c in cells)
+        lines.append(
+            f"| {b}–{b + LONG_BIN - 1} | {keyframes} | {mean:.2f} | {kf_mean:.2f} | "
+            f"{other_mean:.2f} |"
+        )
+    ratio = statistics.median(ratios)
+    lines += [
+        "",
+        f"Last {LONG_BIN} frames over the first {LONG_BIN}, per run: "
+        + ", ".join(f"{r:.2f}×" for r in ratios)
+        + f"; median {ratio:.2f}× (target: no slower): {'PASS' if ratio <= 1.0 else 'FAIL'}",
+    ]
+    return lines
+
+
+def long_instruction_lines(seq: Path) -> list[str]:
+    """The long-sequence check in instructions, which the host's load does not move: ``seq``
+    tracked once under callgrind (default preset, one thread), instrumented only over its first
+    and last ``LONG_BIN`` frames and dumped after each of them, so every frame's count is known
+    and keyframes and other frames are compared separately (a bin's mean moves with its number
+    of keyframes, which the scene decides). Each count includes the same small, constant
+    overhead of the Python loop and the dump request."""
+    with tempfile.TemporaryDirectory() as tmp:
+        proc = subprocess.run(
+            [
+                "valgrind",
+                "--tool=callgrind",
+                "--instr-atstart=no",
+                f"--callgrind-out-file={tmp}/cg.%p",
+                sys.executable,
+                "-c",
+                LONG_IR_CHILD,
+                str(seq),
+                str(LONG_BIN),
+            ],
+            env=dict(os.environ, RAYON_NUM_THREADS="1"),
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        run_ = json.loads(proc.stdout.strip().splitlines()[-1])
+        dumps = sorted(
+            (p for p in Path(tmp).iterdir() if re.fullmatch(r"cg\.\d+\.\d+", p.name)),
+            key=lambda p: int(p.name.rsplit(".", 1)[1]),
+        )
+        counts = []
+        for dump in dumps:
+            found = re.search(r"^totals: (\d+)", dump.read_text(), re.MULTILINE)
+            counts.append(int(found.group(1)) if found else 0)
+    n = int(run_["frames"])
+    if len(counts) != 2 * LONG_BIN:
+        raise RuntimeError(f"expected {2 * LONG_BIN} callgrind dumps, found {len(counts)}")
+    kf = run_["keyframe"]
+    rows = {
+        "first": (counts[:LONG_BIN], kf[:LONG_BIN]),
+        "last": (counts[LONG_BIN:], kf[-LONG_BIN:]),
+    }
+    means = {}
+    lines = [
+        "",
+        f"Long sequence in instructions (callgrind, one thread, one run; {run_['tracked']} of "
+        f"{n} frames tracked). Mean instructions per frame (M):",
+        "",
+        "| frames | keyframes | all frames | keyframes | other frames |",
+        "|---|---|---|---|---|",
+    ]
+    for name, (ir, kfs) in rows.items():
+        kf_ir = [c for c, k in zip(ir, kfs, strict=True) if k]
+        other = [c for c, k in zip(ir, kfs, strict=True) if not k]
+        means[name] = (
+            sum(ir) / len(ir),
+            sum(kf_ir) / max(len(kf_ir), 1),
+            sum(other) / max(len(other), 1),
+        )
+        span = f"0–{LONG_BIN - 1}" if name == "first" else f"{n - LONG_BIN}–{n - 1}"
+        lines.append(
+            f"| {span} | {len(kf_ir)} | {means[name][0] / 1e6:.1f} | "
+            f"{means[name][1] / 1e6:.1f} | {means[name][2] / 1e6:.1f} |"
+        )
+    ratios = [last / first for first, last in zip(means["first"], means["last"], strict=True)]
+    lines += [
+        "",
+        f"Last {LONG_BIN} over the first {LONG_BIN}: all frames {ratios[0]:.3f}×, keyframes "
+        f"{ratios[1]:.3f}×, other frames {ratios[2]:.3f}× (target: no slower): "
+        + ("PASS" if max(ratios[1:]) <= 1.0 else "FAIL")
+        + " (on each kind of frame)",
+    ]
+    return lines
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sequence", type=Path)
@@ -143,6 +316,11 @@ def main() -> int:
     )
     parser.add_argument("--rounds", type=int, default=1, help="repeats per configuration")
     parser.add_argument("--long", type=Path, help="a long sequence: first vs last 300 frames")
+    parser.add_argument(
+        "--long-instructions",
+        action="store_true",
+        help="also count the long sequence's instructions under callgrind (about 30 min)",
+    )
     parser.add_argument(
         "--tracking-bench",
         action="store_true",
@@ -161,6 +339,8 @@ def main() -> int:
         command += " --tracking-bench"
     if args.long is not None:
         command += f" --long {args.long}"
+    if args.long_instructions:
+        command += " --long-instructions"
     bench_before = tracking_bench_ms() if args.tracking_bench else None
     lines = report_header("Odometry engine speed (srvo.Odometry, frames preloaded)", command)
     lines += [
@@ -218,23 +398,9 @@ def main() -> int:
                 f"(target ≥ {target:.1f}): {verdict}"
             )
     if args.long is not None:
-        proc = subprocess.run(
-            [sys.executable, "-c", LONG_CHILD, str(args.long)],
-            env=dict(os.environ, RAYON_NUM_THREADS="2"),
-            capture_output=True,
-            text=True,
-            check=True,
-        )
-        long = json.loads(proc.stdout.strip().splitlines()[-1])
-        ms = long["ms"]
-        first, last = sum(ms[:300]) / 300, sum(ms[-300:]) / 300
-        lines += [
-            "",
-            f"Long sequence `{args.long}` ({len(ms)} frames, default preset, 2 threads; "
-            f"{long['tracked']} tracked, {long['segments']} segment(s)): engine time per "
-            f"frame {first:.2f} ms over the first 300 frames, {last:.2f} ms over the last 300 "
-            f"({last / first:.2f}×; target: no slower): {'PASS' if last <= first else 'FAIL'}",
-        ]
+        lines += long_sequence_lines(args.long, args.rounds)
+        if args.long_instructions:
+            lines += long_instruction_lines(args.long)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.out.with_suffix(".tmp")
     tmp.write_text("\n".join(lines) + "\n")
