@@ -98,13 +98,14 @@ def callgrind(*args):
 bins = set(range(B)) | set(range(n - B, n))
 frames = {i: seq.rectified(i) for i in sorted(bins)}
 odo = Odometry(seq.rectifier.output, "default")
-stamps = seq.timestamps_secs
+stamps, exposures = seq.timestamps_secs, seq.exposures_ms
 keyframe = []
 for i in range(n):
     if i in (0, n - B):
         callgrind("-z")
         callgrind("-i", "on")
-    r = odo.track(frames[i] if i in frames else seq.rectified(i), float(stamps[i]), None)
+    e = None if exposures is None else float(exposures[i])
+    r = odo.track(frames[i] if i in frames else seq.rectified(i), float(stamps[i]), e)
     keyframe.append(r.is_keyframe)
     if i in bins:
         callgrind("-d")
