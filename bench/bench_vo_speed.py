@@ -37,6 +37,7 @@ import argparse
 import json
 import os
 import re
+import shutil
 import statistics
 import subprocess
 import sys
@@ -168,6 +169,8 @@ def tracking_bench_ms() -> float:
 
 
 LONG_BIN = 300
+# Keyframes the default preset's window holds (`OdometryConfig::max_keyframes`).
+WINDOW_KEYFRAMES = 7
 
 
 def long_sequence_lines(seq: Path, rounds: int) -> list[str]:
@@ -229,7 +232,7 @@ def long_sequence_lines(seq: Path, rounds: int) -> list[str]:
     return lines
 
 
-def long_instruction_lines(seq: Path) -> list[str]:
+def long_instruction_lines(seq: Path, csv: Path | None = None) -> list[str]:
     """The long-sequence check in instructions, which the host's load does not move: ``seq``
     tracked once under callgrind (default preset, one thread), instrumented only over its first
     and last ``LONG_BIN`` frames and dumped after each of them, so every frame's count is known
@@ -267,10 +270,19 @@ def long_instruction_lines(seq: Path) -> list[str]:
     if len(counts) != 2 * LONG_BIN:
         raise RuntimeError(f"expected {2 * LONG_BIN} callgrind dumps, found {len(counts)}")
     kf = run_["keyframe"]
-    rows = {
-        "first": (counts[:LONG_BIN], kf[:LONG_BIN]),
-        "last": (counts[LONG_BIN:], kf[-LONG_BIN:]),
+    # The window fills over the first keyframes (their optimisations are smaller) and the
+    # first frames initialise: a keyframe's cost is compared from the one that first finds
+    # the window full on, as well as over the whole first bin.
+    keyframe_indices = [i for i, k in enumerate(kf) if k]
+    full_from = keyframe_indices[min(WINDOW_KEYFRAMES, len(keyframe_indices) - 1)]
+    if full_from >= LONG_BIN - 1:
+        raise RuntimeError(f"the window did not fill within the first {LONG_BIN} frames")
+    spans = {
+        f"0–{LONG_BIN - 1}": range(LONG_BIN),
+        f"{full_from}–{LONG_BIN - 1} (window full)": range(full_from, LONG_BIN),
+        f"{n - LONG_BIN}–{n - 1}": range(n - LONG_BIN, n),
     }
+    count_of = dict(zip([*range(LONG_BIN), *range(n - LONG_BIN, n)], counts, strict=True))
     means = {}
     lines = [
         "",
@@ -280,27 +292,35 @@ def long_instruction_lines(seq: Path) -> list[str]:
         "| frames | keyframes | all frames | keyframes | other frames |",
         "|---|---|---|---|---|",
     ]
-    for name, (ir, kfs) in rows.items():
-        kf_ir = [c for c, k in zip(ir, kfs, strict=True) if k]
-        other = [c for c, k in zip(ir, kfs, strict=True) if not k]
+    for name, span in spans.items():
+        kf_ir = [count_of[i] for i in span if kf[i]]
+        other = [count_of[i] for i in span if not kf[i]]
         means[name] = (
-            sum(ir) / len(ir),
+            (sum(kf_ir) + sum(other)) / len(span),
             sum(kf_ir) / max(len(kf_ir), 1),
             sum(other) / max(len(other), 1),
         )
-        span = f"0–{LONG_BIN - 1}" if name == "first" else f"{n - LONG_BIN}–{n - 1}"
         lines.append(
-            f"| {span} | {len(kf_ir)} | {means[name][0] / 1e6:.1f} | "
+            f"| {name} | {len(kf_ir)} | {means[name][0] / 1e6:.1f} | "
             f"{means[name][1] / 1e6:.1f} | {means[name][2] / 1e6:.1f} |"
         )
-    ratios = [last / first for first, last in zip(means["first"], means["last"], strict=True)]
+    first, full, last = means.values()
+    literal = [b / a for a, b in zip(first, last, strict=True)]
+    steady = [b / a for a, b in zip(full, last, strict=True)]
     lines += [
         "",
-        f"Last {LONG_BIN} over the first {LONG_BIN}: all frames {ratios[0]:.3f}×, keyframes "
-        f"{ratios[1]:.3f}×, other frames {ratios[2]:.3f}× (target: no slower): "
-        + ("PASS" if max(ratios[1:]) <= 1.0 else "FAIL")
-        + " (on each kind of frame)",
+        f"Last {LONG_BIN} over the first {LONG_BIN}: all frames {literal[0]:.3f}×, keyframes "
+        f"{literal[1]:.3f}×, other frames {literal[2]:.3f}×. Over frames {full_from}–"
+        f"{LONG_BIN - 1} (the window full): keyframes {steady[1]:.3f}×, other frames "
+        f"{steady[2]:.3f}×. Growth with sequence length (keyframes and other frames, each "
+        "against the window-full span; target: none): "
+        + ("none, PASS" if max(steady[1:]) <= 1.0 else "FAIL"),
     ]
+    if csv is not None:
+        rows = ["frame,keyframe,instructions"]
+        rows += [f"{i},{int(kf[i])},{c}" for i, c in count_of.items()]
+        csv.write_text("\n".join(rows) + "\n")
+        lines.append(f"Per-frame counts: `{csv}`.")
     return lines
 
 
@@ -328,6 +348,12 @@ def main() -> int:
         help="run the criterion tracking bench before and after; state the scaled targets",
     )
     args = parser.parse_args()
+    if args.long_instructions:
+        if args.long is None:
+            parser.error("--long-instructions needs --long SEQ")
+        missing = [t for t in ("valgrind", "callgrind_control") if shutil.which(t) is None]
+        if missing:
+            parser.error(f"--long-instructions needs {' and '.join(missing)} on PATH")
     command = (
         f"python bench/bench_vo_speed.py {args.sequence} --frames {args.frames} "
         f"--threads {' '.join(map(str, args.threads))}"
@@ -401,7 +427,9 @@ def main() -> int:
     if args.long is not None:
         lines += long_sequence_lines(args.long, args.rounds)
         if args.long_instructions:
-            lines += long_instruction_lines(args.long)
+            lines += long_instruction_lines(
+                args.long, args.out.with_name("vo_speed_long_instructions.csv")
+            )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.out.with_suffix(".tmp")
     tmp.write_text("\n".join(lines) + "\n")
