@@ -269,11 +269,31 @@ def long_instruction_lines(seq: Path, csv: Path | None = None) -> list[str]:
     n = int(run_["frames"])
     if len(counts) != 2 * LONG_BIN:
         raise RuntimeError(f"expected {2 * LONG_BIN} callgrind dumps, found {len(counts)}")
-    kf = run_["keyframe"]
-    # The window fills over the first keyframes (their optimisations are smaller) and the
-    # first frames initialise: a keyframe's cost is compared from the one that first finds
-    # the window full on, as well as over the whole first bin.
-    keyframe_indices = [i for i, k in enumerate(kf) if k]
+    frames = [*range(LONG_BIN), *range(n - LONG_BIN, n)]
+    count_of = dict(zip(frames, counts, strict=True))
+    keyframe_of = {i: bool(run_["keyframe"][i]) for i in frames}
+    if csv is not None:
+        rows = ["frame,keyframe,instructions"]
+        rows += [f"{i},{int(keyframe_of[i])},{c}" for i, c in count_of.items()]
+        csv.write_text("\n".join(rows) + "\n")
+    lines = instruction_summary(count_of, keyframe_of, n, int(run_["tracked"]))
+    if csv is not None:
+        lines.append(f"Per-frame counts: `{csv}`.")
+    return lines
+
+
+def instruction_summary(
+    count_of: dict[int, int], keyframe_of: dict[int, bool], n: int, tracked: int
+) -> list[str]:
+    """The report of :func:`long_instruction_lines` from each instrumented frame's count and
+    keyframe flag (the first and last ``LONG_BIN`` frames of ``n``).
+
+    The verdict is the issue's line: the last ``LONG_BIN`` frames' mean against the first's.
+    Keyframes and other frames are also compared apart, from the keyframe that first finds
+    the window full on (the first keyframes optimise smaller windows and the first frames
+    initialise), to show how much of a difference the scene's content makes."""
+    kf = keyframe_of
+    keyframe_indices = [i for i in range(LONG_BIN) if kf[i]]
     full_from = keyframe_indices[min(WINDOW_KEYFRAMES, len(keyframe_indices) - 1)]
     if full_from >= LONG_BIN - 1:
         raise RuntimeError(f"the window did not fill within the first {LONG_BIN} frames")
@@ -282,11 +302,10 @@ def long_instruction_lines(seq: Path, csv: Path | None = None) -> list[str]:
         f"{full_from}–{LONG_BIN - 1} (window full)": range(full_from, LONG_BIN),
         f"{n - LONG_BIN}–{n - 1}": range(n - LONG_BIN, n),
     }
-    count_of = dict(zip([*range(LONG_BIN), *range(n - LONG_BIN, n)], counts, strict=True))
     means = {}
     lines = [
         "",
-        f"Long sequence in instructions (callgrind, one thread, one run; {run_['tracked']} of "
+        f"Long sequence in instructions (callgrind, one thread, one run; {tracked} of "
         f"{n} frames tracked). Mean instructions per frame (M):",
         "",
         "| frames | keyframes | all frames | keyframes | other frames |",
@@ -309,18 +328,12 @@ def long_instruction_lines(seq: Path, csv: Path | None = None) -> list[str]:
     steady = [b / a for a, b in zip(full, last, strict=True)]
     lines += [
         "",
-        f"Last {LONG_BIN} over the first {LONG_BIN}: all frames {literal[0]:.3f}×, keyframes "
-        f"{literal[1]:.3f}×, other frames {literal[2]:.3f}×. Over frames {full_from}–"
-        f"{LONG_BIN - 1} (the window full): keyframes {steady[1]:.3f}×, other frames "
-        f"{steady[2]:.3f}×. Growth with sequence length (keyframes and other frames, each "
-        "against the window-full span; target: none): "
-        + ("none, PASS" if max(steady[1:]) <= 1.0 else "FAIL"),
+        f"Last {LONG_BIN} frames over the first {LONG_BIN}: {literal[0]:.3f}× "
+        f"(target: no slower): {'PASS' if literal[0] <= 1.0 else 'FAIL'}. By kind of frame: "
+        f"keyframes {literal[1]:.3f}×, other frames {literal[2]:.3f}×; against frames "
+        f"{full_from}–{LONG_BIN - 1} (the window full): keyframes {steady[1]:.3f}×, other "
+        f"frames {steady[2]:.3f}×.",
     ]
-    if csv is not None:
-        rows = ["frame,keyframe,instructions"]
-        rows += [f"{i},{int(kf[i])},{c}" for i, c in count_of.items()]
-        csv.write_text("\n".join(rows) + "\n")
-        lines.append(f"Per-frame counts: `{csv}`.")
     return lines
 
 
