@@ -44,7 +44,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from bench_data import report_header  # type: ignore[import-not-found]
+from bench_data import report_header, write_report  # type: ignore[import-not-found]
 
 CHILD = r"""
 import hashlib, json, sys, time
@@ -173,6 +173,14 @@ LONG_BIN = 300
 WINDOW_KEYFRAMES = 7
 
 
+def kind_means(values: list[float], keyframe: list[bool]) -> tuple[float, float, float]:
+    """Mean of ``values`` over all frames, over the keyframes and over the other frames (0 for
+    a kind with no frame)."""
+    kf = [v for v, k in zip(values, keyframe, strict=True) if k]
+    other = [v for v, k in zip(values, keyframe, strict=True) if not k]
+    return sum(values) / len(values), sum(kf) / max(len(kf), 1), sum(other) / max(len(other), 1)
+
+
 def long_sequence_lines(seq: Path, rounds: int) -> list[str]:
     """The long-sequence check: ``rounds`` runs of ``seq`` (default preset, 2 threads), the
     engine's mean time per frame in every bin of ``LONG_BIN`` frames, and the verdict on the
@@ -211,12 +219,9 @@ def long_sequence_lines(seq: Path, rounds: int) -> list[str]:
         cells: list[list[float]] = [[], [], []]
         keyframes = sum(runs[0]["keyframe"][b : b + LONG_BIN])
         for run_ in runs:
-            ms, kf = run_["ms"][b : b + LONG_BIN], run_["keyframe"][b : b + LONG_BIN]
-            kf_ms = [m for m, k in zip(ms, kf, strict=True) if k]
-            other = [m for m, k in zip(ms, kf, strict=True) if not k]
-            cells[0].append(sum(ms) / len(ms))
-            cells[1].append(sum(kf_ms) / max(len(kf_ms), 1))
-            cells[2].append(sum(other) / max(len(other), 1))
+            means = kind_means(run_["ms"][b : b + LONG_BIN], run_["keyframe"][b : b + LONG_BIN])
+            for cell, m in zip(cells, means, strict=True):
+                cell.append(m)
         mean, kf_mean, other_mean = (statistics.median(c) for c in cells)
         lines.append(
             f"| {b}–{b + LONG_BIN - 1} | {keyframes} | {mean:.2f} | {kf_mean:.2f} | "
@@ -232,7 +237,7 @@ def long_sequence_lines(seq: Path, rounds: int) -> list[str]:
     return lines
 
 
-def long_instruction_lines(seq: Path, csv: Path | None = None) -> list[str]:
+def long_instruction_lines(seq: Path, csv_path: Path | None = None) -> list[str]:
     """The long-sequence check in instructions, which the host's load does not move: ``seq``
     tracked once under callgrind (default preset, one thread), instrumented only over its first
     and last ``LONG_BIN`` frames and dumped after each of them, so every frame's count is known
@@ -272,13 +277,12 @@ def long_instruction_lines(seq: Path, csv: Path | None = None) -> list[str]:
     frames = [*range(LONG_BIN), *range(n - LONG_BIN, n)]
     count_of = dict(zip(frames, counts, strict=True))
     keyframe_of = {i: bool(run_["keyframe"][i]) for i in frames}
-    if csv is not None:
+    lines = instruction_summary(count_of, keyframe_of, n, int(run_["tracked"]))
+    if csv_path is not None:
         rows = ["frame,keyframe,instructions"]
         rows += [f"{i},{int(keyframe_of[i])},{c}" for i, c in count_of.items()]
-        csv.write_text("\n".join(rows) + "\n")
-    lines = instruction_summary(count_of, keyframe_of, n, int(run_["tracked"]))
-    if csv is not None:
-        lines.append(f"Per-frame counts: `{csv}`.")
+        write_report(csv_path, rows)
+        lines.append(f"Per-frame counts: `{csv_path}`.")
     return lines
 
 
@@ -302,7 +306,7 @@ def instruction_summary(
         f"{full_from}–{LONG_BIN - 1} (window full)": range(full_from, LONG_BIN),
         f"{n - LONG_BIN}–{n - 1}": range(n - LONG_BIN, n),
     }
-    means = {}
+    means: dict[str, tuple[float, float, float]] = {}
     lines = [
         "",
         f"Long sequence in instructions (callgrind, one thread, one run; {tracked} of "
@@ -312,15 +316,9 @@ def instruction_summary(
         "|---|---|---|---|---|",
     ]
     for name, span in spans.items():
-        kf_ir = [count_of[i] for i in span if kf[i]]
-        other = [count_of[i] for i in span if not kf[i]]
-        means[name] = (
-            (sum(kf_ir) + sum(other)) / len(span),
-            sum(kf_ir) / max(len(kf_ir), 1),
-            sum(other) / max(len(other), 1),
-        )
+        means[name] = kind_means([count_of[i] for i in span], [kf[i] for i in span])
         lines.append(
-            f"| {name} | {len(kf_ir)} | {means[name][0] / 1e6:.1f} | "
+            f"| {name} | {sum(kf[i] for i in span)} | {means[name][0] / 1e6:.1f} | "
             f"{means[name][1] / 1e6:.1f} | {means[name][2] / 1e6:.1f} |"
         )
     first, full, last = means.values()
@@ -443,11 +441,7 @@ def main() -> int:
             lines += long_instruction_lines(
                 args.long, args.out.with_name("vo_speed_long_instructions.csv")
             )
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_suffix(".tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    tmp.replace(args.out)
-    print(f"wrote {args.out}")
+    write_report(args.out, lines)
     return 0 if same else 1
 
 
